@@ -1,0 +1,38 @@
+//! Subcommands of the `knockopt` binary.
+
+use clap::{Parser, Subcommand};
+
+mod check;
+mod simulate;
+
+/// knockopt: tune stiction compensation (Hägglund's knocker) for sticky control valves.
+#[derive(Debug, Parser)]
+#[command(name = "knockopt", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Validate a problem file and describe the loop in words.
+    Check(check::Args),
+    /// Simulate a loop with a knocker beside the knocker-off loop and print the metrics.
+    Simulate(simulate::Args),
+}
+
+/// Parse arguments, run, and return the exit code (0 ok, 1 error, 2 usage).
+pub fn run() -> i32 {
+    let cli = Cli::parse();
+    let res = match cli.cmd {
+        Cmd::Check(a) => check::run(a),
+        Cmd::Simulate(a) => simulate::run(a),
+    };
+    match res {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            1
+        }
+    }
+}

@@ -1,0 +1,63 @@
+//! Writers: atomic file writes, the time-series CSV and JSON summaries.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::OutputError;
+use crate::sim::Trace;
+
+/// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
+/// synced, then renamed over the target, so an interrupted run never leaves a half-written
+/// result.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let err = |e| OutputError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res.map_err(err)
+}
+
+/// Serialise `value` as pretty JSON and write it atomically.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), OutputError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| OutputError::Serialize {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    write_atomic(path, (text + "\n").as_bytes())
+}
+
+/// The trace as CSV: `t,sp,pv,op,u_compensated,stem,pv_true`.
+pub fn trace_csv(tr: &Trace) -> String {
+    let mut s = String::with_capacity(tr.t.len() * 80);
+    s.push_str("t,sp,pv,op,u_compensated,stem,pv_true\n");
+    for i in 0..tr.t.len() {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{}\n",
+            tr.t[i], tr.sp[i], tr.pv[i], tr.op[i], tr.u_compensated[i], tr.stem[i], tr.pv_true[i]
+        ));
+    }
+    s
+}
+
+/// A finite float, or `None` for JSON (JSON has no infinity).
+pub fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}

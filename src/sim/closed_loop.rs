@@ -1,0 +1,345 @@
+//! One closed-loop rollout: PI -> knocker -> valve -> process, with the metrics accumulated
+//! on the fly. The loop body is monomorphised for each (process, valve, recorder) and split
+//! into three phases (knocker off / knocker on but not scored / scored) so that the inner
+//! loop has no per-step dispatch and no per-step allocation.
+
+use crate::error::SimError;
+use crate::problem::{KnockerSetting, LoopConfig, ProcessConfig, ValveConfig};
+use crate::sim::controller::Pi;
+use crate::sim::knocker::Knocker;
+use crate::sim::noise::Exogenous;
+use crate::sim::process::{Cstr, LtiDyn, LtiFixed, Plant};
+use crate::sim::valve::{
+    Asymmetric, Kano, LinearValve, OneParameter, Physical, TimeVarying, Valve,
+    physical_static_position,
+};
+
+/// Raw sums over the scoring window of one rollout.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RolloutStats {
+    /// Scored samples.
+    pub n: u64,
+    /// Sum of squared true error (no `h` factor).
+    pub sum_e2: f64,
+    /// Sum of absolute true error.
+    pub sum_abs_e: f64,
+    /// Sign changes of the stem increment (zero increments skipped).
+    pub reversals: u64,
+    /// Samples in which the stem moved (`|dx| > min_move`).
+    pub moves: u64,
+    /// Sum of `|dx|` (%).
+    pub travel: f64,
+    /// Net stem displacement over the window (%).
+    pub net_displacement: f64,
+    /// Sum of `(pv_true - y0)`.
+    pub sum_pv: f64,
+    /// Sum of `(pv_true - y0)^2`.
+    pub sum_pv2: f64,
+    /// Sum of `(op - bias)`.
+    pub sum_op: f64,
+    /// Sum of `(op - bias)^2`.
+    pub sum_op2: f64,
+    /// Samples with the compensated output at a limit.
+    pub saturated: u64,
+    /// Pulses started in the window.
+    pub pulses: u64,
+}
+
+/// Something that sees every sample (a time-series trace, or nothing).
+pub trait Recorder {
+    /// Called once per sample.
+    #[allow(clippy::too_many_arguments)]
+    fn record(&mut self, k: usize, sp: f64, pv: f64, pv_true: f64, op: f64, uc: f64, stem: f64);
+}
+
+/// Records nothing (optimiser rollouts).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoTrace;
+
+impl Recorder for NoTrace {
+    #[inline(always)]
+    fn record(&mut self, _: usize, _: f64, _: f64, _: f64, _: f64, _: f64, _: f64) {}
+}
+
+/// Full time series of a rollout.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Time (time units).
+    pub t: Vec<f64>,
+    /// Set point.
+    pub sp: Vec<f64>,
+    /// Measured PV (with noise).
+    pub pv: Vec<f64>,
+    /// True PV (no measurement noise).
+    pub pv_true: Vec<f64>,
+    /// PI output.
+    pub op: Vec<f64>,
+    /// Compensated output (PI + knocker, clamped).
+    pub u_compensated: Vec<f64>,
+    /// Stem position.
+    pub stem: Vec<f64>,
+    h: f64,
+}
+
+impl Trace {
+    /// Empty trace for `n` samples at sampling time `h`.
+    pub fn with_capacity(n: usize, h: f64) -> Self {
+        Trace {
+            t: Vec::with_capacity(n),
+            sp: Vec::with_capacity(n),
+            pv: Vec::with_capacity(n),
+            pv_true: Vec::with_capacity(n),
+            op: Vec::with_capacity(n),
+            u_compensated: Vec::with_capacity(n),
+            stem: Vec::with_capacity(n),
+            h,
+        }
+    }
+}
+
+impl Recorder for Trace {
+    fn record(&mut self, k: usize, sp: f64, pv: f64, pv_true: f64, op: f64, uc: f64, stem: f64) {
+        self.t.push(k as f64 * self.h);
+        self.sp.push(sp);
+        self.pv.push(pv);
+        self.pv_true.push(pv_true);
+        self.op.push(op);
+        self.u_compensated.push(uc);
+        self.stem.push(stem);
+    }
+}
+
+struct Core<P, V> {
+    plant: P,
+    valve: V,
+    pi: Pi,
+    kn: Option<Knocker>,
+    x_prev: f64,
+    last_dx: f64,
+    y0: f64,
+    bias: f64,
+    lo: f64,
+    hi: f64,
+    min_move: f64,
+    limit: f64,
+    h: f64,
+    st: RolloutStats,
+}
+
+impl<P: Plant, V: Valve> Core<P, V> {
+    #[inline(always)]
+    fn run_phase<const KNOCK: bool, const SCORE: bool, R: Recorder>(
+        &mut self,
+        exo: &Exogenous,
+        range: std::ops::Range<usize>,
+        rec: &mut R,
+    ) -> Result<(), SimError> {
+        let k0 = range.start;
+        let sp = &exo.sp[range.clone()];
+        let dout = &exo.d_out[range.clone()];
+        let din = &exo.d_in[range.clone()];
+        let nz = &exo.noise[range];
+        let mut st = self.st;
+        let mut x_prev = self.x_prev;
+        let mut last_dx = self.last_dx;
+        let (y0, lo, hi, eps, limit, bias) =
+            (self.y0, self.lo, self.hi, self.min_move, self.limit, self.bias);
+        let mut kn = self.kn.take();
+        let iter = sp.iter().zip(dout).zip(din).zip(nz).enumerate();
+        for (i, (((&sp, &dout), &din), &nz)) in iter {
+            let dev = self.plant.output() + dout;
+            if !(dev.abs() <= limit) {
+                self.kn = kn;
+                return Err(SimError::Diverged {
+                    step: k0 + i,
+                    t: (k0 + i) as f64 * self.h,
+                    what: "pv - y0",
+                    value: dev,
+                    limit,
+                });
+            }
+            let y_true = y0 + dev;
+            let y_meas = y_true + nz;
+            let u = self.pi.step(sp, y_meas);
+            let uc = if KNOCK {
+                // KNOCK is only instantiated with a knocker present.
+                let k = kn.as_mut().unwrap();
+                k.push(u);
+                if SCORE && k.at_period_start() {
+                    st.pulses += 1;
+                }
+                (u + k.pulse()).clamp(lo, hi)
+            } else {
+                if let Some(k) = kn.as_mut() {
+                    k.push(u);
+                }
+                u
+            };
+            let x = self.valve.step(uc);
+            self.plant.step(x + din);
+            let dx = x - x_prev;
+            x_prev = x;
+            if SCORE {
+                let e = sp - y_true;
+                st.sum_e2 += e * e;
+                st.sum_abs_e += e.abs();
+                let ad = dx.abs();
+                let moved = ad > eps;
+                let cur = if moved { dx } else { last_dx };
+                st.reversals += (cur * last_dx < 0.0) as u64;
+                st.moves += moved as u64;
+                st.travel += ad;
+                st.net_displacement += dx;
+                last_dx = cur;
+                st.sum_pv += dev;
+                st.sum_pv2 += dev * dev;
+                let du = u - bias;
+                st.sum_op += du;
+                st.sum_op2 += du * du;
+                st.saturated += (uc <= lo || uc >= hi) as u64;
+                st.n += 1;
+            } else if dx.abs() > eps {
+                last_dx = dx;
+            }
+            rec.record(k0 + i, sp, y_meas, y_true, u, uc, x);
+        }
+        self.kn = kn;
+        self.st = st;
+        self.x_prev = x_prev;
+        self.last_dx = last_dx;
+        Ok(())
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run<P: Plant, V: Valve, R: Recorder>(
+    plant: P,
+    valve: V,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    setting: Option<KnockerSetting>,
+    x0: f64,
+    rec: &mut R,
+) -> Result<RolloutStats, SimError> {
+    let t = &cfg.timing;
+    let c = &cfg.controller;
+    let mut core = Core {
+        plant,
+        valve,
+        pi: Pi::new(c, t.h),
+        kn: setting.map(|s| Knocker::new(s, cfg.knocker.slope_window as usize, c.bias)),
+        x_prev: x0,
+        last_dx: 0.0,
+        y0: cfg.y0,
+        bias: c.bias,
+        lo: c.op_min,
+        hi: c.op_max,
+        min_move: cfg.min_move,
+        limit: cfg.divergence_limit,
+        h: t.h,
+        st: RolloutStats::default(),
+    };
+    core.run_phase::<false, false, R>(exo, 0..t.k_on, rec)?;
+    if setting.is_some() {
+        core.run_phase::<true, false, R>(exo, t.k_on..t.k_score, rec)?;
+        core.run_phase::<true, true, R>(exo, t.k_score..t.n_steps, rec)?;
+    } else {
+        core.run_phase::<false, false, R>(exo, t.k_on..t.k_score, rec)?;
+        core.run_phase::<false, true, R>(exo, t.k_score..t.n_steps, rec)?;
+    }
+    Ok(core.st)
+}
+
+fn with_valve<P: Plant, R: Recorder>(
+    plant: P,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    setting: Option<KnockerSetting>,
+    rec: &mut R,
+) -> Result<RolloutStats, SimError> {
+    let x0 = cfg.controller.bias;
+    let (lo, hi) = (cfg.controller.op_min, cfg.controller.op_max);
+    let h = cfg.timing.h;
+    match &cfg.valve {
+        ValveConfig::Linear => run(plant, LinearValve::new(x0), cfg, exo, setting, x0, rec),
+        ValveConfig::OneParameter { d } => {
+            run(plant, OneParameter::new(*d, x0), cfg, exo, setting, x0, rec)
+        }
+        ValveConfig::Asymmetric { d_up, d_down } => run(
+            plant,
+            Asymmetric::new(*d_up, *d_down, x0),
+            cfg,
+            exo,
+            setting,
+            x0,
+            rec,
+        ),
+        ValveConfig::TimeVarying {
+            d0,
+            drift,
+            schedule,
+            stroke,
+        } => run(
+            plant,
+            TimeVarying::new(*d0, *drift, schedule, stroke, h, x0),
+            cfg,
+            exo,
+            setting,
+            x0,
+            rec,
+        ),
+        ValveConfig::Kano { s, j } => {
+            run(plant, Kano::new(*s, *j, x0, lo, hi), cfg, exo, setting, x0, rec)
+        }
+        ValveConfig::Physical(p) => {
+            let xs = physical_static_position(p, x0);
+            let secs = h * cfg.timing.time_unit.seconds();
+            run(plant, Physical::new(*p, secs, xs, lo, hi), cfg, exo, setting, xs, rec)
+        }
+    }
+}
+
+/// Run one rollout of `cfg` on the exogenous signals `exo`, with the knocker `setting`
+/// switched on at `timing.knocker_on` (None = knocker off throughout). The caller applies
+/// the logic switch (see [`effective_setting`]).
+pub fn rollout<R: Recorder>(
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    setting: Option<KnockerSetting>,
+    rec: &mut R,
+) -> Result<RolloutStats, SimError> {
+    if exo.sp.len() != cfg.timing.n_steps
+        || exo.noise.len() != cfg.timing.n_steps
+        || exo.d_in.len() != cfg.timing.n_steps
+        || exo.d_out.len() != cfg.timing.n_steps
+    {
+        return Err(SimError::Knocker(format!(
+            "exogenous signals have {} samples, the problem has {}",
+            exo.sp.len(),
+            cfg.timing.n_steps
+        )));
+    }
+    let u0 = cfg.u0;
+    match &cfg.process {
+        ProcessConfig::Lti(l) => {
+            let delay = l.delay_samples > 0 || l.fractional;
+            match (l.n, delay) {
+                (1, false) => with_valve(LtiFixed::<1, false>::new(l, u0), cfg, exo, setting, rec),
+                (2, false) => with_valve(LtiFixed::<2, false>::new(l, u0), cfg, exo, setting, rec),
+                (3, false) => with_valve(LtiFixed::<3, false>::new(l, u0), cfg, exo, setting, rec),
+                (4, false) => with_valve(LtiFixed::<4, false>::new(l, u0), cfg, exo, setting, rec),
+                (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0), cfg, exo, setting, rec),
+                (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0), cfg, exo, setting, rec),
+                (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0), cfg, exo, setting, rec),
+                _ => with_valve(LtiDyn::new(l, u0), cfg, exo, setting, rec),
+            }
+        }
+        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p), cfg, exo, setting, rec),
+    }
+}
+
+/// Apply the paper's logic switch: no pulses when the stiction estimate (`knocker.d_estimate`)
+/// is below the cutoff. A zero amplitude is passed through: it is a real, pulse-free knocker.
+pub fn effective_setting(cfg: &LoopConfig, setting: Option<KnockerSetting>) -> Option<KnockerSetting> {
+    if cfg.knocker.switch_on() { setting } else { None }
+}

@@ -1,0 +1,12 @@
+//! The closed-loop simulator: process, valve, controller, knocker, exogenous signals, and
+//! the rollout that ties them together.
+
+pub mod closed_loop;
+pub mod controller;
+pub mod knocker;
+pub mod noise;
+pub mod process;
+pub mod valve;
+
+pub use closed_loop::{NoTrace, Recorder, RolloutStats, Trace, effective_setting, rollout};
+pub use noise::Exogenous;
