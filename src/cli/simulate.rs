@@ -131,7 +131,7 @@ pub fn run(a: Args) -> Result<(), String> {
     let seed = a.seed.unwrap_or(cfg.seed);
     let exo = Exogenous::new(&cfg, seed);
     let base = rollout(&cfg, &exo, None, &mut NoTrace).map_err(|e| format!("knocker off: {e}"))?;
-    let mut trace = Trace::with_capacity(cfg.timing.n_steps, h);
+    let mut trace = Trace::for_config(&cfg);
     let on = rollout(&cfg, &exo, setting, &mut trace).map_err(|e| format!("knocker on: {e}"))?;
     let cmp = compare(
         setting,

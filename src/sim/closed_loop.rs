@@ -47,9 +47,9 @@ pub struct RolloutStats {
 
 /// Something that sees every sample (a time-series trace, or nothing).
 pub trait Recorder {
-    /// Called once per sample.
-    #[allow(clippy::too_many_arguments)]
-    fn record(&mut self, k: usize, sp: f64, pv: f64, pv_true: f64, op: f64, uc: f64, stem: f64);
+    /// Called once per sample with the PV model deviation `y_dev = pv_model - y0`, the PI
+    /// output `op`, the compensated output `uc` and the stem position.
+    fn record(&mut self, k: usize, exo: &Exogenous, y_dev: f64, op: f64, uc: f64, stem: f64);
 }
 
 /// Records nothing (optimiser rollouts).
@@ -58,7 +58,7 @@ pub struct NoTrace;
 
 impl Recorder for NoTrace {
     #[inline(always)]
-    fn record(&mut self, _: usize, _: f64, _: f64, _: f64, _: f64, _: f64, _: f64) {}
+    fn record(&mut self, _: usize, _: &Exogenous, _: f64, _: f64, _: f64, _: f64) {}
 }
 
 /// Full time series of a rollout.
@@ -79,11 +79,13 @@ pub struct Trace {
     /// Stem position.
     pub stem: Vec<f64>,
     h: f64,
+    y0: f64,
 }
 
 impl Trace {
-    /// Empty trace for `n` samples at sampling time `h`.
-    pub fn with_capacity(n: usize, h: f64) -> Self {
+    /// Empty trace for `cfg`'s samples.
+    pub fn for_config(cfg: &LoopConfig) -> Self {
+        let n = cfg.timing.n_steps;
         Trace {
             t: Vec::with_capacity(n),
             sp: Vec::with_capacity(n),
@@ -92,16 +94,18 @@ impl Trace {
             op: Vec::with_capacity(n),
             u_compensated: Vec::with_capacity(n),
             stem: Vec::with_capacity(n),
-            h,
+            h: cfg.timing.h,
+            y0: cfg.y0,
         }
     }
 }
 
 impl Recorder for Trace {
-    fn record(&mut self, k: usize, sp: f64, pv: f64, pv_true: f64, op: f64, uc: f64, stem: f64) {
+    fn record(&mut self, k: usize, exo: &Exogenous, y_dev: f64, op: f64, uc: f64, stem: f64) {
+        let pv_true = self.y0 + y_dev + exo.d_out[k];
         self.t.push(k as f64 * self.h);
-        self.sp.push(sp);
-        self.pv.push(pv);
+        self.sp.push(exo.sp[k]);
+        self.pv.push(pv_true + exo.noise[k]);
         self.pv_true.push(pv_true);
         self.op.push(op);
         self.u_compensated.push(uc);
@@ -113,10 +117,9 @@ struct Core<P, V> {
     plant: P,
     valve: V,
     pi: Pi,
-    kn: Option<Knocker>,
+    kn: Knocker,
     x_prev: f64,
     last_dx: f64,
-    y0: f64,
     bias: f64,
     lo: f64,
     hi: f64,
@@ -127,6 +130,11 @@ struct Core<P, V> {
 }
 
 impl<P: Plant, V: Valve> Core<P, V> {
+    /// Samples `range` with the knocker on (`KNOCK`) and/or scored (`SCORE`).
+    ///
+    /// The sample-to-sample dependency chain is plant output -> PI -> clamp -> pulse ->
+    /// clamp -> valve -> plant; everything else (reference, metrics, integral update) hangs
+    /// off it and overlaps with the next sample.
     #[inline(always)]
     fn run_phase<const KNOCK: bool, const SCORE: bool, R: Recorder>(
         &mut self,
@@ -135,75 +143,66 @@ impl<P: Plant, V: Valve> Core<P, V> {
         rec: &mut R,
     ) -> Result<(), SimError> {
         let k0 = range.start;
-        let sp = &exo.sp[range.clone()];
+        let r_meas = &exo.r_meas[range.clone()];
+        let r_true = &exo.r_true[range.clone()];
         let dout = &exo.d_out[range.clone()];
-        let din = &exo.d_in[range.clone()];
-        let nz = &exo.noise[range];
+        let din = &exo.d_in[range];
         let mut st = self.st;
         let mut x_prev = self.x_prev;
         let mut last_dx = self.last_dx;
-        let (y0, lo, hi, eps, limit, bias) =
-            (self.y0, self.lo, self.hi, self.min_move, self.limit, self.bias);
-        let mut kn = self.kn.take();
-        let iter = sp.iter().zip(dout).zip(din).zip(nz).enumerate();
-        for (i, (((&sp, &dout), &din), &nz)) in iter {
-            let dev = self.plant.output() + dout;
-            if !(dev.abs() <= limit) {
-                self.kn = kn;
+        let (lo, hi, eps, bias) = (self.lo, self.hi, self.min_move, self.bias);
+        let kcs = self.pi.signed_gain();
+        let inv_kcs = 1.0 / kcs;
+        let w_limit = self.limit * kcs.abs();
+        let iter = r_meas.iter().zip(r_true).zip(dout).zip(din).enumerate();
+        for (i, (((&rm, &rt), &dout), &din)) in iter {
+            let w = self.plant.output();
+            if !(w.abs() <= w_limit) {
                 return Err(SimError::Diverged {
                     step: k0 + i,
                     t: (k0 + i) as f64 * self.h,
                     what: "pv - y0",
-                    value: dev,
-                    limit,
+                    value: w * inv_kcs,
+                    limit: self.limit,
                 });
             }
-            let y_true = y0 + dev;
-            let y_meas = y_true + nz;
-            let u = self.pi.step(sp, y_meas);
+            let u = self.pi.step_scaled(kcs * rm, w);
+            self.kn.push(u);
             let uc = if KNOCK {
-                // KNOCK is only instantiated with a knocker present.
-                let k = kn.as_mut().unwrap();
-                k.push(u);
-                if SCORE && k.at_period_start() {
+                if SCORE && self.kn.at_period_start() {
                     st.pulses += 1;
                 }
-                (u + k.pulse()).clamp(lo, hi)
+                (u + self.kn.pulse()).clamp(lo, hi)
             } else {
-                if let Some(k) = kn.as_mut() {
-                    k.push(u);
-                }
                 u
             };
             let x = self.valve.step(uc);
-            self.plant.step(x + din);
+            self.plant.step(x, din);
             let dx = x - x_prev;
             x_prev = x;
+            let moved = dx.abs() > eps;
+            let cur = if moved { dx } else { last_dx };
             if SCORE {
-                let e = sp - y_true;
+                let y_dev = w * inv_kcs;
+                let e = rt - y_dev;
                 st.sum_e2 += e * e;
                 st.sum_abs_e += e.abs();
-                let ad = dx.abs();
-                let moved = ad > eps;
-                let cur = if moved { dx } else { last_dx };
                 st.reversals += (cur * last_dx < 0.0) as u64;
                 st.moves += moved as u64;
-                st.travel += ad;
+                st.travel += dx.abs();
                 st.net_displacement += dx;
-                last_dx = cur;
-                st.sum_pv += dev;
-                st.sum_pv2 += dev * dev;
+                let pv = y_dev + dout;
+                st.sum_pv += pv;
+                st.sum_pv2 += pv * pv;
                 let du = u - bias;
                 st.sum_op += du;
                 st.sum_op2 += du * du;
                 st.saturated += (uc <= lo || uc >= hi) as u64;
                 st.n += 1;
-            } else if dx.abs() > eps {
-                last_dx = dx;
             }
-            rec.record(k0 + i, sp, y_meas, y_true, u, uc, x);
+            last_dx = cur;
+            rec.record(k0 + i, exo, w * inv_kcs, u, uc, x);
         }
-        self.kn = kn;
         self.st = st;
         self.x_prev = x_prev;
         self.last_dx = last_dx;
@@ -223,14 +222,18 @@ fn run<P: Plant, V: Valve, R: Recorder>(
 ) -> Result<RolloutStats, SimError> {
     let t = &cfg.timing;
     let c = &cfg.controller;
+    let kn_setting = setting.unwrap_or(KnockerSetting {
+        a: 0.0,
+        tau: 1,
+        hk: 2,
+    });
     let mut core = Core {
         plant,
         valve,
         pi: Pi::new(c, t.h),
-        kn: setting.map(|s| Knocker::new(s, cfg.knocker.slope_window as usize, c.bias)),
+        kn: Knocker::new(kn_setting, cfg.knocker.slope_window as usize, c.bias),
         x_prev: x0,
         last_dx: 0.0,
-        y0: cfg.y0,
         bias: c.bias,
         lo: c.op_min,
         hi: c.op_max,
@@ -320,21 +323,22 @@ pub fn rollout<R: Recorder>(
         )));
     }
     let u0 = cfg.u0;
+    let g = Pi::new(&cfg.controller, cfg.timing.h).signed_gain();
     match &cfg.process {
         ProcessConfig::Lti(l) => {
             let delay = l.delay_samples > 0 || l.fractional;
             match (l.n, delay) {
-                (1, false) => with_valve(LtiFixed::<1, false>::new(l, u0), cfg, exo, setting, rec),
-                (2, false) => with_valve(LtiFixed::<2, false>::new(l, u0), cfg, exo, setting, rec),
-                (3, false) => with_valve(LtiFixed::<3, false>::new(l, u0), cfg, exo, setting, rec),
-                (4, false) => with_valve(LtiFixed::<4, false>::new(l, u0), cfg, exo, setting, rec),
-                (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0), cfg, exo, setting, rec),
-                (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0), cfg, exo, setting, rec),
-                (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0), cfg, exo, setting, rec),
-                _ => with_valve(LtiDyn::new(l, u0), cfg, exo, setting, rec),
+                (1, false) => with_valve(LtiFixed::<1, false>::new(l, u0, g), cfg, exo, setting, rec),
+                (2, false) => with_valve(LtiFixed::<2, false>::new(l, u0, g), cfg, exo, setting, rec),
+                (3, false) => with_valve(LtiFixed::<3, false>::new(l, u0, g), cfg, exo, setting, rec),
+                (4, false) => with_valve(LtiFixed::<4, false>::new(l, u0, g), cfg, exo, setting, rec),
+                (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0, g), cfg, exo, setting, rec),
+                (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0, g), cfg, exo, setting, rec),
+                (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0, g), cfg, exo, setting, rec),
+                _ => with_valve(LtiDyn::new(l, u0, g), cfg, exo, setting, rec),
             }
         }
-        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p), cfg, exo, setting, rec),
+        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p, g), cfg, exo, setting, rec),
     }
 }
 

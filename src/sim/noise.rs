@@ -19,6 +19,10 @@ pub struct Exogenous {
     pub d_in: Vec<f64>,
     /// Measurement noise (PV units), seen by the controller only.
     pub noise: Vec<f64>,
+    /// `sp - y0 - d_out - noise`: the controller's reference for the model output deviation.
+    pub r_meas: Vec<f64>,
+    /// `sp - y0 - d_out`: the true error is `r_true - (pv_model - y0)`.
+    pub r_true: Vec<f64>,
     /// The seed used.
     pub seed: u64,
 }
@@ -104,11 +108,15 @@ impl Exogenous {
         } else {
             vec![0.0; n]
         };
+        let r_true: Vec<f64> = sp.iter().zip(&d_out).map(|(s, d)| s - cfg.y0 - d).collect();
+        let r_meas = r_true.iter().zip(&noise).map(|(r, n)| r - n).collect();
         Exogenous {
             sp,
             d_out,
             d_in,
             noise,
+            r_meas,
+            r_true,
             seed,
         }
     }

@@ -184,11 +184,11 @@ impl Lti {
     /// Unit step response `y_k`, k = 0..len, of the discretised plant from rest (test aid and
     /// report helper; the stem steps from 0 to 1 at k = 0).
     pub fn step_response(&self, len: usize) -> Vec<f64> {
-        let mut p = LtiDyn::new(self, 0.0);
+        let mut p = LtiDyn::new(self, 0.0, 1.0);
         let mut out = Vec::with_capacity(len);
         for _ in 0..len {
             out.push(p.output());
-            p.step(1.0);
+            p.step(1.0, 0.0);
         }
         out
     }
@@ -214,11 +214,15 @@ impl Lti {
 }
 
 /// A plant the rollout can step: static dispatch, no allocation per step.
+///
+/// The output is scaled by a constant chosen at construction (`out_scale`): the rollout
+/// passes the controller's signed gain so that the PI needs no multiplication on the
+/// sample-to-sample dependency chain. `output() / out_scale` is the PV deviation from `y0`.
 pub trait Plant {
-    /// Output deviation/absolute value at the current sample (PV units, before y0 for LTI).
+    /// Scaled output deviation `out_scale * (pv - y0)` at the current sample.
     fn output(&self) -> f64;
-    /// Advance one sample with stem position `x` (%) held.
-    fn step(&mut self, x: f64);
+    /// Advance one sample with stem position `x` (%) held and input disturbance `d_in` (%).
+    fn step(&mut self, x: f64, d_in: f64);
 }
 
 /// Power-of-two ring buffer of past stem positions for dead time.
@@ -254,39 +258,53 @@ impl DelayLine {
 }
 
 /// Fixed-order LTI plant (orders 1..=4 in the hot loop), optional dead time.
+///
+/// Besides the state it keeps the (scaled) output of the next sample, computed from the
+/// row `C Phi` and the scalars `C Gamma`, so that the new stem position reaches the output
+/// through one multiply-add.
 #[derive(Debug, Clone)]
 pub struct LtiFixed<const N: usize, const DELAY: bool> {
     phi: [[f64; N]; N],
     ga: [f64; N],
     gb: [f64; N],
-    c: [f64; N],
+    cphi: [f64; N],
+    cga: f64,
+    cgb: f64,
     s: [f64; N],
+    out: f64,
     u0: f64,
     line: DelayLine,
 }
 
 impl<const N: usize, const DELAY: bool> LtiFixed<N, DELAY> {
-    /// Build from a discretised model; the plant starts at rest at the operating point `u0`.
-    pub fn new(l: &Lti, u0: f64) -> Self {
+    /// Build from a discretised model; the plant starts at rest at the operating point `u0`;
+    /// the output is scaled by `out_scale`.
+    pub fn new(l: &Lti, u0: f64, out_scale: f64) -> Self {
         assert_eq!(l.n, N, "order mismatch");
         let mut phi = [[0.0; N]; N];
         let mut ga = [0.0; N];
         let mut gb = [0.0; N];
-        let mut c = [0.0; N];
+        let mut cphi = [0.0; N];
+        let (mut cga, mut cgb) = (0.0, 0.0);
         for i in 0..N {
             for j in 0..N {
                 phi[i][j] = l.phi[i * N + j];
+                cphi[j] += out_scale * l.c[i] * l.phi[i * N + j];
             }
             ga[i] = l.gamma_a[i];
             gb[i] = l.gamma_b[i];
-            c[i] = l.c[i];
+            cga += out_scale * l.c[i] * l.gamma_a[i];
+            cgb += out_scale * l.c[i] * l.gamma_b[i];
         }
         LtiFixed {
             phi,
             ga,
             gb,
-            c,
+            cphi,
+            cga,
+            cgb,
             s: [0.0; N],
+            out: 0.0,
             u0,
             line: DelayLine::new(if DELAY { l.delay_samples } else { 0 }, 0.0),
         }
@@ -296,28 +314,38 @@ impl<const N: usize, const DELAY: bool> LtiFixed<N, DELAY> {
 impl<const N: usize, const DELAY: bool> Plant for LtiFixed<N, DELAY> {
     #[inline(always)]
     fn output(&self) -> f64 {
-        let mut y = 0.0;
-        for i in 0..N {
-            y += self.c[i] * self.s[i];
-        }
-        y
+        self.out
     }
     #[inline(always)]
-    fn step(&mut self, x: f64) {
-        let du = x - self.u0;
-        let (xa, xb) = if DELAY { self.line.push(du) } else { (0.0, du) };
+    fn step(&mut self, x: f64, d_in: f64) {
+        // Deviation input; for the undelayed plant the subtraction of u0 and the disturbance
+        // are folded into an offset so that x enters through a single multiply-add.
+        let (xa, xb, off) = if DELAY {
+            let (a, b) = self.line.push(x + d_in - self.u0);
+            (a, b, 0.0)
+        } else {
+            (0.0, x, d_in - self.u0)
+        };
         let mut ns = [0.0; N];
         for (i, nsi) in ns.iter_mut().enumerate() {
-            let mut acc = self.gb[i] * xb;
+            let mut acc = self.gb[i] * off;
             if DELAY {
                 acc += self.ga[i] * xa;
             }
             for j in 0..N {
                 acc += self.phi[i][j] * self.s[j];
             }
-            *nsi = acc;
+            *nsi = acc + self.gb[i] * xb;
+        }
+        let mut o = self.cgb * off;
+        if DELAY {
+            o += self.cga * xa;
+        }
+        for j in 0..N {
+            o += self.cphi[j] * self.s[j];
         }
         self.s = ns;
+        self.out = o + self.cgb * xb;
     }
 }
 
@@ -336,14 +364,14 @@ pub struct LtiDyn {
 }
 
 impl LtiDyn {
-    /// Build from a discretised model, at rest at `u0`.
-    pub fn new(l: &Lti, u0: f64) -> Self {
+    /// Build from a discretised model, at rest at `u0`, output scaled by `out_scale`.
+    pub fn new(l: &Lti, u0: f64, out_scale: f64) -> Self {
         LtiDyn {
             n: l.n,
             phi: l.phi.clone(),
             ga: l.gamma_a.clone(),
             gb: l.gamma_b.clone(),
-            c: l.c.clone(),
+            c: l.c.iter().map(|c| c * out_scale).collect(),
             s: vec![0.0; l.n],
             tmp: vec![0.0; l.n],
             u0,
@@ -356,8 +384,8 @@ impl Plant for LtiDyn {
     fn output(&self) -> f64 {
         self.c.iter().zip(&self.s).map(|(c, s)| c * s).sum()
     }
-    fn step(&mut self, x: f64) {
-        let (xa, xb) = self.line.push(x - self.u0);
+    fn step(&mut self, x: f64, d_in: f64) {
+        let (xa, xb) = self.line.push(x + d_in - self.u0);
         let n = self.n;
         for (i, t) in self.tmp.iter_mut().enumerate() {
             let row = &self.phi[i * n..(i + 1) * n];
@@ -476,14 +504,16 @@ impl CstrParams {
 pub struct Cstr {
     p: CstrParams,
     s: [f64; 4],
+    scale: f64,
 }
 
 impl Cstr {
-    /// Start at the nominal steady state of Table 4.
-    pub fn new(p: &CstrParams) -> Self {
+    /// Start at the nominal steady state of Table 4; output scaled by `out_scale`.
+    pub fn new(p: &CstrParams, out_scale: f64) -> Self {
         Cstr {
             p: *p,
             s: [p.vs, p.cas, p.ts, p.tjs],
+            scale: out_scale,
         }
     }
     /// Current state `[V, CA, T, Tj]`.
@@ -495,10 +525,10 @@ impl Cstr {
 impl Plant for Cstr {
     #[inline]
     fn output(&self) -> f64 {
-        self.s[2] - self.p.ts
+        self.scale * (self.s[2] - self.p.ts)
     }
-    fn step(&mut self, x: f64) {
-        let fj = (self.p.coolant_span * x / 100.0).max(0.0);
+    fn step(&mut self, x: f64, d_in: f64) {
+        let fj = (self.p.coolant_span * (x + d_in) / 100.0).max(0.0);
         let n = self.p.substeps;
         let dt = self.p.dt_h / n as f64;
         let add = |a: &[f64; 4], b: &[f64; 4], k: f64| {
