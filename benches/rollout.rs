@@ -9,7 +9,9 @@ use knockopt::problem::{ProblemFile, RawValve};
 use knockopt::sim::{Exogenous, NoTrace, rollout};
 
 fn bench_case(c: &mut Criterion, label: &str, file: &str, valve: Option<RawValve>) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems").join(file);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(file);
     let mut raw = ProblemFile::read(&path).expect("problem file");
     if let Some(v) = valve {
         raw.valve = v;

@@ -8,6 +8,39 @@
 //! [`problem::LoopConfig`]; [`sim::Exogenous`] draws the set point, disturbances and noise
 //! from the problem's seed; [`sim::rollout`] runs one closed loop; [`metrics::evaluate`]
 //! compares a setting with the knocker-off loop on the same signals.
+//!
+//! ```
+//! use knockopt::{heuristic, metrics::evaluate, problem::parse_str, sim::Exogenous};
+//!
+//! let cfg = parse_str(r#"
+//!     [timing]
+//!     h = 0.5
+//!     duration = 1800.0
+//!     knocker_on = 900.0
+//!     settle = 50.0
+//!     [process]
+//!     kind = "lti"
+//!     num = [-4.5]
+//!     den = [80.0, 1.0]
+//!     [controller]
+//!     kc = 0.88
+//!     ti = 72.46
+//!     action = "direct"
+//!     [valve]
+//!     model = "one_parameter"
+//!     d = 4.0
+//!     [setpoint]
+//!     steps = [{ t = 20.0, value = 2.0 }]
+//!     [noise]
+//!     std = 0.15
+//!     seed = 1
+//! "#).unwrap();
+//! let setting = heuristic::paper_setting(cfg.knocker.d_estimate); // a = 2%, tau = 2h, hk = 5h
+//! let exo = Exogenous::new(&cfg, cfg.seed);
+//! let c = evaluate(&cfg, &exo, Some(setting)).unwrap();
+//! assert!(c.ise_reduction > 3.0);                    // quality: ISE_PI / ISE_knocker
+//! assert!(c.knocker.reversals > c.baseline.reversals); // ... bought with valve wear
+//! ```
 #![warn(missing_docs)]
 
 pub mod error;

@@ -45,7 +45,11 @@ pub struct Metrics {
 
 impl Metrics {
     /// From raw sums, the problem's timing and the knocker setting used.
-    pub fn from_stats(st: &RolloutStats, cfg: &LoopConfig, setting: Option<KnockerSetting>) -> Self {
+    pub fn from_stats(
+        st: &RolloutStats,
+        cfg: &LoopConfig,
+        setting: Option<KnockerSetting>,
+    ) -> Self {
         let h = cfg.timing.h;
         let n = st.n.max(1) as f64;
         let hours = cfg.timing.window_hours();
@@ -122,4 +126,39 @@ pub fn evaluate(
         None => base_m,
     };
     Ok(compare(eff, on_m, base_m))
+}
+
+/// Stem motion of a sequence of positions: what the rollout accumulates, for a recorded
+/// stem trace. `x_start` is the position before the first sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct StemMotion {
+    /// Sign changes of the increment, increments with `|dx| <= min_move` skipped.
+    pub reversals: u64,
+    /// Increments with `|dx| > min_move`.
+    pub moves: u64,
+    /// Sum of `|dx|`.
+    pub travel: f64,
+    /// Last position minus `x_start`.
+    pub net: f64,
+}
+
+/// Count reversals, moves and travel of `stem` (see [`StemMotion`]).
+pub fn stem_motion(stem: &[f64], x_start: f64, min_move: f64) -> StemMotion {
+    let mut m = StemMotion::default();
+    let mut prev = x_start;
+    let mut last = 0.0f64;
+    for &x in stem {
+        let dx = x - prev;
+        prev = x;
+        m.travel += dx.abs();
+        if dx.abs() > min_move {
+            m.moves += 1;
+            if dx * last < 0.0 {
+                m.reversals += 1;
+            }
+            last = dx;
+        }
+    }
+    m.net = prev - x_start;
+    m
 }

@@ -604,7 +604,9 @@ impl KnockerSetting {
     /// Check a setting: finite non-negative `a`, `1 <= tau < hk`.
     pub fn new(a: f64, tau: u32, hk: u32) -> Result<Self, String> {
         if !a.is_finite() || a < 0.0 {
-            return Err(format!("a must be a finite number >= 0 (% of span), got {a}"));
+            return Err(format!(
+                "a must be a finite number >= 0 (% of span), got {a}"
+            ));
         }
         if tau < 1 {
             return Err(format!("tau must be at least 1 sample, got {tau}"));
@@ -756,14 +758,25 @@ impl Checker {
     }
     fn positive(&mut self, field: &str, v: f64, what: &str) -> bool {
         if !v.is_finite() || v <= 0.0 {
-            self.push(field, format!("must be a finite number > 0 ({what}), got {v}"));
+            self.push(
+                field,
+                format!("must be a finite number > 0 ({what}), got {v}"),
+            );
             false
         } else {
             true
         }
     }
     fn nonneg(&mut self, field: &str, v: f64, what: &str) -> bool {
-        self.range(field, v, 0.0, f64::MAX, what)
+        if !v.is_finite() || v < 0.0 {
+            self.push(
+                field,
+                format!("must be a finite number >= 0 ({what}), got {v}"),
+            );
+            false
+        } else {
+            true
+        }
     }
 }
 
@@ -968,7 +981,11 @@ impl ProblemFile {
 
         // --- controller
         let k = &self.controller;
-        c.positive("controller.kc", k.kc, "% per PV unit; the sign comes from `action`");
+        c.positive(
+            "controller.kc",
+            k.kc,
+            "% per PV unit; the sign comes from `action`",
+        );
         if let Some(ti) = k.ti {
             c.positive("controller.ti", ti, "integral time, time units");
         }
@@ -983,7 +1000,13 @@ impl ProblemFile {
             );
         }
         let bias = k.bias.unwrap_or(u0);
-        c.range("controller.bias", bias, op_min, op_max, "% of span, within the output limits");
+        c.range(
+            "controller.bias",
+            bias,
+            op_min,
+            op_max,
+            "% of span, within the output limits",
+        );
         let tt = match (k.anti_windup, k.tt, k.ti) {
             (AntiWindup::BackCalculation, Some(tt), _) => {
                 c.positive("controller.tt", tt, "tracking time, time units");
@@ -1080,7 +1103,9 @@ impl ProblemFile {
                 if fc > fs {
                     c.push(
                         "valve.fc",
-                        format!("Coulomb friction must not exceed static friction fs = {fs}, got {fc}"),
+                        format!(
+                            "Coulomb friction must not exceed static friction fs = {fs}, got {fc}"
+                        ),
                     );
                 }
                 c.positive("valve.vs", *vs, "Stribeck velocity");
@@ -1128,17 +1153,25 @@ impl ProblemFile {
         if self.knocker.is_some() {
             let tau = samples_field(c, h_ok, h, "knocker.tau", raw_k.tau, raw_k.tau_samples);
             let hk = samples_field(c, h_ok, h, "knocker.hk", raw_k.hk, raw_k.hk_samples);
-            c.range("knocker.a", raw_k.a, 0.0, 100.0, "pulse amplitude, % of span");
+            c.range(
+                "knocker.a",
+                raw_k.a,
+                0.0,
+                100.0,
+                "pulse amplitude, % of span",
+            );
             if let (Some(tau), Some(hk)) = (tau, hk) {
-                match KnockerSetting::new(raw_k.a, tau, hk) {
-                    Ok(s) => setting = Some(s),
-                    Err(e) => {
-                        if tau >= hk {
-                            c.push("knocker.tau", e)
-                        } else if tau < 1 {
-                            c.push("knocker.tau", e)
-                        }
+                // `a` is reported above; here only the tau/hk relation.
+                match KnockerSetting::new(0.0, tau, hk) {
+                    Ok(_) if raw_k.a.is_finite() && raw_k.a >= 0.0 => {
+                        setting = Some(KnockerSetting {
+                            a: raw_k.a,
+                            tau,
+                            hk,
+                        })
                     }
+                    Ok(_) => {}
+                    Err(e) => c.push("knocker.tau", e),
                 }
             }
         }
@@ -1167,7 +1200,13 @@ impl ProblemFile {
         let mut sp_steps = Vec::new();
         for (i, s) in sp.steps.iter().enumerate() {
             let f = format!("setpoint.steps[{i}].t");
-            c.range(&format!("setpoint.steps[{i}].value"), s.value, -1e12, 1e12, "PV units");
+            c.range(
+                &format!("setpoint.steps[{i}].value"),
+                s.value,
+                -1e12,
+                1e12,
+                "PV units",
+            );
             if h_ok {
                 match whole_samples(s.t, h) {
                     Ok(k) => {
@@ -1280,7 +1319,10 @@ fn samples_field(
 ) -> Option<u32> {
     match (time, samples) {
         (Some(_), Some(_)) => {
-            c.push(field, format!("give either {field} (time units) or {field}_samples, not both"));
+            c.push(
+                field,
+                format!("give either {field} (time units) or {field}_samples, not both"),
+            );
             None
         }
         (None, None) => {

@@ -46,7 +46,10 @@ pub fn describe(cfg: &LoopConfig) -> String {
                 "process: Luyben jacketed exothermic CSTR (Table 4), PV = reactor temperature (°R), level P controller Kv = {} 1/h, coolant valve linear 0-100% = 0-{} ft3/h, RK4 with {} sub-steps per sample\n",
                 p.kv, p.coolant_span, p.substeps
             );
-            s += &format!("  operating point: stem {:.2}% (Fj = {} ft3/h) -> T = {} °R\n", cfg.u0, p.fjs, p.ts);
+            s += &format!(
+                "  operating point: stem {:.2}% (Fj = {} ft3/h) -> T = {} °R\n",
+                cfg.u0, p.fjs, p.ts
+            );
         }
     }
     let c = &cfg.controller;
@@ -63,17 +66,29 @@ pub fn describe(cfg: &LoopConfig) -> String {
     s += &format!("valve: {}\n", cfg.valve.describe());
     let k = &cfg.knocker;
     match k.setting {
-        Some(ks) => s += &format!(
-            "knocker: a = {}%, tau = {} samples ({} {u}), hk = {} samples ({} {u}), a*tau = {} %·{u}, slope window {} samples\n",
-            ks.a, ks.tau, ks.tau as f64 * t.h, ks.hk, ks.hk as f64 * t.h, ks.energy(t.h), k.slope_window
-        ),
+        Some(ks) => {
+            s += &format!(
+                "knocker: a = {}%, tau = {} samples ({} {u}), hk = {} samples ({} {u}), a*tau = {} %·{u}, slope window {} samples\n",
+                ks.a,
+                ks.tau,
+                ks.tau as f64 * t.h,
+                ks.hk,
+                ks.hk as f64 * t.h,
+                ks.energy(t.h),
+                k.slope_window
+            )
+        }
         None => s += "knocker: none in the file\n",
     }
     s += &format!(
         "logic switch: stiction estimate d = {}% vs cutoff {}% -> {}\n",
         k.d_estimate,
         k.cutoff,
-        if k.switch_on() { "compensate" } else { "no compensation (pulses suppressed)" }
+        if k.switch_on() {
+            "compensate"
+        } else {
+            "no compensation (pulses suppressed)"
+        }
     );
     s += &format!("set point: {} {}", cfg.sp0, cfg.pv_unit);
     for (kk, v) in &cfg.sp_steps {

@@ -16,7 +16,7 @@ pub struct Args {
     pub file: PathBuf,
     /// Knocker `a,tau,hk`: a in % of span, tau and hk in the problem's time unit (whole
     /// multiples of h). Overrides the file's knocker.
-    #[arg(long, value_name = "A,TAU,HK", conflicts_with_all = ["heuristic", "off"])]
+    #[arg(long, value_name = "A,TAU,HK", allow_hyphen_values = true, conflicts_with_all = ["heuristic", "off"])]
     pub knocker: Option<String>,
     /// Use the paper's heuristic a = d/2, tau = 2h, hk = 5h (d = the problem's stiction estimate).
     #[arg(long, conflicts_with = "off")]
@@ -92,15 +92,31 @@ pub fn table(c: &Comparison, unit: &str) -> String {
     s += &row(&format!("ISE (PV^2·{unit})"), k.ise, b.ise);
     s += &row(&format!("IAE (PV·{unit})"), k.iae, b.iae);
     s += &row("stem reversals", k.reversals as f64, b.reversals as f64);
-    s += &row("reversals per hour", k.reversals_per_hour, b.reversals_per_hour);
+    s += &row(
+        "reversals per hour",
+        k.reversals_per_hour,
+        b.reversals_per_hour,
+    );
     s += &row("stem moves", k.moves as f64, b.moves as f64);
     s += &row("stem travel (%)", k.travel, b.travel);
-    s += &row("travel per hour (%/h)", k.travel_per_hour, b.travel_per_hour);
-    s += &row(&format!("pulse energy a·tau (%·{unit})"), k.pulse_energy, b.pulse_energy);
+    s += &row(
+        "travel per hour (%/h)",
+        k.travel_per_hour,
+        b.travel_per_hour,
+    );
+    s += &row(
+        &format!("pulse energy a·tau (%·{unit})"),
+        k.pulse_energy,
+        b.pulse_energy,
+    );
     s += &row("pulses", k.pulses as f64, b.pulses as f64);
     s += &row("PV variance", k.pv_variance, b.pv_variance);
     s += &row("OP variance (%^2)", k.op_variance, b.op_variance);
-    s += &row("share at output limit", k.saturated_fraction, b.saturated_fraction);
+    s += &row(
+        "share at output limit",
+        k.saturated_fraction,
+        b.saturated_fraction,
+    );
     s += &format!(
         "ISE reduction ratio ISE_PI/ISE_knocker = {:.4}   (ISE_knocker/ISE_PI = {:.4}, IAE ratio = {:.4})\n",
         c.ise_reduction, c.ise_ratio, c.iae_ratio
@@ -121,7 +137,11 @@ pub fn run(a: Args) -> Result<(), String> {
     } else {
         cfg.knocker.setting
     };
-    let setting = if a.ignore_switch { requested } else { effective_setting(&cfg, requested) };
+    let setting = if a.ignore_switch {
+        requested
+    } else {
+        effective_setting(&cfg, requested)
+    };
     if requested.is_some() && setting.is_none() {
         eprintln!(
             "note: logic switch: stiction estimate d = {}% is below the cutoff {}%, so no pulses are applied (--ignore-switch overrides)",

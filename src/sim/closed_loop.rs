@@ -157,7 +157,9 @@ impl<P: Plant, V: Valve> Core<P, V> {
         let iter = r_meas.iter().zip(r_true).zip(dout).zip(din).enumerate();
         for (i, (((&rm, &rt), &dout), &din)) in iter {
             let w = self.plant.output();
-            if !(w.abs() <= w_limit) {
+            // `bounded` is false for NaN too.
+            let bounded = w.abs() <= w_limit;
+            if !bounded {
                 return Err(SimError::Diverged {
                     step: k0 + i,
                     t: (k0 + i) as f64 * self.h,
@@ -291,13 +293,27 @@ fn with_valve<P: Plant, R: Recorder>(
             x0,
             rec,
         ),
-        ValveConfig::Kano { s, j } => {
-            run(plant, Kano::new(*s, *j, x0, lo, hi), cfg, exo, setting, x0, rec)
-        }
+        ValveConfig::Kano { s, j } => run(
+            plant,
+            Kano::new(*s, *j, x0, lo, hi),
+            cfg,
+            exo,
+            setting,
+            x0,
+            rec,
+        ),
         ValveConfig::Physical(p) => {
             let xs = physical_static_position(p, x0);
             let secs = h * cfg.timing.time_unit.seconds();
-            run(plant, Physical::new(*p, secs, xs, lo, hi), cfg, exo, setting, xs, rec)
+            run(
+                plant,
+                Physical::new(*p, secs, xs, lo, hi),
+                cfg,
+                exo,
+                setting,
+                xs,
+                rec,
+            )
         }
     }
 }
@@ -328,10 +344,18 @@ pub fn rollout<R: Recorder>(
         ProcessConfig::Lti(l) => {
             let delay = l.delay_samples > 0 || l.fractional;
             match (l.n, delay) {
-                (1, false) => with_valve(LtiFixed::<1, false>::new(l, u0, g), cfg, exo, setting, rec),
-                (2, false) => with_valve(LtiFixed::<2, false>::new(l, u0, g), cfg, exo, setting, rec),
-                (3, false) => with_valve(LtiFixed::<3, false>::new(l, u0, g), cfg, exo, setting, rec),
-                (4, false) => with_valve(LtiFixed::<4, false>::new(l, u0, g), cfg, exo, setting, rec),
+                (1, false) => {
+                    with_valve(LtiFixed::<1, false>::new(l, u0, g), cfg, exo, setting, rec)
+                }
+                (2, false) => {
+                    with_valve(LtiFixed::<2, false>::new(l, u0, g), cfg, exo, setting, rec)
+                }
+                (3, false) => {
+                    with_valve(LtiFixed::<3, false>::new(l, u0, g), cfg, exo, setting, rec)
+                }
+                (4, false) => {
+                    with_valve(LtiFixed::<4, false>::new(l, u0, g), cfg, exo, setting, rec)
+                }
                 (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0, g), cfg, exo, setting, rec),
                 (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0, g), cfg, exo, setting, rec),
                 (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0, g), cfg, exo, setting, rec),
@@ -344,6 +368,13 @@ pub fn rollout<R: Recorder>(
 
 /// Apply the paper's logic switch: no pulses when the stiction estimate (`knocker.d_estimate`)
 /// is below the cutoff. A zero amplitude is passed through: it is a real, pulse-free knocker.
-pub fn effective_setting(cfg: &LoopConfig, setting: Option<KnockerSetting>) -> Option<KnockerSetting> {
-    if cfg.knocker.switch_on() { setting } else { None }
+pub fn effective_setting(
+    cfg: &LoopConfig,
+    setting: Option<KnockerSetting>,
+) -> Option<KnockerSetting> {
+    if cfg.knocker.switch_on() {
+        setting
+    } else {
+        None
+    }
 }

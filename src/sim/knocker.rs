@@ -69,7 +69,11 @@ impl Knocker {
             }
             self.sign = self.last_sign;
         }
-        let p = if self.phase < self.tau { self.a * self.sign } else { 0.0 };
+        let p = if self.phase < self.tau {
+            self.a * self.sign
+        } else {
+            0.0
+        };
         self.phase += 1;
         if self.phase == self.hk {
             self.phase = 0;

@@ -51,7 +51,9 @@ impl Exogenous {
             let (at, sig): (DisturbanceEntry, Vec<f64>) = match d {
                 Disturbance::Step { at, k, magnitude } => (
                     *at,
-                    (0..n).map(|j| if j >= *k { *magnitude } else { 0.0 }).collect(),
+                    (0..n)
+                        .map(|j| if j >= *k { *magnitude } else { 0.0 })
+                        .collect(),
                 ),
                 Disturbance::Sine {
                     at,

@@ -72,7 +72,10 @@ impl Lti {
     ) -> Result<Lti, (&'static str, String)> {
         for (name, v) in [("num", num), ("den", den)] {
             if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                return Err((name, format!("coefficients must be finite numbers, got {x}")));
+                return Err((
+                    name,
+                    format!("coefficients must be finite numbers, got {x}"),
+                ));
             }
         }
         let den_t = trim_leading_zeros(den);
@@ -86,7 +89,10 @@ impl Lti {
             ));
         }
         if num_t.is_empty() {
-            return Err(("num", "must have a nonzero coefficient (a zero process cannot be controlled)".into()));
+            return Err((
+                "num",
+                "must have a nonzero coefficient (a zero process cannot be controlled)".into(),
+            ));
         }
         let n = den_t.len() - 1;
         if n > 12 {
@@ -102,7 +108,10 @@ impl Lti {
             ));
         }
         if !dead_time.is_finite() || dead_time < 0.0 {
-            return Err(("dead_time", format!("must be a finite time >= 0, got {dead_time}")));
+            return Err((
+                "dead_time",
+                format!("must be a finite time >= 0, got {dead_time}"),
+            ));
         }
         let dsamples = dead_time / h;
         if dsamples > 100_000.0 {
@@ -152,13 +161,18 @@ impl Lti {
         if phi.iter().any(|x| !x.is_finite()) {
             return Err((
                 "den",
-                "the discretised process is not finite (time constants far too small for h?)".into(),
+                "the discretised process is not finite (time constants far too small for h?)"
+                    .into(),
             ));
         }
         let integrators = den_t.iter().rev().take_while(|&&x| x == 0.0).count();
         let num0 = *num_t.last().unwrap();
         let den0 = *den_t.last().unwrap();
-        let dc_gain = if den0 == 0.0 { f64::INFINITY } else { num0 / den0 };
+        let dc_gain = if den0 == 0.0 {
+            f64::INFINITY
+        } else {
+            num0 / den0
+        };
         let mut phi_rm = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {
@@ -195,13 +209,20 @@ impl Lti {
 
     /// A human description.
     pub fn describe(&self, unit: &str) -> String {
-        let mut s = format!("LTI order {}: num = {:?}, den = {:?}", self.n, self.num, self.den);
+        let mut s = format!(
+            "LTI order {}: num = {:?}, den = {:?}",
+            self.n, self.num, self.den
+        );
         if self.dead_time > 0.0 {
             s += &format!(
                 ", dead time {} {unit} ({} whole samples{})",
                 self.dead_time,
                 self.delay_samples,
-                if self.fractional { " + a fraction, exact" } else { "" }
+                if self.fractional {
+                    " + a fraction, exact"
+                } else {
+                    ""
+                }
             );
         }
         if self.integrators > 0 {
@@ -532,7 +553,12 @@ impl Plant for Cstr {
         let n = self.p.substeps;
         let dt = self.p.dt_h / n as f64;
         let add = |a: &[f64; 4], b: &[f64; 4], k: f64| {
-            [a[0] + k * b[0], a[1] + k * b[1], a[2] + k * b[2], a[3] + k * b[3]]
+            [
+                a[0] + k * b[0],
+                a[1] + k * b[1],
+                a[2] + k * b[2],
+                a[3] + k * b[3],
+            ]
         };
         for _ in 0..n {
             let s = self.s;

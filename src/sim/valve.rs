@@ -53,7 +53,11 @@ impl Valve for OneParameter {
     #[inline(always)]
     fn step(&mut self, u: f64) -> f64 {
         // Branch-free select: the stem jumps to u only outside the band.
-        self.x = if (u - self.x).abs() <= self.d { self.x } else { u };
+        self.x = if (u - self.x).abs() <= self.d {
+            self.x
+        } else {
+            u
+        };
         self.x
     }
     fn position(&self) -> f64 {
@@ -77,7 +81,11 @@ pub struct Asymmetric {
 impl Asymmetric {
     /// Bands and initial position.
     pub fn new(d_up: f64, d_down: f64, x0: f64) -> Self {
-        Asymmetric { d_up, d_down, x: x0 }
+        Asymmetric {
+            d_up,
+            d_down,
+            x: x0,
+        }
     }
 }
 
@@ -286,7 +294,14 @@ impl Physical {
     #[inline(always)]
     fn friction(&self, v: f64) -> f64 {
         let p = &self.p;
-        let st = (p.fs - p.fc) * (-(v.abs() / p.vs).powf(p.delta)).exp();
+        let r = v.abs() / p.vs;
+        // delta = 2 (the usual Stribeck exponent) without the cost of powf.
+        let rd = if p.delta == 2.0 {
+            r * r
+        } else {
+            r.powf(p.delta)
+        };
+        let st = (p.fs - p.fc) * (-rd).exp();
         (p.fc + st) * v.signum()
     }
 }

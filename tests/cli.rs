@@ -1,0 +1,140 @@
+//! The `knockopt` binary end to end.
+
+mod common;
+
+use std::process::Command;
+
+use common::problem_path;
+
+fn knockopt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_knockopt"))
+}
+
+#[test]
+fn check_describes_a_valid_loop() {
+    let out = knockopt()
+        .arg("check")
+        .arg(problem_path("level-d4.toml"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(s.contains("one-parameter stiction (eq 1), d = 4%"), "{s}");
+    assert!(
+        s.contains("tau = 2 samples (1 s), hk = 5 samples (2.5 s)"),
+        "{s}"
+    );
+    assert!(s.contains("is valid"));
+}
+
+#[test]
+fn check_rejects_a_bad_file_with_field_and_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.toml");
+    let text = std::fs::read_to_string(problem_path("level-d4.toml"))
+        .unwrap()
+        .replace("hk = 2.5", "hk = 1.0");
+    std::fs::write(&p, text).unwrap();
+    let out = knockopt().arg("check").arg(&p).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let e = String::from_utf8(out.stderr).unwrap();
+    assert!(e.contains("bad.toml"), "{e}");
+    assert!(e.contains("knocker.tau"), "{e}");
+    assert!(e.contains("tau < hk"), "{e}");
+}
+
+#[test]
+fn simulate_writes_series_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("ts.csv");
+    let json = dir.path().join("sum.json");
+    let out = knockopt()
+        .args(["simulate"])
+        .arg(problem_path("level-d4.toml"))
+        .arg("--heuristic")
+        .arg("--out")
+        .arg(&csv)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(s.contains("ISE reduction ratio"), "{s}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,sp,pv,op,u_compensated,stem,pv_true"
+    );
+    assert_eq!(lines.count(), 3600);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["setting"]["a"], 2.0);
+    assert_eq!(v["setting"]["hk"], 5);
+    let red = v["ise_reduction"].as_f64().unwrap();
+    assert!(red > 3.0, "{red}");
+    assert_eq!(v["knocker"]["pulses"], 340);
+    // No temporary files left behind.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+}
+
+#[test]
+fn simulate_knocker_option_is_in_time_units_and_checked() {
+    let out = knockopt()
+        .arg("simulate")
+        .arg(problem_path("level-d4.toml"))
+        .args(["--knocker", "2.5,1,2.5"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .contains("a = 2.5%, tau = 2 samples")
+    );
+    for (arg, words) in [
+        ("2,1.2,2.5", "whole multiple"),
+        ("2,2.5,2.5", "tau < hk"),
+        ("2,1", "three comma-separated"),
+        ("x,1,2.5", "not a finite number"),
+        ("-1,1,2.5", ">= 0"),
+    ] {
+        let out = knockopt()
+            .arg("simulate")
+            .arg(problem_path("level-d4.toml"))
+            .args(["--knocker", arg])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{arg}");
+        let e = String::from_utf8(out.stderr).unwrap();
+        assert!(e.contains(words), "{arg}: {e}");
+    }
+}
+
+#[test]
+fn simulate_off_and_seed() {
+    let run = |extra: &[&str]| {
+        let out = knockopt()
+            .arg("simulate")
+            .arg(problem_path("third-order.toml"))
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let off = run(&["--off"]);
+    assert!(off.contains("knocker: off"));
+    assert!(off.contains("ISE_PI/ISE_knocker = 1.0000"));
+    assert_eq!(run(&["--seed", "3"]), run(&["--seed", "3"]));
+    assert_ne!(run(&["--seed", "3"]), run(&["--seed", "4"]));
+}

@@ -1,0 +1,261 @@
+//! Closed-loop behaviour of the bundled paper cases.
+
+mod common;
+
+use common::{PAPER_CASES, load_with};
+use knockopt::heuristic;
+use knockopt::metrics::{Metrics, evaluate, stem_motion};
+use knockopt::problem::{RawNoise, RawValve};
+use knockopt::sim::{Exogenous, NoTrace, Trace, rollout};
+
+fn peak_to_peak(v: &[f64]) -> f64 {
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    hi - lo
+}
+
+#[test]
+fn pi_without_stiction_settles_on_set_point() {
+    for name in PAPER_CASES {
+        let cfg = load_with(name, |p| {
+            p.valve = RawValve::Linear;
+            p.noise = Some(RawNoise { std: 0.0, seed: 0 });
+            p.knocker = None;
+            p.disturbances.clear();
+        });
+        let exo = Exogenous::new(&cfg, 0);
+        let mut tr = Trace::for_config(&cfg);
+        rollout(&cfg, &exo, None, &mut tr).unwrap();
+        let n = tr.t.len();
+        let tail = n - n / 5;
+        let scale = peak_to_peak(&tr.pv_true[..n / 5]).max(1e-3);
+        for k in tail..n {
+            let e = (tr.sp[k] - tr.pv_true[k]).abs();
+            assert!(
+                e < 1e-4 * scale,
+                "{name}: error {e} at sample {k} (scale {scale})"
+            );
+        }
+        // No limit cycle: in the last fifth the stem creeps by less than 1e-5 % per sample.
+        let tail_motion = stem_motion(&tr.stem[tail..], tr.stem[tail - 1], 1e-5);
+        assert_eq!(
+            tail_motion.moves, 0,
+            "{name}: stem still moving: {tail_motion:?}"
+        );
+    }
+}
+
+#[test]
+fn stiction_gives_a_sustained_limit_cycle_in_every_paper_case() {
+    for name in PAPER_CASES {
+        let cfg = load_with(name, |_| {});
+        let exo = Exogenous::new(&cfg, cfg.seed);
+        let mut tr = Trace::for_config(&cfg);
+        rollout(&cfg, &exo, None, &mut tr).unwrap();
+        // Knocker off: compare the two halves of the second half of the run.
+        let n = tr.t.len();
+        let (a, b, c) = (n / 2, 3 * n / 4, n);
+        let err = |r: std::ops::Range<usize>| -> Vec<f64> {
+            r.map(|k| tr.sp[k] - tr.pv_true[k]).collect()
+        };
+        let (p1, p2) = (peak_to_peak(&err(a..b)), peak_to_peak(&err(b..c)));
+        let m1 = stem_motion(&tr.stem[a..b], tr.stem[a - 1], 0.0);
+        let m2 = stem_motion(&tr.stem[b..c], tr.stem[b - 1], 0.0);
+        // At least three full cycles over the second half, reversing in both quarters.
+        assert!(
+            m1.reversals >= 1 && m2.reversals >= 1 && m1.reversals + m2.reversals >= 6,
+            "{name}: reversals {m1:?} {m2:?}"
+        );
+        assert!(
+            p2 > 0.5 * p1 && p2 > 0.0,
+            "{name}: oscillation decays: {p1} -> {p2}"
+        );
+        // The oscillation is far above the noise: a limit cycle, not noise.
+        assert!(
+            p2 > 6.0 * cfg.noise_std,
+            "{name}: amplitude {p2} vs noise {}",
+            cfg.noise_std
+        );
+    }
+}
+
+#[test]
+fn heuristic_knocker_reduces_level_ise_at_least_threefold() {
+    let cfg = load_with("level-d4.toml", |_| {});
+    let s = heuristic::paper_setting(cfg.knocker.d_estimate);
+    assert_eq!((s.a, s.tau, s.hk), (2.0, 2, 5));
+    let c = evaluate(&cfg, &Exogenous::new(&cfg, cfg.seed), Some(s)).unwrap();
+    assert!(c.ise_reduction >= 3.0, "ISE reduction {}", c.ise_reduction);
+    // It costs wear: far more reversals than the knocker-off limit cycle.
+    assert!(c.knocker.reversals > 5 * c.baseline.reversals);
+}
+
+#[test]
+fn pulse_count_energy_and_reversals_known_by_hand() {
+    let cfg = load_with("level-d4.toml", |_| {});
+    // h = 0.5 s, knocker on at sample 1800, scored from 1900 (settle 50 s) to 3600,
+    // hk = 5 samples: pulses start at 1900, 1905, ..., 3595 -> (3600 - 1900) / 5 = 340.
+    let s = cfg.knocker.setting.unwrap();
+    assert_eq!((s.tau, s.hk), (2, 5));
+    let exo = Exogenous::new(&cfg, cfg.seed);
+    let mut tr = Trace::for_config(&cfg);
+    let st = rollout(&cfg, &exo, Some(s), &mut tr).unwrap();
+    let m = Metrics::from_stats(&st, &cfg, Some(s));
+    assert_eq!(m.pulses, 340);
+    assert_eq!(m.pulse_energy, 2.0 * 2.0 * 0.5); // a = 2%, tau = 2 samples of 0.5 s
+    assert_eq!(m.samples, 1700);
+    assert!((m.window_hours - 850.0 / 3600.0).abs() < 1e-15);
+    // The rollout's on-the-fly counts equal a recount from the recorded stem.
+    let k = cfg.timing.k_score;
+    let re = stem_motion(&tr.stem[k..], tr.stem[k - 1], 0.0);
+    let before = stem_motion(&tr.stem[..k], cfg.controller.bias, 0.0);
+    // The rollout carries the last move direction into the window; the recount starts
+    // fresh, so they differ at most by the first move.
+    assert!(m.reversals == re.reversals || m.reversals == re.reversals + 1);
+    assert_eq!(m.moves, re.moves);
+    assert!((m.travel - re.travel).abs() < 1e-9);
+    assert!(before.moves > 0);
+    assert!(m.reversals <= m.moves && m.moves <= m.samples);
+}
+
+#[test]
+fn stem_motion_on_a_hand_made_sequence() {
+    // 0 -> 1 -> 1 -> 3 -> 2 -> 2 -> 2.5 -> 0: moves +1, +2, -1, +0.5, -2.5
+    let m = stem_motion(&[1.0, 1.0, 3.0, 2.0, 2.0, 2.5, 0.0], 0.0, 0.0);
+    assert_eq!(m.moves, 5);
+    assert_eq!(m.reversals, 3); // + + - + -  -> changes at -1, +0.5, -2.5
+    assert_eq!(m.travel, 7.0);
+    assert_eq!(m.net, 0.0);
+    // With a 0.6 move threshold the +0.5 step is skipped: + + - -  -> one reversal.
+    let m = stem_motion(&[1.0, 1.0, 3.0, 2.0, 2.0, 2.5, 0.0], 0.0, 0.6);
+    assert_eq!((m.moves, m.reversals), (4, 1));
+}
+
+#[test]
+fn same_seed_is_bit_identical_and_seeds_differ() {
+    for name in ["third-order.toml", "cstr-d4.toml", "foptd-physical.toml"] {
+        let cfg = load_with(name, |_| {});
+        let s = cfg.knocker.setting;
+        let run = |seed| {
+            let exo = Exogenous::new(&cfg, seed);
+            let mut tr = Trace::for_config(&cfg);
+            let st = rollout(&cfg, &exo, s, &mut tr).unwrap();
+            (st, tr)
+        };
+        let (s1, t1) = run(7);
+        let (s2, t2) = run(7);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&t1.pv), bits(&t2.pv), "{name}");
+        assert_eq!(bits(&t1.stem), bits(&t2.stem), "{name}");
+        assert_eq!(s1.sum_e2.to_bits(), s2.sum_e2.to_bits());
+        assert_eq!(s1, s2);
+        let (s3, _) = run(8);
+        assert_ne!(s1.sum_e2, s3.sum_e2, "{name}: seed has no effect");
+    }
+}
+
+#[test]
+fn zero_amplitude_knocker_equals_knocker_off_bit_for_bit() {
+    for name in [
+        "level-d4.toml",
+        "foptd-physical.toml",
+        "level-asymmetric.toml",
+    ] {
+        let cfg = load_with(name, |_| {});
+        let exo = Exogenous::new(&cfg, cfg.seed);
+        let mut s = cfg.knocker.setting.unwrap();
+        s.a = 0.0;
+        let mut t_on = Trace::for_config(&cfg);
+        let mut t_off = Trace::for_config(&cfg);
+        let on = rollout(&cfg, &exo, Some(s), &mut t_on).unwrap();
+        let off = rollout(&cfg, &exo, None, &mut t_off).unwrap();
+        assert_eq!(t_on.stem, t_off.stem, "{name}");
+        assert_eq!(on.sum_e2.to_bits(), off.sum_e2.to_bits(), "{name}");
+        assert_eq!(on.reversals, off.reversals);
+    }
+}
+
+#[test]
+fn logic_switch_suppresses_pulses_below_cutoff() {
+    let cfg = load_with("level-d4.toml", |p| {
+        p.knocker.as_mut().unwrap().d_estimate = Some(0.3);
+    });
+    assert!(!cfg.knocker.switch_on());
+    let c = evaluate(&cfg, &Exogenous::new(&cfg, 1), cfg.knocker.setting).unwrap();
+    assert!(c.setting.is_none());
+    assert_eq!(c.knocker, c.baseline);
+    assert_eq!(c.ise_reduction, 1.0);
+}
+
+#[test]
+fn unstable_loop_reports_divergence_not_nan() {
+    use knockopt::problem::RawProcess;
+    let cfg = load_with("first-order.toml", |p| {
+        // Pole at s = +1 with so little control authority (0.01 per %) that the saturated
+        // PI can hold |y| < 0.5 at most: the set point step of 0.1 plus noise pushes it out.
+        p.process = RawProcess::Lti {
+            num: vec![0.01],
+            den: vec![1.0, -1.0],
+            dead_time: 0.0,
+            u0: 50.0,
+            y0: 0.0,
+            pv_unit: None,
+        };
+    });
+    let err = rollout(&cfg, &Exogenous::new(&cfg, 0), None, &mut NoTrace).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("diverged"), "{msg}");
+    let e = evaluate(&cfg, &Exogenous::new(&cfg, 0), cfg.knocker.setting);
+    assert!(e.is_err());
+}
+
+#[test]
+fn integrating_process_loop_limit_cycles_and_knocker_helps() {
+    let cfg = load_with("integrating-level.toml", |_| {});
+    let c = evaluate(&cfg, &Exogenous::new(&cfg, cfg.seed), cfg.knocker.setting).unwrap();
+    assert!(c.baseline.reversals >= 4, "{:?}", c.baseline);
+    assert!(c.ise_reduction > 1.0);
+    assert!(c.knocker.ise.is_finite());
+}
+
+#[test]
+fn input_and_output_disturbances_enter_where_they_say() {
+    use knockopt::problem::{DisturbanceEntry, RawDisturbance};
+    // Linear valve, no noise: a constant output disturbance of +1 is rejected by the PI
+    // (integral action), a sine on the output is seen in the PV at its period.
+    let base = |d: Vec<RawDisturbance>| {
+        load_with("level-d4.toml", move |p| {
+            p.valve = RawValve::Linear;
+            p.noise = Some(RawNoise { std: 0.0, seed: 0 });
+            p.disturbances = d;
+            p.knocker = None;
+        })
+    };
+    let cfg = base(vec![RawDisturbance::Step {
+        at: DisturbanceEntry::Output,
+        t: 1000.0,
+        magnitude: 1.0,
+    }]);
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, 0), None, &mut tr).unwrap();
+    assert!(
+        (tr.pv_true[2000] - tr.sp[2000] - 1.0).abs() < 0.05,
+        "step seen at once"
+    );
+    let last = tr.t.len() - 1;
+    assert!(
+        (tr.pv_true[last] - tr.sp[last]).abs() < 1e-3,
+        "step rejected"
+    );
+    // Input step: the stem (controller output) must move by about -1 to cancel a +1% load.
+    let cfg = base(vec![RawDisturbance::Step {
+        at: DisturbanceEntry::Input,
+        t: 1000.0,
+        magnitude: 1.0,
+    }]);
+    let mut tr2 = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, 0), None, &mut tr2).unwrap();
+    let before = tr2.stem[1999];
+    assert!((tr2.stem[last] - (before - 1.0)).abs() < 1e-3);
+}
