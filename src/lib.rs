@@ -49,6 +49,7 @@ pub mod metrics;
 pub mod problem;
 pub mod report;
 pub mod sim;
+pub mod sweep;
 
 pub use error::{ProblemError, SimError};
 pub use problem::{KnockerSetting, LoopConfig, load};

@@ -132,3 +132,25 @@ fn improper_and_degenerate_transfer_functions_are_rejected() {
     let e = Lti::from_tf(&[1.0], &[1.0, 1.0], -1.0, 0.1).unwrap_err();
     assert_eq!(e.0, "dead_time");
 }
+
+#[test]
+fn fifth_order_uses_the_general_path_and_matches_analytic() {
+    // 1/(s+1)^5 = 1/(s^5 + 5 s^4 + 10 s^3 + 10 s^2 + 5 s + 1):
+    // y(t) = 1 - e^{-t} sum_{k=0}^{4} t^k / k!
+    let l = Lti::from_tf(&[1.0], &[1.0, 5.0, 10.0, 10.0, 5.0, 1.0], 0.0, 0.1).unwrap();
+    assert_eq!(l.n, 5);
+    let y = l.step_response(300);
+    for (i, v) in y.iter().enumerate() {
+        let t = i as f64 * 0.1;
+        let mut s = 0.0;
+        let mut term = 1.0;
+        for k in 0..5 {
+            if k > 0 {
+                term *= t / k as f64;
+            }
+            s += term;
+        }
+        let e = 1.0 - (-t).exp() * s;
+        assert!((v - e).abs() < 1e-9, "{i}: {v} vs {e}");
+    }
+}

@@ -3,7 +3,9 @@
 use clap::{Parser, Subcommand};
 
 mod check;
+mod heuristic;
 mod simulate;
+mod sweep;
 
 /// knockopt: tune stiction compensation (Hägglund's knocker) for sticky control valves.
 #[derive(Debug, Parser)]
@@ -19,6 +21,10 @@ enum Cmd {
     Check(check::Args),
     /// Simulate a loop with a knocker beside the knocker-off loop and print the metrics.
     Simulate(simulate::Args),
+    /// Sweep a grid of knocker settings (a, tau, hk) and plot ISE reduction and wear.
+    Sweep(sweep::Args),
+    /// The paper's knocker heuristic (and Hägglund's defaults) for a stiction estimate.
+    Heuristic(heuristic::Args),
 }
 
 /// Parse arguments, run, and return the exit code (0 ok, 1 error, 2 usage).
@@ -27,6 +33,8 @@ pub fn run() -> i32 {
     let res = match cli.cmd {
         Cmd::Check(a) => check::run(a),
         Cmd::Simulate(a) => simulate::run(a),
+        Cmd::Sweep(a) => sweep::run_cli(a),
+        Cmd::Heuristic(a) => heuristic::run(a),
     };
     match res {
         Ok(()) => 0,

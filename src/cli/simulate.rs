@@ -36,6 +36,10 @@ pub struct Args {
     /// Write a JSON summary.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Plot the time series (PV and set point, OP and compensated OP, stem) to this file
+    /// (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
 }
 
 /// Parse `a,tau,hk` (time units) into a setting in samples.
@@ -176,6 +180,11 @@ pub fn run(a: Args) -> Result<(), String> {
     print!("{}", table(&cmp, unit));
     if let Some(p) = &a.out {
         write_atomic(p, trace_csv(&trace).as_bytes()).map_err(|e| e.to_string())?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = &a.plot {
+        let fig = knockopt::report::figures::time_series(&trace, &cfg, setting);
+        knockopt::report::plot::save(&fig, p).map_err(|e| e.to_string())?;
         println!("wrote {}", p.display());
     }
     if let Some(p) = &a.json {

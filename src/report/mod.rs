@@ -1,4 +1,7 @@
-//! Writers: atomic file writes, the time-series CSV and JSON summaries.
+//! Writers: atomic file writes, the time-series CSV and JSON summaries, plots.
+
+pub mod figures;
+pub mod plot;
 
 use std::io::Write;
 use std::path::Path;

@@ -113,6 +113,7 @@ impl Recorder for Trace {
     }
 }
 
+#[derive(Clone)]
 struct Core<P, V> {
     plant: P,
     valve: V,
@@ -212,16 +213,13 @@ impl<P: Plant, V: Valve> Core<P, V> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run<P: Plant, V: Valve, R: Recorder>(
+fn new_core<P: Plant, V: Valve>(
     plant: P,
     valve: V,
     cfg: &LoopConfig,
-    exo: &Exogenous,
     setting: Option<KnockerSetting>,
     x0: f64,
-    rec: &mut R,
-) -> Result<RolloutStats, SimError> {
+) -> Core<P, V> {
     let t = &cfg.timing;
     let c = &cfg.controller;
     let kn_setting = setting.unwrap_or(KnockerSetting {
@@ -229,7 +227,7 @@ fn run<P: Plant, V: Valve, R: Recorder>(
         tau: 1,
         hk: 2,
     });
-    let mut core = Core {
+    Core {
         plant,
         valve,
         pi: Pi::new(c, t.h),
@@ -243,78 +241,164 @@ fn run<P: Plant, V: Valve, R: Recorder>(
         limit: cfg.divergence_limit,
         h: t.h,
         st: RolloutStats::default(),
-    };
-    core.run_phase::<false, false, R>(exo, 0..t.k_on, rec)?;
-    if setting.is_some() {
-        core.run_phase::<true, false, R>(exo, t.k_on..t.k_score, rec)?;
-        core.run_phase::<true, true, R>(exo, t.k_score..t.n_steps, rec)?;
-    } else {
-        core.run_phase::<false, false, R>(exo, t.k_on..t.k_score, rec)?;
-        core.run_phase::<false, true, R>(exo, t.k_score..t.n_steps, rec)?;
     }
-    Ok(core.st)
 }
 
-fn with_valve<P: Plant, R: Recorder>(
+impl<P: Plant, V: Valve> Core<P, V> {
+    /// Samples from the switch-on time to the end, with or without the knocker.
+    fn finish<R: Recorder>(
+        &mut self,
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        knock: bool,
+        rec: &mut R,
+    ) -> Result<RolloutStats, SimError> {
+        let t = &cfg.timing;
+        if knock {
+            self.run_phase::<true, false, R>(exo, t.k_on..t.k_score, rec)?;
+            self.run_phase::<true, true, R>(exo, t.k_score..t.n_steps, rec)?;
+        } else {
+            self.run_phase::<false, false, R>(exo, t.k_on..t.k_score, rec)?;
+            self.run_phase::<false, true, R>(exo, t.k_score..t.n_steps, rec)?;
+        }
+        Ok(self.st)
+    }
+}
+
+/// What to do with a freshly built (plant, valve) pair: one rollout, or many sharing the
+/// knocker-off prefix.
+trait Job {
+    type Out;
+    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+        self,
+        plant: P,
+        valve: V,
+        x0: f64,
+    ) -> Self::Out;
+}
+
+struct Single<'a, R> {
+    cfg: &'a LoopConfig,
+    exo: &'a Exogenous,
+    setting: Option<KnockerSetting>,
+    rec: &'a mut R,
+}
+
+impl<R: Recorder> Job for Single<'_, R> {
+    type Out = Result<RolloutStats, SimError>;
+    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+        self,
+        plant: P,
+        valve: V,
+        x0: f64,
+    ) -> Self::Out {
+        let mut core = new_core(plant, valve, self.cfg, self.setting, x0);
+        core.run_phase::<false, false, R>(self.exo, 0..self.cfg.timing.k_on, self.rec)?;
+        core.finish(self.cfg, self.exo, self.setting.is_some(), self.rec)
+    }
+}
+
+struct Many<'a> {
+    cfg: &'a LoopConfig,
+    exo: &'a Exogenous,
+    settings: &'a [Option<KnockerSetting>],
+    progress: &'a (dyn Fn() + Sync),
+}
+
+impl Job for Many<'_> {
+    type Out = Vec<Result<RolloutStats, SimError>>;
+    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+        self,
+        plant: P,
+        valve: V,
+        x0: f64,
+    ) -> Self::Out {
+        use rayon::prelude::*;
+        let mut core = new_core(plant, valve, self.cfg, None, x0);
+        if let Err(e) =
+            core.run_phase::<false, false, NoTrace>(self.exo, 0..self.cfg.timing.k_on, &mut NoTrace)
+        {
+            return vec![Err(e); self.settings.len()];
+        }
+        let core = &core;
+        self.settings
+            .par_iter()
+            .map(|s| {
+                let mut c = core.clone();
+                if let Some(s) = s {
+                    c.kn.reconfigure(*s);
+                }
+                let r = c.finish(self.cfg, self.exo, s.is_some(), &mut NoTrace);
+                (self.progress)();
+                r
+            })
+            .collect()
+    }
+}
+
+fn with_valve<P: Plant + Clone + Send + Sync, J: Job>(
     plant: P,
     cfg: &LoopConfig,
-    exo: &Exogenous,
-    setting: Option<KnockerSetting>,
-    rec: &mut R,
-) -> Result<RolloutStats, SimError> {
+    job: J,
+) -> J::Out {
     let x0 = cfg.controller.bias;
     let (lo, hi) = (cfg.controller.op_min, cfg.controller.op_max);
     let h = cfg.timing.h;
     match &cfg.valve {
-        ValveConfig::Linear => run(plant, LinearValve::new(x0), cfg, exo, setting, x0, rec),
-        ValveConfig::OneParameter { d } => {
-            run(plant, OneParameter::new(*d, x0), cfg, exo, setting, x0, rec)
+        ValveConfig::Linear => job.go(plant, LinearValve::new(x0), x0),
+        ValveConfig::OneParameter { d } => job.go(plant, OneParameter::new(*d, x0), x0),
+        ValveConfig::Asymmetric { d_up, d_down } => {
+            job.go(plant, Asymmetric::new(*d_up, *d_down, x0), x0)
         }
-        ValveConfig::Asymmetric { d_up, d_down } => run(
-            plant,
-            Asymmetric::new(*d_up, *d_down, x0),
-            cfg,
-            exo,
-            setting,
-            x0,
-            rec,
-        ),
         ValveConfig::TimeVarying {
             d0,
             drift,
             schedule,
             stroke,
-        } => run(
+        } => job.go(
             plant,
             TimeVarying::new(*d0, *drift, schedule, stroke, h, x0),
-            cfg,
-            exo,
-            setting,
             x0,
-            rec,
         ),
-        ValveConfig::Kano { s, j } => run(
-            plant,
-            Kano::new(*s, *j, x0, lo, hi),
-            cfg,
-            exo,
-            setting,
-            x0,
-            rec,
-        ),
+        ValveConfig::Kano { s, j } => job.go(plant, Kano::new(*s, *j, x0, lo, hi), x0),
         ValveConfig::Physical(p) => {
             let xs = physical_static_position(p, x0);
             let secs = h * cfg.timing.time_unit.seconds();
-            run(
-                plant,
-                Physical::new(*p, secs, xs, lo, hi),
-                cfg,
-                exo,
-                setting,
-                xs,
-                rec,
-            )
+            job.go(plant, Physical::new(*p, secs, xs, lo, hi), xs)
         }
+    }
+}
+
+fn check_exo(cfg: &LoopConfig, exo: &Exogenous) -> Result<(), SimError> {
+    let n = cfg.timing.n_steps;
+    if exo.r_meas.len() != n || exo.r_true.len() != n || exo.d_in.len() != n || exo.d_out.len() != n
+    {
+        return Err(SimError::Knocker(format!(
+            "exogenous signals have {} samples, the problem has {n}",
+            exo.r_meas.len()
+        )));
+    }
+    Ok(())
+}
+
+fn dispatch<J: Job>(cfg: &LoopConfig, job: J) -> J::Out {
+    let u0 = cfg.u0;
+    let g = Pi::new(&cfg.controller, cfg.timing.h).signed_gain();
+    match &cfg.process {
+        ProcessConfig::Lti(l) => {
+            let delay = l.delay_samples > 0 || l.fractional;
+            match (l.n, delay) {
+                (1, false) => with_valve(LtiFixed::<1, false>::new(l, u0, g), cfg, job),
+                (2, false) => with_valve(LtiFixed::<2, false>::new(l, u0, g), cfg, job),
+                (3, false) => with_valve(LtiFixed::<3, false>::new(l, u0, g), cfg, job),
+                (4, false) => with_valve(LtiFixed::<4, false>::new(l, u0, g), cfg, job),
+                (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0, g), cfg, job),
+                (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0, g), cfg, job),
+                (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0, g), cfg, job),
+                _ => with_valve(LtiDyn::new(l, u0, g), cfg, job),
+            }
+        }
+        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p, g), cfg, job),
     }
 }
 
@@ -327,43 +411,50 @@ pub fn rollout<R: Recorder>(
     setting: Option<KnockerSetting>,
     rec: &mut R,
 ) -> Result<RolloutStats, SimError> {
-    if exo.sp.len() != cfg.timing.n_steps
-        || exo.noise.len() != cfg.timing.n_steps
-        || exo.d_in.len() != cfg.timing.n_steps
-        || exo.d_out.len() != cfg.timing.n_steps
-    {
-        return Err(SimError::Knocker(format!(
-            "exogenous signals have {} samples, the problem has {}",
-            exo.sp.len(),
-            cfg.timing.n_steps
-        )));
+    check_exo(cfg, exo)?;
+    dispatch(
+        cfg,
+        Single {
+            cfg,
+            exo,
+            setting,
+            rec,
+        },
+    )
+}
+
+/// Rollouts of many settings on one scenario, in parallel (rayon), results in input order.
+///
+/// The knocker-off prefix `[0, knocker_on)` is the same for every setting, so it is
+/// simulated once and each setting continues from a copy of the loop's state at switch-on.
+/// Each result is bit-identical to [`rollout`] with that setting.
+pub fn rollout_many(
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[Option<KnockerSetting>],
+) -> Vec<Result<RolloutStats, SimError>> {
+    rollout_many_with_progress(cfg, exo, settings, &|| {})
+}
+
+/// [`rollout_many`] calling `progress` once per finished rollout (from worker threads).
+pub fn rollout_many_with_progress(
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[Option<KnockerSetting>],
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Result<RolloutStats, SimError>> {
+    if let Err(e) = check_exo(cfg, exo) {
+        return vec![Err(e); settings.len()];
     }
-    let u0 = cfg.u0;
-    let g = Pi::new(&cfg.controller, cfg.timing.h).signed_gain();
-    match &cfg.process {
-        ProcessConfig::Lti(l) => {
-            let delay = l.delay_samples > 0 || l.fractional;
-            match (l.n, delay) {
-                (1, false) => {
-                    with_valve(LtiFixed::<1, false>::new(l, u0, g), cfg, exo, setting, rec)
-                }
-                (2, false) => {
-                    with_valve(LtiFixed::<2, false>::new(l, u0, g), cfg, exo, setting, rec)
-                }
-                (3, false) => {
-                    with_valve(LtiFixed::<3, false>::new(l, u0, g), cfg, exo, setting, rec)
-                }
-                (4, false) => {
-                    with_valve(LtiFixed::<4, false>::new(l, u0, g), cfg, exo, setting, rec)
-                }
-                (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0, g), cfg, exo, setting, rec),
-                (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0, g), cfg, exo, setting, rec),
-                (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0, g), cfg, exo, setting, rec),
-                _ => with_valve(LtiDyn::new(l, u0, g), cfg, exo, setting, rec),
-            }
-        }
-        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p, g), cfg, exo, setting, rec),
-    }
+    dispatch(
+        cfg,
+        Many {
+            cfg,
+            exo,
+            settings,
+            progress,
+        },
+    )
 }
 
 /// Apply the paper's logic switch: no pulses when the stiction estimate (`knocker.d_estimate`)

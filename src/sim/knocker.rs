@@ -39,6 +39,17 @@ impl Knocker {
         }
     }
 
+    /// Change the setting, keeping the recorded history, with the pulse train restarting
+    /// (phase 0, no known sign): the state a fresh knocker has when it switches on.
+    pub fn reconfigure(&mut self, setting: KnockerSetting) {
+        self.a = setting.a;
+        self.tau = setting.tau;
+        self.hk = setting.hk;
+        self.phase = 0;
+        self.sign = 0.0;
+        self.last_sign = 0.0;
+    }
+
     /// Record the PI output of this sample (every sample, knocker on or off).
     #[inline(always)]
     pub fn push(&mut self, u: f64) {

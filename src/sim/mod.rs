@@ -8,5 +8,8 @@ pub mod noise;
 pub mod process;
 pub mod valve;
 
-pub use closed_loop::{NoTrace, Recorder, RolloutStats, Trace, effective_setting, rollout};
+pub use closed_loop::{
+    NoTrace, Recorder, RolloutStats, Trace, effective_setting, rollout, rollout_many,
+    rollout_many_with_progress,
+};
 pub use noise::Exogenous;

@@ -1,0 +1,32 @@
+//! The 288-point sweep of the paper's CSTR study, run on the third-order problem (20,000
+//! samples per point), on all cores (rayon). Throughput is in evaluations (grid points).
+
+use std::path::Path;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use knockopt::problem::load;
+use knockopt::sweep::{Grid, run};
+
+fn benches(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/third-order.toml");
+    let cfg = load(&path).unwrap();
+    assert_eq!(cfg.timing.n_steps, 20_000);
+    // a: 8 amplitudes from 0.25 d to 2 d; tau 1..8, hk 2..9 samples: 8 x 36 = 288 valid points.
+    let d = cfg.knocker.d_estimate;
+    let grid = Grid {
+        a: (1..=8).map(|i| d * 0.25 * i as f64).collect(),
+        tau: (1..=8).collect(),
+        hk: (2..=9).collect(),
+    };
+    assert_eq!(grid.settings().0.len(), 288);
+    let mut g = c.benchmark_group("sweep");
+    g.throughput(Throughput::Elements(288));
+    g.sample_size(10);
+    g.bench_function("third-order-288", |b| {
+        b.iter(|| std::hint::black_box(run(&cfg, &grid, &[cfg.seed], &|| {}).unwrap()))
+    });
+    g.finish();
+}
+
+criterion_group!(sweep_benches, benches);
+criterion_main!(sweep_benches);

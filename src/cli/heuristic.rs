@@ -1,0 +1,69 @@
+//! `knockopt heuristic --d D --h H`.
+
+use knockopt::heuristic::{Recommendation, hagglund, paper};
+use knockopt::problem::DEFAULT_CUTOFF;
+
+/// Arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Stiction estimate d (% of span).
+    #[arg(long)]
+    pub d: f64,
+    /// Sampling time h (time units).
+    #[arg(long)]
+    pub h: f64,
+    /// Cutoff below which no compensation is recommended (% of span).
+    #[arg(long, default_value_t = DEFAULT_CUTOFF)]
+    pub cutoff: f64,
+    /// Name of the time unit, for the printout.
+    #[arg(long, default_value = "s")]
+    pub unit: String,
+}
+
+/// Run.
+pub fn run(a: Args) -> Result<(), String> {
+    if !a.d.is_finite() || !(0.0..=100.0).contains(&a.d) {
+        return Err(format!(
+            "--d must be a finite band in [0, 100] % of span, got {}",
+            a.d
+        ));
+    }
+    if !a.h.is_finite() || a.h <= 0.0 {
+        return Err(format!(
+            "--h must be a finite sampling time > 0, got {}",
+            a.h
+        ));
+    }
+    if !a.cutoff.is_finite() || a.cutoff < 0.0 {
+        return Err(format!(
+            "--cutoff must be a finite number >= 0, got {}",
+            a.cutoff
+        ));
+    }
+    let u = &a.unit;
+    match paper(a.d, a.cutoff) {
+        Recommendation::NoCompensation { d, cutoff } => println!(
+            "paper (Srinivasan & Rengaswamy 2005): no compensation: d = {d}% is below the cutoff {cutoff}%"
+        ),
+        Recommendation::Knocker(s) => println!(
+            "paper (Srinivasan & Rengaswamy 2005): a = d/2 = {}%, tau = 2h = {} {u} ({} samples), hk = 5h = {} {u} ({} samples), a*tau = {} %·{u}",
+            s.a,
+            s.tau as f64 * a.h,
+            s.tau,
+            s.hk as f64 * a.h,
+            s.hk,
+            s.energy(a.h)
+        ),
+    }
+    let g = hagglund();
+    println!(
+        "Hägglund (2002) defaults:         a = {}%, tau = h = {} {u} ({} sample), hk = 2h = {} {u} ({} samples), a*tau = {} %·{u}",
+        g.a,
+        g.tau as f64 * a.h,
+        g.tau,
+        g.hk as f64 * a.h,
+        g.hk,
+        g.energy(a.h)
+    );
+    Ok(())
+}

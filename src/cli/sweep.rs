@@ -1,0 +1,256 @@
+//! `knockopt sweep FILE`.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use knockopt::problem::{LoopConfig, load};
+use knockopt::report::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
+use knockopt::report::plot::{Format, save};
+use knockopt::report::{write_atomic, write_json};
+use knockopt::sweep::{Grid, parse_range, run};
+
+/// Arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Problem file (TOML).
+    pub file: PathBuf,
+    /// Amplitudes: `start:stop:count` or a list; % of span, or multiples of d with --a-rel.
+    #[arg(long, default_value = "0.1:2:20", allow_hyphen_values = true)]
+    pub a: String,
+    /// Read --a as multiples of the problem's stiction estimate d.
+    #[arg(long)]
+    pub a_rel: bool,
+    /// Pulse widths: `start:stop:count` or a list, in samples (or time units with --time).
+    #[arg(long, default_value = "1:5:5", allow_hyphen_values = true)]
+    pub tau: String,
+    /// Periods: `start:stop:count` or a list, in samples (or time units with --time).
+    #[arg(long, default_value = "2:10:9", allow_hyphen_values = true)]
+    pub hk: String,
+    /// Read --tau and --hk in the problem's time unit (whole multiples of h).
+    #[arg(long)]
+    pub time: bool,
+    /// Noise seeds to average: `A..B` (B excluded), `A..=B`, or a list `1,5,9`.
+    /// Default: the problem's seed.
+    #[arg(long)]
+    pub seeds: Option<String>,
+    /// Output directory (created): sweep.csv, sweep.json and plots.
+    #[arg(long, default_value = "sweep-out")]
+    pub out: PathBuf,
+    /// Plot format.
+    #[arg(long, value_enum, default_value = "svg")]
+    pub format: PlotFormat,
+    /// Refuse sweeps of more rollouts than this (grid points x seeds).
+    #[arg(long, default_value_t = 2_000_000)]
+    pub max_rollouts: usize,
+}
+
+/// Plot format option.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum PlotFormat {
+    /// SVG.
+    Svg,
+    /// PNG.
+    Png,
+}
+
+impl From<PlotFormat> for Format {
+    fn from(p: PlotFormat) -> Format {
+        match p {
+            PlotFormat::Svg => Format::Svg,
+            PlotFormat::Png => Format::Png,
+        }
+    }
+}
+
+/// Parse a seed list.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    let bad = |t: &str| format!("--seeds: '{t}' is not a whole number >= 0");
+    let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad(t));
+    let v: Vec<u64> = if let Some((a, b)) = s.split_once("..=") {
+        (num(a)?..=num(b)?).collect()
+    } else if let Some((a, b)) = s.split_once("..") {
+        (num(a)?..num(b)?).collect()
+    } else {
+        s.split(',').map(num).collect::<Result<_, _>>()?
+    };
+    if v.is_empty() {
+        return Err(format!("--seeds '{s}' selects no seed"));
+    }
+    if v.len() > 10_000 {
+        return Err(format!(
+            "--seeds '{s}' selects {} seeds, at most 10000",
+            v.len()
+        ));
+    }
+    Ok(v)
+}
+
+fn samples(cfg: &LoopConfig, name: &str, v: &[f64], time: bool) -> Result<Vec<u32>, String> {
+    v.iter()
+        .map(|&x| {
+            if time {
+                cfg.samples_of(x).map_err(|e| format!("--{name} {x}: {e}"))
+            } else if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+                Ok(x as u32)
+            } else {
+                Err(format!(
+                    "--{name} {x}: must be a whole number of samples (use --time for {})",
+                    cfg.timing.time_unit.name()
+                ))
+            }
+        })
+        .collect()
+}
+
+/// Build the grid from the arguments.
+pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
+    let mut av = parse_range(&a.a).map_err(|e| format!("--a: {e}"))?;
+    if a.a_rel {
+        av.iter_mut().for_each(|x| *x *= cfg.knocker.d_estimate);
+    }
+    if let Some(x) = av.iter().find(|x| **x < 0.0 || **x > 100.0) {
+        return Err(format!("--a: amplitude {x}% is outside [0, 100] % of span"));
+    }
+    let tau = samples(
+        cfg,
+        "tau",
+        &parse_range(&a.tau).map_err(|e| format!("--tau: {e}"))?,
+        a.time,
+    )?;
+    let hk = samples(
+        cfg,
+        "hk",
+        &parse_range(&a.hk).map_err(|e| format!("--hk: {e}"))?,
+        a.time,
+    )?;
+    let g = Grid { a: av, tau, hk };
+    if g.settings().0.is_empty() {
+        return Err(
+            "the grid has no valid setting: every tau must be >= 1 and below some hk".into(),
+        );
+    }
+    Ok(g)
+}
+
+fn progress_bar(n: u64) -> indicatif::ProgressBar {
+    if std::io::stderr().is_terminal() {
+        let pb = indicatif::ProgressBar::new(n);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} rollouts, {eta} left")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        pb
+    } else {
+        indicatif::ProgressBar::hidden()
+    }
+}
+
+/// Run.
+pub fn run_cli(a: Args) -> Result<(), String> {
+    let cfg = load(&a.file).map_err(|e| e.to_string())?;
+    let g = grid(&a, &cfg)?;
+    let seeds = match &a.seeds {
+        Some(s) => parse_seeds(s)?,
+        None => vec![cfg.seed],
+    };
+    let n_points = g.settings().0.len();
+    let total = n_points.saturating_mul(seeds.len());
+    if total > a.max_rollouts {
+        return Err(format!(
+            "the sweep needs {n_points} points x {} seeds = {total} rollouts of {} samples, more than --max-rollouts {}; narrow the grid or raise the limit",
+            seeds.len(),
+            cfg.timing.n_steps,
+            a.max_rollouts
+        ));
+    }
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
+    let pb = progress_bar(total as u64);
+    let t0 = std::time::Instant::now();
+    let sw = run(&cfg, &g, &seeds, &|| pb.inc(1)).map_err(|e| format!("knocker-off loop: {e}"))?;
+    pb.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let unit = cfg.timing.time_unit.name();
+    println!(
+        "sweep of {}: {} points ({} skipped with tau >= hk) x {} seed(s) in {:.2} s ({:.0} rollouts/s)",
+        cfg.name,
+        n_points,
+        sw.skipped,
+        seeds.len(),
+        secs,
+        total as f64 / secs
+    );
+    for (s, b) in seeds.iter().zip(&sw.baseline) {
+        println!(
+            "knocker off (seed {s}): ISE = {:.6}, reversals per hour = {:.1}",
+            b.ise, b.reversals_per_hour
+        );
+    }
+    if let Some(b) = sw.best() {
+        println!(
+            "best ISE reduction: {:.3} at a = {}% (a/d = {:.3}), tau = {} samples ({} {unit}), hk = {} samples ({} {unit}); {:.1} reversals per hour",
+            b.ise_reduction,
+            b.setting.a,
+            b.a_rel,
+            b.setting.tau,
+            b.setting.tau as f64 * cfg.timing.h,
+            b.setting.hk,
+            b.setting.hk as f64 * cfg.timing.h,
+            b.reversals_per_hour
+        );
+    }
+    let failed = sw.points.iter().filter(|p| p.error.is_some()).count();
+    if failed > 0 {
+        println!("{failed} point(s) diverged; their rows carry the error");
+    }
+    write_outputs(&sw, &cfg, &a.file, &a.out, a.format.into())?;
+    Ok(())
+}
+
+/// Write CSV, JSON and plots of a sweep to `dir`.
+pub fn write_outputs(
+    sw: &knockopt::sweep::Sweep,
+    cfg: &LoopConfig,
+    file: &Path,
+    dir: &Path,
+    fmt: Format,
+) -> Result<(), String> {
+    let unit = cfg.timing.time_unit.name();
+    write_atomic(&dir.join("sweep.csv"), sw.to_csv().as_bytes()).map_err(|e| e.to_string())?;
+    #[derive(serde::Serialize)]
+    struct J<'a> {
+        software: String,
+        problem: String,
+        loop_name: &'a str,
+        time_unit: &'a str,
+        sweep: &'a knockopt::sweep::Sweep,
+    }
+    write_json(
+        &dir.join("sweep.json"),
+        &J {
+            software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+            problem: file.display().to_string(),
+            loop_name: &cfg.name,
+            time_unit: unit,
+            sweep: sw,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let ext = fmt.ext();
+    let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
+    for (m, name) in [
+        (SweepMetric::IseReduction, "ise-reduction"),
+        (SweepMetric::ReversalRate, "reversal-rate"),
+    ] {
+        let f = format!("heatmap-{name}.{ext}");
+        save(&sweep_heatmaps(sw, &cfg.name, unit, m), &dir.join(&f)).map_err(|e| e.to_string())?;
+        written.push(f);
+    }
+    if let Some(lp) = sweep_amplitude_line(sw, &cfg.name) {
+        let f = format!("amplitude-line.{ext}");
+        save(&lp, &dir.join(&f)).map_err(|e| e.to_string())?;
+        written.push(f);
+    }
+    println!("wrote {} in {}", written.join(", "), dir.display());
+    Ok(())
+}

@@ -1,0 +1,242 @@
+//! The figures knockopt draws: sweep heat maps and amplitude lines, and time series.
+
+use crate::problem::{KnockerSetting, LoopConfig};
+use crate::report::plot::{HeatMaps, HeatPanel, LinePanel, LinePlots, Series};
+use crate::sim::Trace;
+use crate::sweep::Sweep;
+
+/// Which sweep metric a heat map shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SweepMetric {
+    /// ISE reduction ratio ISE_PI / ISE_knocker (log colour scale).
+    IseReduction,
+    /// Stem reversals per hour.
+    ReversalRate,
+}
+
+fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
+/// Heat maps of a sweep metric over (a, hk), one panel per tau (like the paper's Figs 5-8, 11).
+pub fn sweep_heatmaps(sw: &Sweep, loop_name: &str, unit: &str, metric: SweepMetric) -> HeatMaps {
+    let a = sorted_unique(sw.grid.a.clone());
+    let mut taus = sw.grid.tau.clone();
+    taus.sort();
+    taus.dedup();
+    let mut hks = sw.grid.hk.clone();
+    hks.sort();
+    hks.dedup();
+    let h = sw.h;
+    let panels = taus
+        .iter()
+        .map(|&tau| {
+            let z = hks
+                .iter()
+                .map(|&hk| {
+                    a.iter()
+                        .map(|&av| {
+                            sw.points
+                                .iter()
+                                .find(|p| {
+                                    p.setting.tau == tau && p.setting.hk == hk && p.setting.a == av
+                                })
+                                .map_or(f64::NAN, |p| match metric {
+                                    SweepMetric::IseReduction => p.ise_reduction,
+                                    SweepMetric::ReversalRate => p.reversals_per_hour,
+                                })
+                        })
+                        .collect()
+                })
+                .collect();
+            HeatPanel {
+                caption: format!("tau = {} samples = {} {unit}", tau, fmt_num(tau as f64 * h)),
+                x: a.clone(),
+                y: hks.iter().map(|&k| k as f64 * h).collect(),
+                z,
+            }
+        })
+        .collect();
+    let (what, z_label, log) = match metric {
+        SweepMetric::IseReduction => (
+            "ISE reduction ratio ISE_PI/ISE_knocker",
+            "ISE_PI/ISE_knocker",
+            true,
+        ),
+        SweepMetric::ReversalRate => ("stem reversals per hour", "reversals per hour", false),
+    };
+    HeatMaps {
+        title: format!(
+            "{loop_name}: {what} (mean of {} seed{}, d = {}%)",
+            sw.seeds.len(),
+            if sw.seeds.len() == 1 { "" } else { "s" },
+            fmt_num(sw.d)
+        ),
+        x_label: "pulse amplitude a (% of span)".into(),
+        y_label: format!("hk ({unit})"),
+        z_label: z_label.into(),
+        panels,
+        log,
+    }
+}
+
+/// ISE reduction against `a/d` at `tau = 2h, hk = 5h` (the paper's heuristic width and
+/// period), if the grid holds that pair.
+pub fn sweep_amplitude_line(sw: &Sweep, loop_name: &str) -> Option<LinePlots> {
+    let mut pts: Vec<(f64, f64)> = sw
+        .points
+        .iter()
+        .filter(|p| p.setting.tau == 2 && p.setting.hk == 5 && p.error.is_none())
+        .map(|p| (p.a_rel, p.ise_reduction))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut rev: Vec<(f64, f64)> = sw
+        .points
+        .iter()
+        .filter(|p| p.setting.tau == 2 && p.setting.hk == 5 && p.error.is_none())
+        .map(|p| (p.a_rel, p.reversals_per_hour))
+        .collect();
+    rev.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some(LinePlots {
+        title: format!(
+            "{loop_name}: knocker amplitude at tau = 2h, hk = 5h (d = {}%)",
+            fmt_num(sw.d)
+        ),
+        panels: vec![
+            LinePanel {
+                caption: "ISE reduction ratio (higher is better)".into(),
+                x_label: "a / d".into(),
+                y_label: "ISE_PI / ISE_knocker".into(),
+                series: vec![Series {
+                    label: "ISE reduction".into(),
+                    points: pts,
+                    color: 0,
+                    markers: true,
+                }],
+                vlines: vec![(0.5, "a = d/2 (paper)".into())],
+            },
+            LinePanel {
+                caption: "valve wear".into(),
+                x_label: "a / d".into(),
+                y_label: "stem reversals per hour".into(),
+                series: vec![Series {
+                    label: "reversals per hour".into(),
+                    points: rev,
+                    color: 1,
+                    markers: true,
+                }],
+                vlines: vec![(0.5, "a = d/2 (paper)".into())],
+            },
+        ],
+        width: 900,
+        panel_height: 320,
+    })
+}
+
+/// Time series of a rollout: PV with set point, OP and compensated OP, stem position, with
+/// the knocker switch-on marked (like the paper's Figs 4, 12, 15-19).
+pub fn time_series(tr: &Trace, cfg: &LoopConfig, setting: Option<KnockerSetting>) -> LinePlots {
+    let unit = cfg.timing.time_unit.name();
+    let t_on = cfg.timing.k_on as f64 * cfg.timing.h;
+    // Thin very long traces to at most ~4000 points per series (every n-th sample).
+    let step = (tr.t.len() / 4000).max(1);
+    let pick = |v: &[f64]| -> Vec<(f64, f64)> {
+        tr.t.iter()
+            .zip(v)
+            .step_by(step)
+            .map(|(&t, &y)| (t, y))
+            .collect()
+    };
+    let title = match setting {
+        Some(s) => format!(
+            "{}: knocker a = {}%, tau = {} {unit}, hk = {} {unit} from t = {} {unit}",
+            cfg.name,
+            fmt_num(s.a),
+            fmt_num(s.tau as f64 * cfg.timing.h),
+            fmt_num(s.hk as f64 * cfg.timing.h),
+            fmt_num(t_on)
+        ),
+        None => format!("{}: knocker off", cfg.name),
+    };
+    let pv_unit = if cfg.pv_unit.is_empty() {
+        "PV units".to_string()
+    } else {
+        cfg.pv_unit.clone()
+    };
+    let on = vec![(t_on, "knocker on".to_string())];
+    LinePlots {
+        title,
+        panels: vec![
+            LinePanel {
+                caption: "process variable".into(),
+                x_label: format!("time ({unit})"),
+                y_label: format!("PV ({pv_unit})"),
+                series: vec![
+                    Series {
+                        label: "PV (measured)".into(),
+                        points: pick(&tr.pv),
+                        color: 0,
+                        markers: false,
+                    },
+                    Series {
+                        label: "set point".into(),
+                        points: pick(&tr.sp),
+                        color: 1,
+                        markers: false,
+                    },
+                ],
+                vlines: on.clone(),
+            },
+            LinePanel {
+                caption: "controller output".into(),
+                x_label: format!("time ({unit})"),
+                y_label: "% of span".into(),
+                series: vec![
+                    Series {
+                        label: "compensated OP".into(),
+                        points: pick(&tr.u_compensated),
+                        color: 3,
+                        markers: false,
+                    },
+                    Series {
+                        label: "PI output OP".into(),
+                        points: pick(&tr.op),
+                        color: 2,
+                        markers: false,
+                    },
+                ],
+                vlines: on.clone(),
+            },
+            LinePanel {
+                caption: "valve stem".into(),
+                x_label: format!("time ({unit})"),
+                y_label: "stem position (% of span)".into(),
+                series: vec![Series {
+                    label: "stem".into(),
+                    points: pick(&tr.stem),
+                    color: 4,
+                    markers: false,
+                }],
+                vlines: on,
+            },
+        ],
+        width: 1100,
+        panel_height: 280,
+    }
+}
+
+/// Compact number formatting for titles.
+pub fn fmt_num(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}

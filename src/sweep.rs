@@ -1,0 +1,280 @@
+//! Sensitivity sweeps: a grid over the knocker's `a`, `tau`, `hk`, each point scored against
+//! the knocker-off loop and averaged over noise seeds.
+
+use serde::Serialize;
+
+use crate::error::SimError;
+use crate::metrics::{Metrics, compare};
+use crate::problem::{KnockerSetting, LoopConfig};
+use crate::sim::{Exogenous, NoTrace, rollout, rollout_many_with_progress};
+
+/// A grid of settings: amplitudes in % of span, widths and periods in samples.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Grid {
+    /// Amplitudes (%).
+    pub a: Vec<f64>,
+    /// Pulse widths (samples).
+    pub tau: Vec<u32>,
+    /// Periods (samples).
+    pub hk: Vec<u32>,
+}
+
+impl Grid {
+    /// Valid settings (`tau < hk`) in the order a (slowest), tau, hk (fastest), plus the
+    /// number of skipped (tau >= hk) combinations.
+    pub fn settings(&self) -> (Vec<KnockerSetting>, usize) {
+        let mut v = Vec::new();
+        let mut skipped = 0;
+        for &a in &self.a {
+            for &tau in &self.tau {
+                for &hk in &self.hk {
+                    match KnockerSetting::new(a, tau, hk) {
+                        Ok(s) => v.push(s),
+                        Err(_) => skipped += 1,
+                    }
+                }
+            }
+        }
+        (v, skipped)
+    }
+
+    /// Number of combinations (valid or not).
+    pub fn len(&self) -> usize {
+        self.a.len() * self.tau.len() * self.hk.len()
+    }
+
+    /// True when a dimension is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Parse `start:stop:count` (inclusive, evenly spaced) or a comma list into numbers.
+pub fn parse_range(s: &str) -> Result<Vec<f64>, String> {
+    let s = s.trim();
+    let num = |t: &str| -> Result<f64, String> {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("'{t}' is not a finite number"))
+    };
+    if s.contains(':') {
+        let p: Vec<&str> = s.split(':').collect();
+        if p.len() != 3 {
+            return Err(format!("range '{s}' must be start:stop:count"));
+        }
+        let (a, b) = (num(p[0])?, num(p[1])?);
+        let n: u64 = p[2]
+            .trim()
+            .parse()
+            .map_err(|_| format!("count '{}' in '{s}' must be a whole number >= 1", p[2]))?;
+        if n == 0 {
+            return Err(format!("count in '{s}' must be at least 1"));
+        }
+        if n > 100_000 {
+            return Err(format!("count {n} in '{s}' is more than 100000 values"));
+        }
+        if n == 1 {
+            if a != b {
+                return Err(format!("range '{s}' with count 1 needs start = stop"));
+            }
+            return Ok(vec![a]);
+        }
+        Ok((0..n)
+            .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+            .collect())
+    } else {
+        let v: Result<Vec<f64>, String> = s.split(',').map(num).collect();
+        let v = v?;
+        if v.is_empty() {
+            return Err("empty list".into());
+        }
+        Ok(v)
+    }
+}
+
+/// One scored grid point, averaged over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepPoint {
+    /// The setting.
+    pub setting: KnockerSetting,
+    /// `a / d` (d = the problem's stiction estimate).
+    pub a_rel: f64,
+    /// `a * tau` (% x time units).
+    pub energy: f64,
+    /// Geometric mean over seeds of `ISE_knocker / ISE_PI`.
+    pub ise_ratio: f64,
+    /// `1 / ise_ratio`: the ISE reduction ratio.
+    pub ise_reduction: f64,
+    /// Smallest per-seed ISE reduction.
+    pub ise_reduction_min: f64,
+    /// Largest per-seed ISE reduction.
+    pub ise_reduction_max: f64,
+    /// Geometric mean of `IAE_knocker / IAE_PI`.
+    pub iae_ratio: f64,
+    /// Mean reversals per hour.
+    pub reversals_per_hour: f64,
+    /// Mean travel per hour (%/h).
+    pub travel_per_hour: f64,
+    /// Mean share of samples at an output limit.
+    pub saturated_fraction: f64,
+    /// Why the point has no score (divergence), if so.
+    pub error: Option<String>,
+}
+
+/// A finished sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct Sweep {
+    /// The grid.
+    pub grid: Grid,
+    /// Seeds averaged.
+    pub seeds: Vec<u64>,
+    /// Stiction estimate used for `a_rel`.
+    pub d: f64,
+    /// Sampling time.
+    pub h: f64,
+    /// Knocker-off metrics per seed.
+    pub baseline: Vec<Metrics>,
+    /// Points, in grid order (a, tau, hk), tau >= hk skipped.
+    pub points: Vec<SweepPoint>,
+    /// Combinations skipped because tau >= hk.
+    pub skipped: usize,
+}
+
+fn geo_mean(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x.ln()).sum::<f64>() / v.len() as f64).exp()
+}
+
+/// Score every valid setting of `grid` on `cfg` for each seed (rollouts in parallel) and
+/// average. Deterministic: the same inputs give the same points whatever the thread count.
+/// The logic switch is not applied (a sweep studies the knocker itself).
+pub fn run(
+    cfg: &LoopConfig,
+    grid: &Grid,
+    seeds: &[u64],
+    progress: &(dyn Fn() + Sync),
+) -> Result<Sweep, SimError> {
+    let (settings, skipped) = grid.settings();
+    let opts: Vec<Option<KnockerSetting>> = settings.iter().map(|s| Some(*s)).collect();
+    let mut baseline = Vec::new();
+    // per seed, per point: Ok(comparison) or Err(message)
+    let mut per_seed = Vec::new();
+    for &seed in seeds {
+        let exo = Exogenous::new(cfg, seed);
+        let base = Metrics::from_stats(&rollout(cfg, &exo, None, &mut NoTrace)?, cfg, None);
+        baseline.push(base);
+        let res = rollout_many_with_progress(cfg, &exo, &opts, progress);
+        per_seed.push(
+            res.into_iter()
+                .zip(&settings)
+                .map(|(r, s)| {
+                    r.map(|st| compare(Some(*s), Metrics::from_stats(&st, cfg, Some(*s)), base))
+                })
+                .collect::<Vec<_>>(),
+        );
+    }
+    let d = cfg.knocker.d_estimate;
+    let h = cfg.timing.h;
+    let points = settings
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut err = None;
+            let mut cs = Vec::new();
+            for (k, ps) in per_seed.iter().enumerate() {
+                match &ps[i] {
+                    Ok(c) => cs.push(*c),
+                    Err(e) => {
+                        err.get_or_insert_with(|| format!("seed {}: {e}", seeds[k]));
+                    }
+                }
+            }
+            let nan = f64::NAN;
+            if err.is_some() || cs.is_empty() {
+                return SweepPoint {
+                    setting: *s,
+                    a_rel: if d > 0.0 { s.a / d } else { nan },
+                    energy: s.energy(h),
+                    ise_ratio: nan,
+                    ise_reduction: nan,
+                    ise_reduction_min: nan,
+                    ise_reduction_max: nan,
+                    iae_ratio: nan,
+                    reversals_per_hour: nan,
+                    travel_per_hour: nan,
+                    saturated_fraction: nan,
+                    error: err,
+                };
+            }
+            let n = cs.len() as f64;
+            let ratios: Vec<f64> = cs.iter().map(|c| c.ise_ratio).collect();
+            let ise_ratio = geo_mean(&ratios);
+            SweepPoint {
+                setting: *s,
+                a_rel: if d > 0.0 { s.a / d } else { nan },
+                energy: s.energy(h),
+                ise_ratio,
+                ise_reduction: 1.0 / ise_ratio,
+                ise_reduction_min: cs.iter().map(|c| c.ise_reduction).fold(f64::MAX, f64::min),
+                ise_reduction_max: cs.iter().map(|c| c.ise_reduction).fold(f64::MIN, f64::max),
+                iae_ratio: geo_mean(&cs.iter().map(|c| c.iae_ratio).collect::<Vec<_>>()),
+                reversals_per_hour: cs.iter().map(|c| c.knocker.reversals_per_hour).sum::<f64>()
+                    / n,
+                travel_per_hour: cs.iter().map(|c| c.knocker.travel_per_hour).sum::<f64>() / n,
+                saturated_fraction: cs.iter().map(|c| c.knocker.saturated_fraction).sum::<f64>()
+                    / n,
+                error: None,
+            }
+        })
+        .collect();
+    Ok(Sweep {
+        grid: grid.clone(),
+        seeds: seeds.to_vec(),
+        d,
+        h,
+        baseline,
+        points,
+        skipped,
+    })
+}
+
+impl Sweep {
+    /// CSV, one row per point.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from(
+            "a,a_rel,tau_samples,hk_samples,tau,hk,energy,ise_reduction,ise_ratio,ise_reduction_min,ise_reduction_max,iae_ratio,reversals_per_hour,travel_per_hour,saturated_fraction,error\n",
+        );
+        for p in &self.points {
+            let k = p.setting;
+            s += &format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                k.a,
+                p.a_rel,
+                k.tau,
+                k.hk,
+                k.tau as f64 * self.h,
+                k.hk as f64 * self.h,
+                p.energy,
+                p.ise_reduction,
+                p.ise_ratio,
+                p.ise_reduction_min,
+                p.ise_reduction_max,
+                p.iae_ratio,
+                p.reversals_per_hour,
+                p.travel_per_hour,
+                p.saturated_fraction,
+                p.error.as_deref().unwrap_or("").replace(',', ";")
+            );
+        }
+        s
+    }
+
+    /// The scored point with the largest ISE reduction.
+    pub fn best(&self) -> Option<&SweepPoint> {
+        self.points
+            .iter()
+            .filter(|p| p.error.is_none())
+            .max_by(|a, b| a.ise_reduction.total_cmp(&b.ise_reduction))
+    }
+}
