@@ -25,6 +25,22 @@ fn benches(c: &mut Criterion) {
     g.bench_function("third-order-288", |b| {
         b.iter(|| std::hint::black_box(run(&cfg, &grid, &[cfg.seed], &|| {}).unwrap()))
     });
+    // For comparison: the same 288 points as independent full rollouts (no shared prefix).
+    let settings = grid.settings().0;
+    g.bench_function("third-order-288-unshared", |b| {
+        use rayon::prelude::*;
+        let exo = knockopt::sim::Exogenous::new(&cfg, cfg.seed);
+        b.iter(|| {
+            let r: Vec<_> = settings
+                .par_iter()
+                .map(|s| {
+                    knockopt::sim::rollout(&cfg, &exo, Some(*s), &mut knockopt::sim::NoTrace)
+                        .unwrap()
+                })
+                .collect();
+            std::hint::black_box(r)
+        })
+    });
     g.finish();
 }
 

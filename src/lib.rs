@@ -48,6 +48,7 @@ pub mod heuristic;
 pub mod metrics;
 pub mod problem;
 pub mod report;
+pub mod reproduce;
 pub mod sim;
 pub mod sweep;
 

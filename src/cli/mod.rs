@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod check;
 mod heuristic;
+mod reproduce;
 mod simulate;
 mod sweep;
 
@@ -25,6 +26,8 @@ enum Cmd {
     Sweep(sweep::Args),
     /// The paper's knocker heuristic (and Hägglund's defaults) for a stiction estimate.
     Heuristic(heuristic::Args),
+    /// Regenerate REPRODUCTION.md: the paper's tables and findings beside ours.
+    Reproduce(reproduce::Args),
 }
 
 /// Parse arguments, run, and return the exit code (0 ok, 1 error, 2 usage).
@@ -35,6 +38,7 @@ pub fn run() -> i32 {
         Cmd::Simulate(a) => simulate::run(a),
         Cmd::Sweep(a) => sweep::run_cli(a),
         Cmd::Heuristic(a) => heuristic::run(a),
+        Cmd::Reproduce(a) => reproduce::run(a),
     };
     match res {
         Ok(()) => 0,

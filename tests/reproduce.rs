@@ -1,0 +1,76 @@
+//! The reproduction at reduced size: the paper's qualitative claims that our model supports.
+
+use std::path::Path;
+
+use knockopt::reproduce::{Options, reproduce};
+
+fn quick() -> knockopt::reproduce::Reproduction {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems");
+    reproduce(
+        &dir,
+        &Options {
+            seeds: vec![0, 1],
+            quick: true,
+            figures: None,
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn reproduction_supports_the_papers_qualitative_claims() {
+    let r = quick();
+    let curve = |name: &str| r.curves.iter().find(|c| c.name.starts_with(name)).unwrap();
+    // Local maximum of the ISE reduction near a = d/2 on the first-order loop (Fig 6) and
+    // on the FOPTD loop with the physical valve (Fig 8).
+    for name in ["first-order", "foptd-physical"] {
+        let c = curve(name);
+        assert!(
+            c.local_max_near_half().is_some(),
+            "{name}: no local maximum near d/2: {:?}",
+            c.points
+        );
+    }
+    // The steep rise at a = d/2 holds on every loop: ratio at 0.5d well above 0.4d.
+    for c in &r.curves {
+        let at = |x: f64| c.points.iter().find(|p| (p.0 - x).abs() < 1e-9).unwrap().1;
+        assert!(
+            at(0.5) > 1.2 * at(0.4),
+            "{}: {} vs {}",
+            c.name,
+            at(0.5),
+            at(0.4)
+        );
+        assert!(at(0.5) > 2.0 * at(0.1), "{}", c.name);
+    }
+    // Larger hk: fewer reversals (section 3.3), monotone over 3, 5, 10, 20 samples, and a
+    // loss of ISE reduction from hk = 5 to 20.
+    for e in &r.hk_effect {
+        for w in e.points.windows(2) {
+            assert!(
+                w[1].1 < w[0].1,
+                "{}: reversals not falling: {:?}",
+                e.name,
+                e.points
+            );
+        }
+        assert!(e.points[3].2 < e.points[1].2, "{}: {:?}", e.name, e.points);
+    }
+    // Table 1's low-energy setting does improve the CSTR loop, and a larger amplitude helps.
+    assert!(r.table1.iter().all(|row| row.2 > 1.0));
+    assert!(r.table1[2].2 > r.table1[0].2);
+    // Table 2: every setting improves the level loop; a = 2.5% beats a = 1%.
+    assert!(r.table2.iter().all(|row| row.2 > 1.0));
+    assert!(r.table2[1].2 > r.table2[0].2);
+    assert!(r.cstr_best.is_some());
+    assert!(r.markdown.contains("Quick mode"));
+    assert!(r.markdown.contains("| first-order-d0.6 |"));
+}
+
+#[test]
+fn committed_report_is_the_full_run() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("REPRODUCTION.md");
+    let text = std::fs::read_to_string(&p).expect("REPRODUCTION.md is committed");
+    assert!(!text.contains("Quick mode"));
+    assert!(text.contains("405 valid points"));
+}
