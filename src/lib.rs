@@ -46,6 +46,7 @@
 pub mod error;
 pub mod heuristic;
 pub mod metrics;
+pub mod optimize;
 pub mod problem;
 pub mod report;
 pub mod reproduce;

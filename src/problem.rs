@@ -84,6 +84,9 @@ pub struct ProblemFile {
     /// Scoring options.
     #[serde(default)]
     pub metrics: Option<RawMetrics>,
+    /// Optimiser bounds, limits, scenarios and budget (see `knockopt optimize`).
+    #[serde(default)]
+    pub optimize: Option<crate::optimize::RawOptimize>,
 }
 
 /// Timing section.
@@ -562,6 +565,47 @@ impl ValveConfig {
         }
     }
 
+    /// The same valve with every band (or friction force) multiplied by `k > 0`.
+    pub fn scaled(&self, k: f64) -> ValveConfig {
+        match self {
+            ValveConfig::Linear => ValveConfig::Linear,
+            ValveConfig::OneParameter { d } => ValveConfig::OneParameter { d: d * k },
+            ValveConfig::Asymmetric { d_up, d_down } => ValveConfig::Asymmetric {
+                d_up: d_up * k,
+                d_down: d_down * k,
+            },
+            ValveConfig::TimeVarying {
+                d0,
+                drift,
+                schedule,
+                stroke,
+            } => ValveConfig::TimeVarying {
+                d0: d0 * k,
+                drift: drift * k,
+                schedule: schedule.iter().map(|p| [p[0], p[1] * k]).collect(),
+                stroke: stroke.iter().map(|p| [p[0], p[1] * k]).collect(),
+            },
+            ValveConfig::Kano { s, j } => ValveConfig::Kano { s: s * k, j: j * k },
+            ValveConfig::Physical(p) => ValveConfig::Physical(PhysicalValveParams {
+                fs: p.fs * k,
+                fc: p.fc * k,
+                ..*p
+            }),
+        }
+    }
+
+    /// The asymmetric variant of an eq 1 valve: `d_up = d`, `d_down = 0.9 d` (the paper's
+    /// 4% / 3.6% ratio). None for other models.
+    pub fn asymmetric_variant(&self) -> Option<ValveConfig> {
+        match self {
+            ValveConfig::OneParameter { d } => Some(ValveConfig::Asymmetric {
+                d_up: *d,
+                d_down: 0.9 * d,
+            }),
+            _ => None,
+        }
+    }
+
     /// Short description.
     pub fn describe(&self) -> String {
         match self {
@@ -684,6 +728,8 @@ pub enum Disturbance {
 /// A validated loop problem, ready to simulate.
 #[derive(Debug, Clone)]
 pub struct LoopConfig {
+    /// The `[optimize]` section as written (checked by `optimize::OptimizeConfig::check`).
+    pub optimize: Option<crate::optimize::RawOptimize>,
     /// Name.
     pub name: String,
     /// Description.
@@ -1288,6 +1334,7 @@ impl ProblemFile {
             time_unit: unit,
         };
         Some(LoopConfig {
+            optimize: self.optimize.clone(),
             name: self.name.clone().unwrap_or_else(|| "loop".into()),
             description: self.description.clone().unwrap_or_default(),
             timing,

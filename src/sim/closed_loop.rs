@@ -269,7 +269,7 @@ impl<P: Plant, V: Valve> Core<P, V> {
 /// knocker-off prefix.
 trait Job {
     type Out;
-    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
         self,
         plant: P,
         valve: V,
@@ -286,7 +286,7 @@ struct Single<'a, R> {
 
 impl<R: Recorder> Job for Single<'_, R> {
     type Out = Result<RolloutStats, SimError>;
-    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
         self,
         plant: P,
         valve: V,
@@ -307,7 +307,7 @@ struct Many<'a> {
 
 impl Job for Many<'_> {
     type Out = Vec<Result<RolloutStats, SimError>>;
-    fn go<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync>(
+    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
         self,
         plant: P,
         valve: V,
@@ -336,7 +336,7 @@ impl Job for Many<'_> {
     }
 }
 
-fn with_valve<P: Plant + Clone + Send + Sync, J: Job>(
+fn with_valve<P: Plant + Clone + Send + Sync + 'static, J: Job>(
     plant: P,
     cfg: &LoopConfig,
     job: J,
@@ -366,6 +366,73 @@ fn with_valve<P: Plant + Clone + Send + Sync, J: Job>(
             let secs = h * cfg.timing.time_unit.seconds();
             job.go(plant, Physical::new(*p, secs, xs, lo, hi), xs)
         }
+    }
+}
+
+struct Prepare<'a> {
+    cfg: &'a LoopConfig,
+    exo: &'a Exogenous,
+}
+
+struct PreparedCore<P, V> {
+    core: Core<P, V>,
+    cfg: LoopConfig,
+    exo: Exogenous,
+}
+
+/// A rollout stopped at the knocker's switch-on time, ready to continue with any setting.
+trait Resume: Send + Sync {
+    fn resume(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError>;
+}
+
+impl<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync> Resume for PreparedCore<P, V> {
+    fn resume(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError> {
+        let mut c = self.core.clone();
+        if let Some(s) = setting {
+            c.kn.reconfigure(s);
+        }
+        c.finish(&self.cfg, &self.exo, setting.is_some(), &mut NoTrace)
+    }
+}
+
+impl Job for Prepare<'_> {
+    type Out = Result<Prepared, SimError>;
+    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
+        self,
+        plant: P,
+        valve: V,
+        x0: f64,
+    ) -> Self::Out {
+        let mut core = new_core(plant, valve, self.cfg, None, x0);
+        core.run_phase::<false, false, NoTrace>(self.exo, 0..self.cfg.timing.k_on, &mut NoTrace)?;
+        Ok(Prepared(Box::new(PreparedCore {
+            core,
+            cfg: self.cfg.clone(),
+            exo: self.exo.clone(),
+        })))
+    }
+}
+
+/// A scenario simulated up to the knocker's switch-on time: [`Prepared::run`] continues it
+/// with a setting, bit-identical to a full [`rollout`] with that setting, at the cost of
+/// the samples after switch-on only. Dispatch is dynamic per rollout, static per sample.
+pub struct Prepared(Box<dyn Resume>);
+
+impl std::fmt::Debug for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Prepared(..)")
+    }
+}
+
+impl Prepared {
+    /// Simulate `[0, knocker_on)` of `cfg` on `exo`.
+    pub fn new(cfg: &LoopConfig, exo: &Exogenous) -> Result<Prepared, SimError> {
+        check_exo(cfg, exo)?;
+        dispatch(cfg, Prepare { cfg, exo })
+    }
+    /// Continue with `setting` (None: knocker off) to the end; returns the window's sums.
+    pub fn run(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError> {
+        self.0.resume(setting)
     }
 }
 

@@ -9,7 +9,7 @@ pub mod process;
 pub mod valve;
 
 pub use closed_loop::{
-    NoTrace, Recorder, RolloutStats, Trace, effective_setting, rollout, rollout_many,
+    NoTrace, Prepared, Recorder, RolloutStats, Trace, effective_setting, rollout, rollout_many,
     rollout_many_with_progress,
 };
 pub use noise::Exogenous;

@@ -1,0 +1,318 @@
+//! The wear-aware multi-objective knocker optimiser.
+//!
+//! Decision variables: amplitude `a` (continuous, % of span), pulse width `tau` and period
+//! `hk` (whole samples, `1 <= tau < hk`). Objectives, all minimised, averaged over scenarios:
+//! `ISE_knocker / ISE_PI` (geometric mean), stem reversals per hour (mean), pulse energy
+//! `a * tau` (% x time units). See [`search::optimize`].
+
+pub mod objective;
+pub mod pareto;
+pub mod search;
+pub mod subproblem;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::FieldIssue;
+use crate::problem::LoopConfig;
+
+/// The `[optimize]` section of a problem file, as written (all optional).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawOptimize {
+    /// Smallest amplitude (%); default `0.05 d`.
+    pub a_min: Option<f64>,
+    /// Largest amplitude (%); default `2 d` (large pulses can evacuate the actuator).
+    pub a_max: Option<f64>,
+    /// Smallest pulse width (samples); default 1.
+    pub tau_min: Option<u32>,
+    /// Largest pulse width (samples); default 10.
+    pub tau_max: Option<u32>,
+    /// Smallest period (samples); default 2.
+    pub hk_min: Option<u32>,
+    /// Largest period (samples); default 20.
+    pub hk_max: Option<u32>,
+    /// Largest pulse energy `a * tau` (% x time units); default none.
+    pub max_energy: Option<f64>,
+    /// Largest acceptable stem reversal rate (per hour); default none.
+    pub max_reversals_per_hour: Option<f64>,
+    /// Noise seeds of the scenarios; default the problem's seed.
+    pub seeds: Option<Vec<u64>>,
+    /// Band scale factors of the scenarios (e.g. `[0.8, 1.0, 1.2]`); default `[1.0]`.
+    pub band_scale: Option<Vec<f64>>,
+    /// Add the asymmetric variant (eq 4, `d_down = 0.9 d`) of an eq 1 valve.
+    pub asymmetric: Option<bool>,
+    /// Evaluation budget (settings scored on all scenarios); default 500.
+    pub budget: Option<usize>,
+    /// Seed of the optimiser's own random choices; default 0.
+    pub seed: Option<u64>,
+    /// Hypervolume reference point `[ise_ratio, reversals_per_hour, energy]`.
+    pub reference: Option<[f64; 3]>,
+    /// Share of scored samples at an output limit above which a setting is infeasible
+    /// (default 0.05).
+    pub max_saturation: Option<f64>,
+}
+
+/// Validated optimiser configuration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OptimizeConfig {
+    /// Amplitude bounds (%).
+    pub a_min: f64,
+    /// Amplitude bounds (%).
+    pub a_max: f64,
+    /// Pulse width bounds (samples).
+    pub tau_min: u32,
+    /// Pulse width bounds (samples).
+    pub tau_max: u32,
+    /// Period bounds (samples).
+    pub hk_min: u32,
+    /// Period bounds (samples).
+    pub hk_max: u32,
+    /// Energy limit.
+    pub max_energy: Option<f64>,
+    /// Reversal-rate limit.
+    pub max_reversals_per_hour: Option<f64>,
+    /// Scenario seeds.
+    pub seeds: Vec<u64>,
+    /// Scenario band scales.
+    pub band_scale: Vec<f64>,
+    /// Asymmetric scenario.
+    pub asymmetric: bool,
+    /// Budget.
+    pub budget: usize,
+    /// Optimiser seed.
+    pub seed: u64,
+    /// Hypervolume reference (None: the default from the box).
+    pub reference: Option<[f64; 3]>,
+    /// Saturation limit.
+    pub max_saturation: f64,
+    /// Sampling time (time units), for energies.
+    pub h: f64,
+}
+
+impl OptimizeConfig {
+    /// Check `raw` against the loop `cfg`; every problem is reported with its field.
+    pub fn check(raw: &RawOptimize, cfg: &LoopConfig) -> Result<OptimizeConfig, Vec<FieldIssue>> {
+        let mut issues = Vec::new();
+        let mut bad = |f: &str, m: String| {
+            issues.push(FieldIssue {
+                field: format!("optimize.{f}"),
+                message: m,
+            })
+        };
+        let d = cfg.knocker.d_estimate;
+        let h = cfg.timing.h;
+        let a_min = raw.a_min.unwrap_or(0.05 * d);
+        let a_max = raw.a_max.unwrap_or(2.0 * d);
+        if !a_min.is_finite() || a_min <= 0.0 {
+            bad(
+                "a_min",
+                format!(
+                    "must be a finite amplitude > 0 (% of span), got {a_min} (the default 0.05 d needs a stiction estimate d > 0)"
+                ),
+            );
+        }
+        if !a_max.is_finite() || a_max > 100.0 {
+            bad(
+                "a_max",
+                format!("must be a finite amplitude <= 100 (% of span), got {a_max}"),
+            );
+        }
+        if a_min.is_finite() && a_max.is_finite() && a_min > a_max {
+            bad(
+                "a_max",
+                format!("the amplitude box is empty: a_min = {a_min} > a_max = {a_max}"),
+            );
+        }
+        let tau_min = raw.tau_min.unwrap_or(1);
+        let tau_max = raw.tau_max.unwrap_or(10);
+        let hk_min = raw.hk_min.unwrap_or(2);
+        let hk_max = raw.hk_max.unwrap_or(20);
+        if tau_min < 1 {
+            bad(
+                "tau_min",
+                format!("must be at least 1 sample, got {tau_min}"),
+            );
+        }
+        if tau_max < tau_min {
+            bad(
+                "tau_max",
+                format!("the tau range is empty: tau_min = {tau_min} > tau_max = {tau_max}"),
+            );
+        }
+        if hk_min < 2 {
+            bad(
+                "hk_min",
+                format!("must be at least 2 samples (tau >= 1 and tau < hk), got {hk_min}"),
+            );
+        }
+        if hk_max < hk_min {
+            bad(
+                "hk_max",
+                format!("the hk range is empty: hk_min = {hk_min} > hk_max = {hk_max}"),
+            );
+        }
+        if tau_min >= hk_max {
+            bad(
+                "tau_min",
+                format!(
+                    "no setting has tau < hk: tau_min = {tau_min} samples but hk_max = {hk_max} samples"
+                ),
+            );
+        }
+        if hk_max > 100_000 || tau_max > 100_000 {
+            bad("hk_max", "tau and hk are limited to 100000 samples".into());
+        }
+        if let Some(e) = raw.max_energy {
+            if !e.is_finite() || e <= 0.0 {
+                bad(
+                    "max_energy",
+                    format!("must be a finite energy > 0 (% x time units), got {e}"),
+                );
+            } else if a_min * tau_min as f64 * h > e {
+                bad(
+                    "max_energy",
+                    format!(
+                        "no setting fits: the smallest energy in the box is a_min * tau_min * h = {}, above max_energy = {e}",
+                        a_min * tau_min as f64 * h
+                    ),
+                );
+            }
+        }
+        if let Some(r) = raw.max_reversals_per_hour
+            && (!r.is_finite() || r <= 0.0)
+        {
+            bad(
+                "max_reversals_per_hour",
+                format!("must be a finite rate > 0, got {r}"),
+            );
+        }
+        let seeds = raw.seeds.clone().unwrap_or_else(|| vec![cfg.seed]);
+        if seeds.is_empty() || seeds.len() > 1000 {
+            bad(
+                "seeds",
+                format!("give 1 to 1000 seeds, got {}", seeds.len()),
+            );
+        }
+        let band_scale = raw.band_scale.clone().unwrap_or_else(|| vec![1.0]);
+        if band_scale.is_empty() || band_scale.len() > 100 {
+            bad(
+                "band_scale",
+                format!("give 1 to 100 scale factors, got {}", band_scale.len()),
+            );
+        }
+        for (i, k) in band_scale.iter().enumerate() {
+            if !k.is_finite() || *k <= 0.0 || *k > 10.0 {
+                bad(
+                    &format!("band_scale[{i}]"),
+                    format!("must be in (0, 10], got {k}"),
+                );
+            } else if cfg.valve.scaled(*k).nominal_band() > 100.0 {
+                bad(
+                    &format!("band_scale[{i}]"),
+                    format!("scales the band beyond 100% (factor {k})"),
+                );
+            }
+        }
+        let asymmetric = raw.asymmetric.unwrap_or(false);
+        if asymmetric && cfg.valve.asymmetric_variant().is_none() {
+            bad(
+                "asymmetric",
+                format!(
+                    "the asymmetric scenario needs a one_parameter valve, the problem has: {}",
+                    cfg.valve.describe()
+                ),
+            );
+        }
+        let budget = raw.budget.unwrap_or(500);
+        if !(10..=10_000_000).contains(&budget) {
+            bad(
+                "budget",
+                format!("must be 10 to 10,000,000 evaluations, got {budget}"),
+            );
+        }
+        if let Some(r) = raw.reference
+            && r.iter().any(|x| !x.is_finite() || *x <= 0.0)
+        {
+            bad(
+                "reference",
+                format!("must be three finite numbers > 0, got {r:?}"),
+            );
+        }
+        let max_saturation = raw.max_saturation.unwrap_or(0.05);
+        if !(0.0..=1.0).contains(&max_saturation) {
+            bad(
+                "max_saturation",
+                format!("must be a share in [0, 1], got {max_saturation}"),
+            );
+        }
+        if !issues.is_empty() {
+            return Err(issues);
+        }
+        Ok(OptimizeConfig {
+            a_min,
+            a_max,
+            tau_min,
+            tau_max,
+            hk_min,
+            hk_max,
+            max_energy: raw.max_energy,
+            max_reversals_per_hour: raw.max_reversals_per_hour,
+            seeds,
+            band_scale,
+            asymmetric,
+            budget,
+            seed: raw.seed.unwrap_or(0),
+            reference: raw.reference,
+            max_saturation,
+            h,
+        })
+    }
+
+    /// Whether `(a, tau, hk)` lies in the box and within the energy limit.
+    pub fn contains(&self, a: f64, tau: u32, hk: u32) -> bool {
+        a >= self.a_min * (1.0 - 1e-12)
+            && a <= self.a_max * (1.0 + 1e-12)
+            && (self.tau_min..=self.tau_max).contains(&tau)
+            && (self.hk_min..=self.hk_max).contains(&hk)
+            && tau < hk
+            && self
+                .max_energy
+                .is_none_or(|e| a * tau as f64 * self.h <= e * (1.0 + 1e-12))
+    }
+
+    /// Every valid integer `(tau, hk)` pair of the box.
+    pub fn pairs(&self) -> Vec<(u32, u32)> {
+        let mut v = Vec::new();
+        for tau in self.tau_min..=self.tau_max {
+            for hk in self.hk_min.max(tau + 1)..=self.hk_max {
+                if self
+                    .max_energy
+                    .is_none_or(|e| self.a_min * tau as f64 * self.h <= e)
+                {
+                    v.push((tau, hk));
+                }
+            }
+        }
+        v
+    }
+
+    /// Largest amplitude allowed at pulse width `tau` (box and energy limit).
+    pub fn a_cap(&self, tau: u32) -> f64 {
+        match self.max_energy {
+            Some(e) => self.a_max.min(e / (tau as f64 * self.h)),
+            None => self.a_max,
+        }
+    }
+
+    /// The hypervolume reference point: the given one, or (1 = no ISE improvement, two
+    /// reversals per shortest pulse period, the box's largest energy).
+    pub fn reference_point(&self, time_unit_seconds: f64) -> [f64; 3] {
+        self.reference.unwrap_or_else(|| {
+            let wear = 2.0 * 3600.0 / (self.hk_min as f64 * self.h * time_unit_seconds);
+            let energy = self
+                .max_energy
+                .unwrap_or(self.a_max * self.tau_max as f64 * self.h);
+            [1.0, wear, energy]
+        })
+    }
+}

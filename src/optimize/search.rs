@@ -1,0 +1,726 @@
+//! The search driver: seeds (the paper's heuristic, Hägglund's defaults, a space-filling
+//! design), then rounds of scalarised subproblems (argmin's Brent on the amplitude at fixed
+//! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel trust-region QPs on
+//! local quadratic models, and a neighbourhood refinement of the front. Every batch is
+//! evaluated in parallel; the result depends only on the inputs and the seed.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use argmin::core::observers::{Observe, ObserverMode};
+use argmin::core::{Error as ArgminError, Executor, KV};
+use argmin::solver::brent::BrentOpt;
+use argmin::solver::neldermead::NelderMead;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::heuristic;
+use crate::optimize::objective::{
+    AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, RelaxedProblem, Status, from_box,
+    key,
+};
+use crate::optimize::pareto::{hypervolume_3d, knee, non_dominated};
+use crate::optimize::subproblem::{TrustRegionQp, fit_quadratic, psd_projection};
+use crate::problem::KnockerSetting;
+
+/// Options of a search run.
+pub struct SearchOptions<'a> {
+    /// Stop starting new batches after this wall-clock time (the result then depends on
+    /// the machine's speed; without it, only on the inputs).
+    pub time_limit: Option<Duration>,
+    /// Called with the number of evaluations done.
+    pub progress: &'a (dyn Fn(usize) + Sync),
+}
+
+impl Default for SearchOptions<'_> {
+    fn default() -> Self {
+        SearchOptions {
+            time_limit: None,
+            progress: &|_| {},
+        }
+    }
+}
+
+/// Result of a search.
+#[derive(Debug, Clone, Serialize)]
+pub struct SearchResult {
+    /// Every evaluation, in order.
+    pub evaluations: Vec<Evaluation>,
+    /// Indices (into `evaluations`) of the Pareto front, sorted by ISE ratio.
+    pub front: Vec<usize>,
+    /// Hypervolume of the front against `reference`.
+    pub hypervolume: f64,
+    /// Reference point.
+    pub reference: [f64; 3],
+    /// Index of the knee point.
+    pub knee: Option<usize>,
+    /// Index of the paper's heuristic setting (clipped into the box).
+    pub heuristic: Option<usize>,
+    /// Index of Hägglund's defaults (clipped into the box).
+    pub hagglund: Option<usize>,
+    /// Mean knocker-off reversal rate.
+    pub baseline_reversals_per_hour: f64,
+    /// Hypervolume after 100, 250, 500, 1000, 2000 evaluations (those reached).
+    pub hv_by_budget: Vec<(usize, f64)>,
+    /// Whether the time limit stopped the search.
+    pub timed_out: bool,
+    /// Iterations of the argmin solvers (Brent, Nelder-Mead), counted by an observer.
+    pub solver_iterations: usize,
+}
+
+struct Driver<'a> {
+    ev: &'a Evaluator,
+    cache: BTreeMap<(u64, u32, u32), Evaluation>,
+    order: Vec<Evaluation>,
+    budget: usize,
+    deadline: Option<Instant>,
+    progress: &'a (dyn Fn(usize) + Sync),
+    timed_out: bool,
+}
+
+impl<'a> Driver<'a> {
+    fn remaining(&self) -> usize {
+        self.budget.saturating_sub(self.order.len())
+    }
+    fn out_of_time(&mut self) -> bool {
+        if let Some(d) = self.deadline
+            && Instant::now() >= d
+        {
+            self.timed_out = true;
+        }
+        self.timed_out
+    }
+    fn push(&mut self, mut e: Evaluation) {
+        let k = key(&e.setting);
+        if self.cache.contains_key(&k) || self.remaining() == 0 {
+            return;
+        }
+        e.index = self.order.len();
+        self.cache.insert(k, e.clone());
+        self.order.push(e);
+        (self.progress)(self.order.len());
+    }
+    /// Evaluate new settings in parallel (duplicates and cached ones skipped, truncated to
+    /// the budget), appended in the given order.
+    fn batch(&mut self, settings: Vec<KnockerSetting>) -> usize {
+        let mut todo = Vec::new();
+        for s in settings {
+            let k = key(&s);
+            if !self.cache.contains_key(&k) && !todo.iter().any(|t: &KnockerSetting| key(t) == k) {
+                todo.push(s);
+            }
+        }
+        todo.truncate(self.remaining());
+        let n = todo.len();
+        let ev = self.ev;
+        let res: Vec<Evaluation> = todo.into_par_iter().map(|s| ev.evaluate(s, 0)).collect();
+        for e in res {
+            self.push(e);
+        }
+        n
+    }
+    fn merge(&mut self, logs: Vec<Vec<Evaluation>>) -> usize {
+        let before = self.order.len();
+        for l in logs {
+            for e in l {
+                self.push(e);
+            }
+        }
+        self.order.len() - before
+    }
+    fn front(&self) -> Vec<usize> {
+        let feas: Vec<(usize, [f64; 3])> = self
+            .order
+            .iter()
+            .filter_map(|e| e.objectives().map(|f| (e.index, f)))
+            .collect();
+        let pts: Vec<[f64; 3]> = feas.iter().map(|p| p.1).collect();
+        let mut idx: Vec<usize> = non_dominated(&pts).into_iter().map(|i| feas[i].0).collect();
+        idx.sort_by(|&a, &b| {
+            self.order[a]
+                .ise_ratio
+                .total_cmp(&self.order[b].ise_ratio)
+                .then(a.cmp(&b))
+        });
+        idx
+    }
+    fn best_under(&self, c: &Chebyshev) -> Option<&Evaluation> {
+        self.order
+            .iter()
+            .filter(|e| e.status == Status::Ok)
+            .min_by(|a, b| {
+                c.value(a)
+                    .total_cmp(&c.value(b))
+                    .then(a.index.cmp(&b.index))
+            })
+    }
+}
+
+/// Clip a setting into the box (and the energy limit).
+pub fn clip(s: KnockerSetting, oc: &crate::optimize::OptimizeConfig) -> KnockerSetting {
+    let tau = s.tau.clamp(oc.tau_min, oc.tau_max.min(oc.hk_max - 1));
+    let hk = s.hk.clamp(oc.hk_min.max(tau + 1), oc.hk_max);
+    let a = s.a.clamp(oc.a_min, oc.a_cap(tau).max(oc.a_min));
+    KnockerSetting { a, tau, hk }
+}
+
+fn weights() -> Vec<[f64; 3]> {
+    let mut w = Vec::new();
+    let n = 4;
+    for i in 0..=n {
+        for j in 0..=(n - i) {
+            let k = n - i - j;
+            let v = [
+                i as f64 / n as f64,
+                j as f64 / n as f64,
+                k as f64 / n as f64,
+            ];
+            w.push(v.map(|x| x.max(0.02)));
+        }
+    }
+    w
+}
+
+/// Counts solver iterations (an argmin observer).
+struct IterCounter(std::sync::Arc<AtomicUsize>);
+
+impl<I> Observe<I> for IterCounter {
+    fn observe_iter(&mut self, _state: &I, _kv: &KV) -> Result<(), ArgminError> {
+        self.0.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+fn space_filling(
+    oc: &crate::optimize::OptimizeConfig,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<KnockerSetting> {
+    // Latin hypercube in (ln a, tau, hk) with random permutations per axis.
+    let perm = |rng: &mut ChaCha8Rng| {
+        let mut p: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            let j = rng.random_range(0..=i);
+            p.swap(i, j);
+        }
+        p
+    };
+    let (pa, pt, ph) = (perm(rng), perm(rng), perm(rng));
+    let pairs = oc.pairs();
+    (0..n)
+        .map(|i| {
+            let ua = (pa[i] as f64 + rng.random::<f64>()) / n as f64;
+            let ut = (pt[i] as f64 + rng.random::<f64>()) / n as f64;
+            let uh = (ph[i] as f64 + rng.random::<f64>()) / n as f64;
+            let tau = oc.tau_min + ((oc.tau_max - oc.tau_min + 1) as f64 * ut).floor() as u32;
+            let tau = tau.min(oc.tau_max);
+            let hk = oc.hk_min + ((oc.hk_max - oc.hk_min + 1) as f64 * uh).floor() as u32;
+            let hk = hk.min(oc.hk_max);
+            let (tau, hk) = if tau < hk && pairs.contains(&(tau, hk)) {
+                (tau, hk)
+            } else {
+                pairs[(ut * pairs.len() as f64) as usize % pairs.len()]
+            };
+            let lo = oc.a_min.ln();
+            let hi = oc.a_cap(tau).max(oc.a_min).ln();
+            clip(
+                KnockerSetting {
+                    a: (lo + (hi - lo) * ua).exp(),
+                    tau,
+                    hk,
+                },
+                oc,
+            )
+        })
+        .collect()
+}
+
+fn reference_hv(order: &[Evaluation], upto: usize, r: [f64; 3]) -> f64 {
+    let pts: Vec<[f64; 3]> = order[..upto.min(order.len())]
+        .iter()
+        .filter_map(|e| e.objectives())
+        .collect();
+    let nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
+    hypervolume_3d(&nd, r)
+}
+
+fn finish(d: Driver, heur: Option<KnockerSetting>, hag: Option<KnockerSetting>) -> SearchResult {
+    let front = d.front();
+    let r = d.ev.oc.reference_point(d.ev.unit_seconds);
+    let pts: Vec<[f64; 3]> = front
+        .iter()
+        .filter_map(|&i| d.order[i].objectives())
+        .collect();
+    let hv = hypervolume_3d(&pts, r);
+    let k = knee(&pts).map(|i| front[i]);
+    let find = |s: Option<KnockerSetting>| s.and_then(|s| d.cache.get(&key(&s)).map(|e| e.index));
+    let hv_by_budget = [100, 250, 500, 1000, 2000]
+        .iter()
+        .filter(|&&b| b <= d.order.len())
+        .map(|&b| (b, reference_hv(&d.order, b, r)))
+        .collect();
+    SearchResult {
+        heuristic: find(heur),
+        hagglund: find(hag),
+        baseline_reversals_per_hour: d.ev.baseline_reversals_per_hour(),
+        evaluations: d.order,
+        front,
+        hypervolume: hv,
+        reference: r,
+        knee: k,
+        hv_by_budget,
+        timed_out: d.timed_out,
+        solver_iterations: 0,
+    }
+}
+
+fn ln_tau_hk_pair(z: &[f64], oc: &crate::optimize::OptimizeConfig) -> Vec<(u32, u32)> {
+    let t = z[1].exp();
+    let h = z[2].exp();
+    let mut v = Vec::new();
+    for tt in [t.floor(), t.ceil()] {
+        for hh in [h.floor(), h.ceil()] {
+            let tau = (tt.max(1.0) as u32).clamp(oc.tau_min, oc.tau_max);
+            let hk = (hh as u32).clamp(oc.hk_min.max(tau + 1), oc.hk_max);
+            if tau < hk && !v.contains(&(tau, hk)) {
+                v.push((tau, hk));
+            }
+        }
+    }
+    v
+}
+
+/// One clarabel trust-region step for the weight `w` around the incumbent; returns the
+/// candidate settings (rounded neighbours of the QP's minimiser).
+fn qp_step(d: &Driver, cheb: &Chebyshev, w: [f64; 3], radius: f64) -> Vec<KnockerSetting> {
+    let oc = &d.ev.oc;
+    let Some(inc) = d.best_under(cheb) else {
+        return Vec::new();
+    };
+    let zs = |s: &KnockerSetting| [s.a.ln(), (s.tau as f64).ln(), (s.hk as f64).ln()];
+    let z0 = zs(&inc.setting);
+    // Scales of the variables for the neighbourhood.
+    let span = [
+        (oc.a_max.ln() - oc.a_min.ln()).max(1e-6),
+        ((oc.tau_max as f64).ln() - (oc.tau_min as f64).ln()).max(0.5),
+        ((oc.hk_max as f64).ln() - (oc.hk_min as f64).ln()).max(0.5),
+    ];
+    let mut near: Vec<(f64, &Evaluation)> = d
+        .order
+        .iter()
+        .filter(|e| e.status == Status::Ok)
+        .map(|e| {
+            let z = zs(&e.setting);
+            let dist: f64 = (0..3).map(|i| ((z[i] - z0[i]) / span[i]).powi(2)).sum();
+            (dist, e)
+        })
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
+    near.truncate(25);
+    if near.len() < 12 {
+        return Vec::new();
+    }
+    let s1: Vec<(Vec<f64>, f64)> = near
+        .iter()
+        .map(|(_, e)| (zs(&e.setting).to_vec(), e.ise_ratio.ln() / cheb.s[0]))
+        .collect();
+    let s2: Vec<(Vec<f64>, f64)> = near
+        .iter()
+        .map(|(_, e)| (zs(&e.setting).to_vec(), e.reversals_per_hour / cheb.s[1]))
+        .collect();
+    let (Some(m1), Some(m2)) = (fit_quadratic(&s1, &z0), fit_quadratic(&s2, &z0)) else {
+        return Vec::new();
+    };
+    // Energy: e(z) = h exp(z1 + z2) / s3, exact gradient and Hessian at z0.
+    let e0 = oc.h * (z0[0] + z0[1]).exp() / cheb.s[2];
+    let g3 = DVector::from_vec(vec![e0, e0, 0.0]);
+    let h3 = DMatrix::from_row_slice(3, 3, &[e0, e0, 0.0, e0, e0, 0.0, 0.0, 0.0, 0.0]);
+    let h = psd_projection(&(&m1.h * w[0] + &m2.h * w[1]), 1e-6) + h3 * w[2];
+    let g = &m1.g * w[0] + &m2.g * w[1] + g3 * w[2];
+    let zv = DVector::from_row_slice(&z0);
+    let q = g - &h * &zv;
+    let mut rows = Vec::new();
+    let mut rhs = Vec::new();
+    if let Some(e) = oc.max_energy {
+        rows.push(vec![1.0, 1.0, 0.0]);
+        rhs.push((e / oc.h).ln());
+    }
+    // tau <= hk - 1, i.e. ln tau <= ln(exp(ln hk) - 1), linearised at the incumbent's hk.
+    let y0 = z0[2].max(2f64.ln() + 1e-9);
+    let gy = (y0.exp() - 1.0).ln();
+    let dgy = y0.exp() / (y0.exp() - 1.0);
+    rows.push(vec![0.0, 1.0, -dgy]);
+    rhs.push(gy - dgy * y0);
+    if let Some(rmax) = oc.max_reversals_per_hour {
+        // Linearised wear limit.
+        let r = rmax / cheb.s[1];
+        rows.push(m2.g.iter().copied().collect());
+        rhs.push(r - m2.c + m2.g.dot(&zv));
+    }
+    let qp = TrustRegionQp {
+        p: h,
+        q,
+        lower: vec![
+            oc.a_min.ln(),
+            (oc.tau_min as f64).ln(),
+            (oc.hk_min as f64).ln(),
+        ],
+        upper: vec![
+            oc.a_max.ln(),
+            (oc.tau_max as f64).ln(),
+            (oc.hk_max as f64).ln(),
+        ],
+        g: rows,
+        h: rhs,
+        trust: Some((z0.to_vec(), radius)),
+    };
+    let Ok(z) = qp.solve() else {
+        return Vec::new();
+    };
+    ln_tau_hk_pair(&z, oc)
+        .into_iter()
+        .map(|(tau, hk)| {
+            clip(
+                KnockerSetting {
+                    a: z[0].exp(),
+                    tau,
+                    hk,
+                },
+                oc,
+            )
+        })
+        .collect()
+}
+
+fn neighbours(e: &Evaluation, oc: &crate::optimize::OptimizeConfig) -> Vec<KnockerSetting> {
+    let s = e.setting;
+    let mut v = vec![
+        KnockerSetting { a: s.a * 0.9, ..s },
+        KnockerSetting { a: s.a * 1.1, ..s },
+    ];
+    if s.tau > oc.tau_min {
+        v.push(KnockerSetting {
+            tau: s.tau - 1,
+            ..s
+        });
+    }
+    if s.tau + 1 < s.hk && s.tau < oc.tau_max {
+        v.push(KnockerSetting {
+            tau: s.tau + 1,
+            ..s
+        });
+    }
+    if s.hk > oc.hk_min && s.hk - 1 > s.tau {
+        v.push(KnockerSetting { hk: s.hk - 1, ..s });
+    }
+    if s.hk < oc.hk_max {
+        v.push(KnockerSetting { hk: s.hk + 1, ..s });
+    }
+    v.into_iter()
+        .map(|x| clip(x, oc))
+        .filter(|x| oc.contains(x.a, x.tau, x.hk))
+        .collect()
+}
+
+/// Run the search on `ev` (budget, seed and limits from `ev.oc`).
+pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
+    let oc = &ev.oc;
+    let mut d = Driver {
+        ev,
+        cache: BTreeMap::new(),
+        order: Vec::new(),
+        budget: oc.budget,
+        deadline: opt.time_limit.map(|t| Instant::now() + t),
+        progress: opt.progress,
+        timed_out: false,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(oc.seed);
+    let dest = ev.scenarios[0].cfg.knocker.d_estimate;
+    let heur = (dest > 0.0).then(|| clip(heuristic::paper_setting(dest), oc));
+    let hag = Some(clip(heuristic::hagglund(), oc));
+    let mut seeds: Vec<KnockerSetting> = heur.into_iter().chain(hag).collect();
+    let n0 = (oc.budget / 6).clamp(10, 80);
+    seeds.extend(space_filling(oc, n0, &mut rng));
+    d.batch(seeds);
+
+    let ws = weights();
+    let mut radius = vec![0.7f64; ws.len()];
+    let iters = std::sync::Arc::new(AtomicUsize::new(0));
+    let mut round = 0usize;
+    while d.remaining() > 0 && !d.out_of_time() {
+        round += 1;
+        let before = d.order.len();
+        let ideal = {
+            let m = d
+                .order
+                .iter()
+                .filter_map(|e| e.objectives())
+                .map(|f| f[0].ln())
+                .fold(0.0f64, f64::min);
+            [m - 0.05, 0.0, 0.0]
+        };
+        let r = oc.reference_point(ev.unit_seconds);
+        let chebs: Vec<Chebyshev> = ws
+            .iter()
+            .map(|w| Chebyshev {
+                w: *w,
+                z: ideal,
+                s: [1.0, r[1], r[2]],
+            })
+            .collect();
+
+        // (a) Brent on ln a at the incumbent's (tau, hk), one per weight, in parallel.
+        let per = 6usize.min(d.remaining().div_ceil(ws.len()).max(1));
+        let jobs: Vec<(Chebyshev, u32, u32)> = chebs
+            .iter()
+            .filter_map(|c| d.best_under(c).map(|e| (*c, e.setting.tau, e.setting.hk)))
+            .collect();
+        let cache = &d.cache;
+        let logs: Vec<Vec<Evaluation>> = jobs
+            .par_iter()
+            .map(|(c, tau, hk)| {
+                let log = EvalLog::new(ev, cache, per);
+                let lo = oc.a_min.ln();
+                let hi = oc.a_cap(*tau).max(oc.a_min).ln();
+                if hi > lo {
+                    let prob = AmplitudeProblem {
+                        log: &log,
+                        cheb: *c,
+                        tau: *tau,
+                        hk: *hk,
+                    };
+                    let solver = BrentOpt::new(lo, hi);
+                    let _ = Executor::new(prob, solver)
+                        .configure(|s| s.max_iters(per as u64))
+                        .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
+                        .run();
+                }
+                log.into_new()
+            })
+            .collect();
+        d.merge(logs);
+        if d.remaining() == 0 || d.out_of_time() {
+            break;
+        }
+
+        // (b) clarabel trust-region QPs on local quadratic models, one per weight.
+        let props: Vec<Vec<KnockerSetting>> = chebs
+            .iter()
+            .zip(&ws)
+            .zip(&radius)
+            .map(|((c, w), rad)| qp_step(&d, c, *w, *rad))
+            .collect();
+        let inc_before: Vec<f64> = chebs
+            .iter()
+            .map(|c| d.best_under(c).map_or(f64::MAX, |e| c.value(e)))
+            .collect();
+        d.batch(props.concat());
+        for (i, c) in chebs.iter().enumerate() {
+            let now = d.best_under(c).map_or(f64::MAX, |e| c.value(e));
+            radius[i] = if now < inc_before[i] {
+                (radius[i] * 1.5).min(2.0)
+            } else {
+                (radius[i] * 0.5).max(0.05)
+            };
+        }
+        if d.remaining() == 0 || d.out_of_time() {
+            break;
+        }
+
+        // (c) Nelder-Mead on the relaxed encoding for a few weights (every other round).
+        if round % 2 == 1 {
+            let picks: Vec<Chebyshev> = chebs.iter().step_by(5).copied().collect();
+            let per = 12usize.min(d.remaining().div_ceil(picks.len()).max(1));
+            let cache = &d.cache;
+            let logs: Vec<Vec<Evaluation>> = picks
+                .par_iter()
+                .filter_map(|c| {
+                    let inc = d.best_under(c)?;
+                    let s = inc.setting;
+                    let u0 = vec![
+                        from_box(s.a.ln(), oc.a_min.ln(), oc.a_max.ln()),
+                        from_box(
+                            s.tau as f64,
+                            oc.tau_min as f64 - 0.49,
+                            oc.tau_max as f64 + 0.49,
+                        ),
+                        from_box(
+                            s.hk as f64,
+                            oc.hk_min as f64 - 0.49,
+                            oc.hk_max as f64 + 0.49,
+                        ),
+                    ];
+                    let mut simplex = vec![u0.clone()];
+                    for i in 0..3 {
+                        let mut v = u0.clone();
+                        v[i] += 0.8;
+                        simplex.push(v);
+                    }
+                    let log = EvalLog::new(ev, cache, per);
+                    let prob = RelaxedProblem {
+                        log: &log,
+                        cheb: *c,
+                    };
+                    if let Ok(nm) = NelderMead::new(simplex).with_sd_tolerance(1e-6) {
+                        let _ = Executor::new(prob, nm)
+                            .configure(|st| st.max_iters(per as u64))
+                            .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
+                            .run();
+                    }
+                    Some(log.into_new())
+                })
+                .collect();
+            d.merge(logs);
+        }
+        if d.remaining() == 0 || d.out_of_time() {
+            break;
+        }
+
+        // (d) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member.
+        let front = d.front();
+        let mut cand = Vec::new();
+        for &i in &front {
+            cand.extend(neighbours(&d.order[i], oc));
+        }
+        let cap = (d.remaining() / 2).max(20);
+        cand.retain(|s| !d.cache.contains_key(&key(s)));
+        cand.truncate(cap);
+        d.batch(cand);
+        if d.order.len() == before {
+            // Nothing new in a whole round: the neighbourhood is exhausted; fill the
+            // remaining budget with fresh space-filling points.
+            let n = d.remaining().min(50);
+            if n == 0 {
+                break;
+            }
+            let fresh = space_filling(oc, n, &mut rng);
+            if d.batch(fresh) == 0 {
+                break;
+            }
+        }
+    }
+    let mut r = finish(d, heur, hag);
+    r.solver_iterations = iters.load(Ordering::Relaxed);
+    r
+}
+
+/// Uniform random search with the same budget (for benchmarks): `ln a` uniform, `(tau, hk)`
+/// uniform over the valid pairs.
+pub fn random_search(ev: &Evaluator, budget: usize, seed: u64) -> SearchResult {
+    let oc = &ev.oc;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pairs = oc.pairs();
+    let settings: Vec<KnockerSetting> = (0..budget * 2)
+        .map(|_| {
+            let (tau, hk) = pairs[rng.random_range(0..pairs.len())];
+            let lo = oc.a_min.ln();
+            let hi = oc.a_cap(tau).max(oc.a_min).ln();
+            KnockerSetting {
+                a: (lo + (hi - lo) * rng.random::<f64>()).exp(),
+                tau,
+                hk,
+            }
+        })
+        .collect();
+    let mut d = Driver {
+        ev,
+        cache: BTreeMap::new(),
+        order: Vec::new(),
+        budget,
+        deadline: None,
+        progress: &|_| {},
+        timed_out: false,
+    };
+    d.batch(settings);
+    finish(d, None, None)
+}
+
+/// Dense enumeration: every valid `(tau, hk)` pair of the box x `n_a` log-spaced amplitudes.
+pub fn enumerate(ev: &Evaluator, n_a: usize) -> SearchResult {
+    let oc = &ev.oc;
+    let mut settings = Vec::new();
+    for (tau, hk) in oc.pairs() {
+        let lo = oc.a_min.ln();
+        let hi = oc.a_cap(tau).max(oc.a_min).ln();
+        for i in 0..n_a {
+            let t = if n_a == 1 {
+                0.5
+            } else {
+                i as f64 / (n_a - 1) as f64
+            };
+            settings.push(KnockerSetting {
+                a: (lo + (hi - lo) * t).exp(),
+                tau,
+                hk,
+            });
+        }
+    }
+    let mut d = Driver {
+        ev,
+        cache: BTreeMap::new(),
+        order: Vec::new(),
+        budget: settings.len(),
+        deadline: None,
+        progress: &|_| {},
+        timed_out: false,
+    };
+    d.batch(settings);
+    finish(d, None, None)
+}
+
+/// What a user's costs recommend.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum Pick {
+    /// The knocker with the setting at this index of the evaluations.
+    Knocker(usize),
+    /// No knocker: cheaper than every setting on the front.
+    Off,
+}
+
+/// The user's trade: the cost of valve wear and the value of output quality.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Costs {
+    /// Cost of 1000 stem reversals (currency).
+    pub per_1000_reversals: f64,
+    /// Cost per hour of the output variability of the knocker-off loop (currency per hour);
+    /// a setting costs `variability_per_hour * ISE_knocker / ISE_PI`.
+    pub variability_per_hour: Option<f64>,
+    /// Alternatively a budget: the best ISE ratio with at most this many reversals per hour.
+    pub max_reversals_per_hour: Option<f64>,
+}
+
+/// Hourly cost of an evaluation under `c` (wear + variability).
+pub fn hourly_cost(e: &Evaluation, c: &Costs) -> f64 {
+    c.per_1000_reversals * e.reversals_per_hour / 1000.0
+        + c.variability_per_hour.unwrap_or(0.0) * e.ise_ratio
+}
+
+/// The cost-weighted pick among the front (and the knocker-off loop).
+pub fn pick(r: &SearchResult, c: &Costs) -> Pick {
+    if let Some(budget) = c.max_reversals_per_hour {
+        return r
+            .front
+            .iter()
+            .copied()
+            .filter(|&i| r.evaluations[i].reversals_per_hour <= budget)
+            .min_by(|&a, &b| {
+                r.evaluations[a]
+                    .ise_ratio
+                    .total_cmp(&r.evaluations[b].ise_ratio)
+            })
+            .map_or(Pick::Off, Pick::Knocker);
+    }
+    let off = c.per_1000_reversals * r.baseline_reversals_per_hour / 1000.0
+        + c.variability_per_hour.unwrap_or(0.0);
+    let best = r.front.iter().copied().min_by(|&a, &b| {
+        hourly_cost(&r.evaluations[a], c).total_cmp(&hourly_cost(&r.evaluations[b], c))
+    });
+    match best {
+        Some(i) if hourly_cost(&r.evaluations[i], c) < off => Pick::Knocker(i),
+        _ => Pick::Off,
+    }
+}
