@@ -42,6 +42,23 @@ fn benches(c: &mut Criterion) {
         })
     });
     g.finish();
+    // The full `optimize` job at budget 500 with noise averaged over 4 seeds (scenario
+    // set-up included), as `knockopt optimize problems/third-order.toml` runs it.
+    let mut g = c.benchmark_group("optimize");
+    g.sample_size(10);
+    let oc =
+        knockopt::optimize::OptimizeConfig::check(cfg.optimize.as_ref().unwrap(), &cfg).unwrap();
+    assert_eq!((oc.budget, oc.seeds.len()), (500, 4));
+    g.bench_function("third-order-budget-500", |b| {
+        b.iter(|| {
+            let ev = knockopt::optimize::objective::Evaluator::new(&cfg, &oc).unwrap();
+            std::hint::black_box(knockopt::optimize::search::optimize(
+                &ev,
+                &Default::default(),
+            ))
+        })
+    });
+    g.finish();
 }
 
 criterion_group!(sweep_benches, benches);

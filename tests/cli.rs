@@ -138,3 +138,65 @@ fn simulate_off_and_seed() {
     assert_eq!(run(&["--seed", "3"]), run(&["--seed", "3"]));
     assert_ne!(run(&["--seed", "3"]), run(&["--seed", "4"]));
 }
+
+#[test]
+fn optimize_writes_front_and_reproducible_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &std::path::Path| {
+        let o = knockopt()
+            .arg("optimize")
+            .arg(problem_path("third-order.toml"))
+            .args([
+                "--budget",
+                "80",
+                "--seeds",
+                "0..2",
+                "--variability-cost",
+                "5",
+                "--cost-per-1000-reversals",
+                "1",
+            ])
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let a = dir.path().join("a");
+    let s = run(&a);
+    assert!(s.contains("80 evaluations on 2 scenario(s)"), "{s}");
+    assert!(s.contains("knocker off"));
+    assert!(s.contains("cost-weighted pick"));
+    for f in ["front.csv", "evaluations.csv", "result.json", "front.svg"] {
+        assert!(a.join(f).exists(), "{f}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("result.json")).unwrap()).unwrap();
+    assert_eq!(v["optimizer"]["budget"], 80);
+    assert_eq!(v["optimizer"]["seeds"], serde_json::json!([0, 1]));
+    assert_eq!(v["scenarios"].as_array().unwrap().len(), 2);
+    assert!(v["software"].as_str().unwrap().starts_with("knockopt "));
+    let evals = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
+    assert_eq!(evals.lines().count(), 81);
+    // Same inputs, same front.
+    let b = dir.path().join("b");
+    run(&b);
+    assert_eq!(
+        std::fs::read_to_string(a.join("front.csv")).unwrap(),
+        std::fs::read_to_string(b.join("front.csv")).unwrap()
+    );
+}
+
+#[test]
+fn optimize_rejects_bad_bounds() {
+    let o = knockopt()
+        .arg("optimize")
+        .arg(problem_path("third-order.toml"))
+        .args(["--a-min", "0.5", "--a-max", "0.1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8(o.stderr).unwrap();
+    assert!(e.contains("optimize.a_max") && e.contains("empty"), "{e}");
+}

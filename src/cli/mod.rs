@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod check;
 mod heuristic;
+mod optimize;
 mod reproduce;
 mod simulate;
 mod sweep;
@@ -26,6 +27,8 @@ enum Cmd {
     Sweep(sweep::Args),
     /// The paper's knocker heuristic (and Hägglund's defaults) for a stiction estimate.
     Heuristic(heuristic::Args),
+    /// Search the Pareto front of ISE ratio, valve wear and pulse energy; recommend a setting.
+    Optimize(optimize::Args),
     /// Regenerate REPRODUCTION.md: the paper's tables and findings beside ours.
     Reproduce(reproduce::Args),
 }
@@ -39,6 +42,7 @@ pub fn run() -> i32 {
         Cmd::Sweep(a) => sweep::run_cli(a),
         Cmd::Heuristic(a) => heuristic::run(a),
         Cmd::Reproduce(a) => reproduce::run(a),
+        Cmd::Optimize(a) => optimize::run(a),
     };
     match res {
         Ok(()) => 0,

@@ -132,11 +132,15 @@ impl<'a> Driver<'a> {
         }
         self.order.len() - before
     }
+    /// The non-dominated feasible evaluations, without those the knocker-off loop
+    /// (ISE ratio 1, its own reversal rate, no energy) dominates.
     fn front(&self) -> Vec<usize> {
+        let off = [1.0, self.ev.baseline_reversals_per_hour(), 0.0];
         let feas: Vec<(usize, [f64; 3])> = self
             .order
             .iter()
             .filter_map(|e| e.objectives().map(|f| (e.index, f)))
+            .filter(|(_, f)| !crate::optimize::pareto::dominates(&off, f))
             .collect();
         let pts: Vec<[f64; 3]> = feas.iter().map(|p| p.1).collect();
         let mut idx: Vec<usize> = non_dominated(&pts).into_iter().map(|i| feas[i].0).collect();

@@ -450,3 +450,150 @@ impl Figure for LinePlots {
         Ok(())
     }
 }
+
+/// One scatter panel: grey background points, front points coloured by a third value, and
+/// labelled marks.
+#[derive(Debug, Clone)]
+pub struct ScatterPanel {
+    /// Caption.
+    pub caption: String,
+    /// x label.
+    pub x_label: String,
+    /// y label.
+    pub y_label: String,
+    /// Background points (e.g. every evaluation).
+    pub background: Vec<(f64, f64)>,
+    /// Coloured points `(x, y, c)`.
+    pub points: Vec<(f64, f64, f64)>,
+    /// Marks `(x, y, label)`, drawn as black-edged triangles with their label.
+    pub marks: Vec<(f64, f64, String)>,
+}
+
+/// Scatter panels side by side sharing one colour scale.
+#[derive(Debug, Clone)]
+pub struct Scatter {
+    /// Title.
+    pub title: String,
+    /// Colour bar label.
+    pub c_label: String,
+    /// Panels.
+    pub panels: Vec<ScatterPanel>,
+}
+
+impl Figure for Scatter {
+    fn size(&self) -> (u32, u32) {
+        (self.panels.len() as u32 * 520 + 110, 520)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let (w, _) = self.size();
+        let root = root.titled(&self.title, ("sans-serif", 20)).map_err(e2s)?;
+        let (main, bar) = root.split_horizontally(w - 110);
+        let areas = main.split_evenly((1, self.panels.len().max(1)));
+        let (mut clo, mut chi) = (f64::MAX, f64::MIN);
+        for p in &self.panels {
+            for q in &p.points {
+                if q.2.is_finite() {
+                    clo = clo.min(q.2);
+                    chi = chi.max(q.2);
+                }
+            }
+        }
+        if clo > chi {
+            clo = 0.0;
+            chi = 1.0;
+        } else if clo == chi {
+            chi = clo + 1.0;
+        }
+        for (p, area) in self.panels.iter().zip(areas.iter()) {
+            let all = p
+                .background
+                .iter()
+                .copied()
+                .chain(p.points.iter().map(|q| (q.0, q.1)))
+                .chain(p.marks.iter().map(|m| (m.0, m.1)));
+            let ((x0, x1), (y0, y1)) = bounds(all);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&p.caption, ("sans-serif", 15))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(64)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(e2s)?;
+            chart
+                .configure_mesh()
+                .x_desc(&p.x_label)
+                .y_desc(&p.y_label)
+                .light_line_style(RGBColor(235, 235, 235))
+                .label_style(("sans-serif", 12))
+                .axis_desc_style(("sans-serif", 13))
+                .draw()
+                .map_err(e2s)?;
+            chart
+                .draw_series(
+                    p.background
+                        .iter()
+                        .filter(|q| q.0.is_finite() && q.1.is_finite())
+                        .map(|&(x, y)| Circle::new((x, y), 2, RGBColor(200, 200, 200).filled())),
+                )
+                .map_err(e2s)?;
+            chart
+                .draw_series(
+                    p.points
+                        .iter()
+                        .filter(|q| q.0.is_finite() && q.1.is_finite())
+                        .map(|&(x, y, c)| {
+                            Circle::new((x, y), 4, viridis((c - clo) / (chi - clo)).filled())
+                        }),
+                )
+                .map_err(e2s)?;
+            for (i, (x, y, label)) in p.marks.iter().enumerate() {
+                let col = palette(i + 1);
+                chart
+                    .draw_series(std::iter::once(TriangleMarker::new(
+                        (*x, *y),
+                        8,
+                        col.filled(),
+                    )))
+                    .map_err(e2s)?
+                    .label(label.clone())
+                    .legend(move |(a, b)| TriangleMarker::new((a + 8, b), 6, col.filled()));
+            }
+            if !p.marks.is_empty() {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(RGBColor(160, 160, 160))
+                    .label_font(("sans-serif", 12))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()
+                    .map_err(e2s)?;
+            }
+        }
+        let mut cb = ChartBuilder::on(&bar)
+            .margin_top(40)
+            .margin_bottom(50)
+            .margin_right(10)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..1.0, clo..chi)
+            .map_err(e2s)?;
+        cb.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_desc(&self.c_label)
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 13))
+            .draw()
+            .map_err(e2s)?;
+        let n = 100;
+        cb.draw_series((0..n).map(|i| {
+            let a = clo + (chi - clo) * i as f64 / n as f64;
+            let b = clo + (chi - clo) * (i + 1) as f64 / n as f64;
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                viridis(i as f64 / (n - 1) as f64).filled(),
+            )
+        }))
+        .map_err(e2s)?;
+        Ok(())
+    }
+}

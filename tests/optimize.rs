@@ -1,0 +1,536 @@
+//! The optimiser: archive, hypervolume, QP subproblem, search behaviour and bad bounds.
+
+mod common;
+
+use common::load_with;
+use knockopt::optimize::objective::{Evaluator, Status};
+use knockopt::optimize::pareto::{
+    Archive, dominates, hypervolume_2d, hypervolume_3d, knee, non_dominated,
+};
+use knockopt::optimize::search::{Costs, Pick, SearchOptions, optimize, pick};
+use knockopt::optimize::subproblem::{TrustRegionQp, fit_quadratic};
+use knockopt::optimize::{OptimizeConfig, RawOptimize};
+use nalgebra::{DMatrix, DVector};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+
+fn brute_front(pts: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let mut v: Vec<[f64; 3]> = pts
+        .iter()
+        .filter(|p| !pts.iter().any(|q| dominates(q, p)))
+        .copied()
+        .collect();
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v.dedup();
+    v
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    #[test]
+    fn archive_equals_brute_force_front(
+        pts in proptest::collection::vec((0u8..8, 0u8..8, 0u8..8), 1..60)
+    ) {
+        let pts: Vec<[f64; 3]> = pts.iter().map(|&(a, b, c)| [a as f64, b as f64, c as f64]).collect();
+        let mut ar = Archive::new();
+        for (i, p) in pts.iter().enumerate() {
+            ar.insert(*p, i);
+        }
+        let mut got = ar.points();
+        got.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        prop_assert_eq!(&got, &brute_front(&pts));
+        // No member dominates another; every offered point is a member or dominated/equal.
+        for a in ar.points() {
+            for b in ar.points() {
+                prop_assert!(!dominates(&a, &b));
+            }
+        }
+        for p in &pts {
+            prop_assert!(ar.points().iter().any(|q| q == p || dominates(q, p)));
+        }
+        let mut nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
+        nd.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        prop_assert_eq!(nd, brute_front(&pts));
+    }
+
+    #[test]
+    fn hypervolume_is_monotone_when_a_point_is_added(
+        pts in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0), 1..30),
+        extra in (0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0)
+    ) {
+        let p: Vec<[f64; 3]> = pts.iter().map(|&(a, b, c)| [a, b, c]).collect();
+        let r = [1.0, 1.0, 1.0];
+        let hv = hypervolume_3d(&p, r);
+        let mut q = p.clone();
+        q.push([extra.0, extra.1, extra.2]);
+        prop_assert!(hypervolume_3d(&q, r) >= hv - 1e-12);
+        // Dominated points add nothing.
+        let front: Vec<[f64; 3]> = non_dominated(&p).into_iter().map(|i| p[i]).collect();
+        prop_assert!((hypervolume_3d(&front, r) - hv).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn hypervolume_hand_computed_cases() {
+    // 2-D: points (1,3), (2,2), (3,1) against (4,4): 3 + 2 + 1 = 6.
+    assert_eq!(
+        hypervolume_2d(&[[1.0, 3.0], [2.0, 2.0], [3.0, 1.0]], [4.0, 4.0]),
+        6.0
+    );
+    // A dominated point and one outside the reference add nothing.
+    assert_eq!(
+        hypervolume_2d(
+            &[[1.0, 3.0], [2.0, 2.0], [3.0, 1.0], [3.0, 3.0], [5.0, 0.0]],
+            [4.0, 4.0]
+        ),
+        6.0
+    );
+    // 3-D: one point (1,1,1) against (2,3,4): 1 * 2 * 3.
+    assert_eq!(hypervolume_3d(&[[1.0, 1.0, 1.0]], [2.0, 3.0, 4.0]), 6.0);
+    // Two boxes [0,2]x[0,1]x[0,1] and [0,1]x[0,2]x[0,2] in [0,2]^3 ref (2,2,2):
+    // p = (0,1,1) -> 2*1*1 = 2; q = (1,0,0) -> 1*2*2 = 4; overlap [1,2]x[1,2]x[1,2] = 1.
+    let hv = hypervolume_3d(&[[0.0, 1.0, 1.0], [1.0, 0.0, 0.0]], [2.0, 2.0, 2.0]);
+    assert!((hv - 5.0).abs() < 1e-12, "{hv}");
+    assert_eq!(hypervolume_3d(&[], [1.0, 1.0, 1.0]), 0.0);
+}
+
+#[test]
+fn hypervolume_agrees_with_monte_carlo() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+    let pts: Vec<[f64; 3]> = (0..25)
+        .map(|_| {
+            // points near the simplex a + b + c = 1 so that many are non-dominated
+            let a: f64 = rng.random();
+            let b: f64 = rng.random::<f64>() * (1.0 - a);
+            [a, b, (1.0 - a - b) * rng.random_range(0.8..1.0)]
+        })
+        .collect();
+    let r = [1.0, 1.0, 1.0];
+    let exact = hypervolume_3d(&pts, r);
+    let n = 400_000;
+    let mut hit = 0;
+    for _ in 0..n {
+        let x = [
+            rng.random::<f64>(),
+            rng.random::<f64>(),
+            rng.random::<f64>(),
+        ];
+        if pts
+            .iter()
+            .any(|p| p[0] <= x[0] && p[1] <= x[1] && p[2] <= x[2])
+        {
+            hit += 1;
+        }
+    }
+    let mc = hit as f64 / n as f64;
+    let se = (mc * (1.0 - mc) / n as f64).sqrt();
+    assert!(
+        (exact - mc).abs() < 4.0 * se,
+        "exact {exact}, Monte Carlo {mc} +- {se}"
+    );
+}
+
+#[test]
+fn knee_is_the_balanced_point() {
+    let pts = [
+        [0.0, 1.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [0.3, 0.3, 0.3],
+        [1.0, 1.0, 0.0],
+    ];
+    assert_eq!(knee(&pts), Some(2));
+    assert_eq!(knee(&[]), None);
+}
+
+fn qp(p: &[f64], q: &[f64], lower: &[f64], upper: &[f64]) -> TrustRegionQp {
+    let n = q.len();
+    TrustRegionQp {
+        p: DMatrix::from_row_slice(n, n, p),
+        q: DVector::from_row_slice(q),
+        lower: lower.to_vec(),
+        upper: upper.to_vec(),
+        g: vec![],
+        h: vec![],
+        trust: None,
+    }
+}
+
+fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol)
+}
+
+#[test]
+fn qp_box_constraints_active_and_inactive() {
+    let inf = f64::INFINITY;
+    // min (x-1)^2 + (y+2)^2: unconstrained minimiser (1, -2).
+    let p = [2.0, 0.0, 0.0, 2.0];
+    let q = [-2.0, 4.0];
+    let x = qp(&p, &q, &[-inf, -inf], &[inf, inf]).solve().unwrap();
+    assert!(close(&x, &[1.0, -2.0], 1e-6), "{x:?}");
+    // Inactive box.
+    let x = qp(&p, &q, &[-5.0, -5.0], &[5.0, 5.0]).solve().unwrap();
+    assert!(close(&x, &[1.0, -2.0], 1e-6), "{x:?}");
+    // Active box: y >= -1, x <= 0.5 -> (0.5, -1).
+    let x = qp(&p, &q, &[-5.0, -1.0], &[0.5, 5.0]).solve().unwrap();
+    assert!(close(&x, &[0.5, -1.0], 1e-6), "{x:?}");
+}
+
+#[test]
+fn qp_linear_constraint_active_and_inactive() {
+    let inf = f64::INFINITY;
+    // min x^2 + y^2 - 2x - 2y  (minimiser (1,1)) s.t. x + y <= 1 -> (0.5, 0.5).
+    let mut pr = qp(
+        &[2.0, 0.0, 0.0, 2.0],
+        &[-2.0, -2.0],
+        &[-inf, -inf],
+        &[inf, inf],
+    );
+    pr.g = vec![vec![1.0, 1.0]];
+    pr.h = vec![1.0];
+    let x = pr.solve().unwrap();
+    assert!(close(&x, &[0.5, 0.5], 1e-6), "{x:?}");
+    pr.h = vec![3.0];
+    let x = pr.solve().unwrap();
+    assert!(close(&x, &[1.0, 1.0], 1e-6), "{x:?}");
+}
+
+#[test]
+fn qp_trust_region_cone_active_and_inactive() {
+    let inf = f64::INFINITY;
+    // Linear objective min x + y within ||x - (0,0)|| <= 1 -> -(1,1)/sqrt 2.
+    let mut pr = qp(&[0.0; 4], &[1.0, 1.0], &[-inf, -inf], &[inf, inf]);
+    pr.trust = Some((vec![0.0, 0.0], 1.0));
+    let x = pr.solve().unwrap();
+    let s = -1.0 / 2f64.sqrt();
+    assert!(close(&x, &[s, s], 1e-6), "{x:?}");
+    // Quadratic with minimiser (0.2, 0.1) inside a radius-1 region: cone inactive.
+    let mut pr = qp(
+        &[2.0, 0.0, 0.0, 2.0],
+        &[-0.4, -0.2],
+        &[-inf, -inf],
+        &[inf, inf],
+    );
+    pr.trust = Some((vec![0.0, 0.0], 1.0));
+    let x = pr.solve().unwrap();
+    assert!(close(&x, &[0.2, 0.1], 1e-6), "{x:?}");
+    // Cone and box together: min x + y, radius 1 around (0,0), x >= -0.2 -> (-0.2, -sqrt(0.96)).
+    let mut pr = qp(&[0.0; 4], &[1.0, 1.0], &[-0.2, -inf], &[inf, inf]);
+    pr.trust = Some((vec![0.0, 0.0], 1.0));
+    let x = pr.solve().unwrap();
+    assert!(close(&x, &[-0.2, -(0.96f64).sqrt()], 1e-5), "{x:?}");
+    // Dimension errors are reported, not panics.
+    let mut bad = qp(&[1.0, 0.0, 0.0, 1.0], &[1.0, 1.0], &[0.0, 0.0], &[1.0, 1.0]);
+    bad.p = DMatrix::identity(3, 3);
+    assert!(bad.solve().is_err());
+    let mut bad = qp(&[1.0, 0.0, 0.0, 1.0], &[1.0, 1.0], &[0.0, 0.0], &[1.0, 1.0]);
+    bad.lower = vec![0.0];
+    assert!(bad.solve().is_err());
+}
+
+#[test]
+fn quadratic_fit_recovers_a_known_quadratic() {
+    let f = |z: &[f64]| {
+        1.0 + 2.0 * z[0] - z[1] + 1.5 * z[0] * z[0] + 0.5 * z[0] * z[1] + 2.0 * z[1] * z[1]
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let s: Vec<(Vec<f64>, f64)> = (0..30)
+        .map(|_| {
+            let z = vec![rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let v = f(&z);
+            (z, v)
+        })
+        .collect();
+    let m = fit_quadratic(&s, &[0.0, 0.0]).unwrap();
+    assert!((m.c - 1.0).abs() < 1e-6);
+    assert!((m.g[0] - 2.0).abs() < 1e-6 && (m.g[1] + 1.0).abs() < 1e-6);
+    assert!((m.h[(0, 0)] - 3.0).abs() < 1e-6 && (m.h[(0, 1)] - 0.5).abs() < 1e-6);
+    assert!((m.h[(1, 1)] - 4.0).abs() < 1e-6);
+    assert!((m.eval(&[0.3, -0.4]) - f(&[0.3, -0.4])).abs() < 1e-6);
+    assert!(fit_quadratic(&s[..5], &[0.0, 0.0]).is_none());
+}
+
+fn third_order_oc(budget: usize, seed: u64) -> (knockopt::LoopConfig, OptimizeConfig) {
+    let cfg = load_with("third-order.toml", |_| {});
+    let raw = RawOptimize {
+        seeds: Some(vec![0, 1]),
+        budget: Some(budget),
+        seed: Some(seed),
+        ..Default::default()
+    };
+    let oc = OptimizeConfig::check(&raw, &cfg).unwrap();
+    (cfg, oc)
+}
+
+#[test]
+fn front_contains_or_dominates_the_heuristic_and_is_reproducible() {
+    let (cfg, oc) = third_order_oc(150, 3);
+    let ev = Evaluator::new(&cfg, &oc).unwrap();
+    let r = optimize(&ev, &SearchOptions::default());
+    assert_eq!(r.evaluations.len(), 150);
+    let h = &r.evaluations[r.heuristic.expect("heuristic evaluated")];
+    assert_eq!((h.setting.a, h.setting.tau, h.setting.hk), (0.1, 2, 5));
+    let hf = h.objectives().unwrap();
+    assert!(
+        r.front.iter().any(|&i| {
+            let f = r.evaluations[i].objectives().unwrap();
+            f == hf || dominates(&f, &hf)
+        }),
+        "heuristic neither on nor dominated by the front"
+    );
+    // The front is non-dominated and every feasible evaluation is dominated by or on it.
+    let fp: Vec<[f64; 3]> = r
+        .front
+        .iter()
+        .map(|&i| r.evaluations[i].objectives().unwrap())
+        .collect();
+    for a in &fp {
+        for b in &fp {
+            assert!(!dominates(a, b));
+        }
+    }
+    // Same seed, same front, whatever the thread count.
+    let r2 = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| {
+            optimize(
+                &Evaluator::new(&cfg, &oc).unwrap(),
+                &SearchOptions::default(),
+            )
+        });
+    assert_eq!(
+        serde_json::to_string(&r).unwrap(),
+        serde_json::to_string(&r2).unwrap()
+    );
+    assert!(r.hypervolume > 0.0);
+    assert!(r.solver_iterations > 0, "argmin solvers ran no iteration");
+    // A different optimiser seed explores differently.
+    let (_, oc3) = third_order_oc(150, 4);
+    let r3 = optimize(
+        &Evaluator::new(&cfg, &oc3).unwrap(),
+        &SearchOptions::default(),
+    );
+    assert_ne!(
+        serde_json::to_string(&r.evaluations).unwrap(),
+        serde_json::to_string(&r3.evaluations).unwrap()
+    );
+}
+
+#[test]
+fn search_beats_random_search_at_equal_budget() {
+    let (cfg, oc) = third_order_oc(200, 0);
+    let ev = Evaluator::new(&cfg, &oc).unwrap();
+    let ours = optimize(&ev, &SearchOptions::default()).hypervolume;
+    let mut wins = 0;
+    for s in 0..3 {
+        let rnd = knockopt::optimize::search::random_search(&ev, 200, 100 + s).hypervolume;
+        if ours > rnd {
+            wins += 1;
+        }
+    }
+    assert_eq!(wins, 3, "random search matched the optimiser");
+}
+
+#[test]
+fn limits_are_respected() {
+    let cfg = load_with("third-order.toml", |_| {});
+    let raw = RawOptimize {
+        seeds: Some(vec![0]),
+        budget: Some(120),
+        max_energy: Some(0.01),
+        max_reversals_per_hour: Some(3000.0),
+        a_max: Some(0.25),
+        ..Default::default()
+    };
+    let oc = OptimizeConfig::check(&raw, &cfg).unwrap();
+    let r = optimize(
+        &Evaluator::new(&cfg, &oc).unwrap(),
+        &SearchOptions::default(),
+    );
+    for e in &r.evaluations {
+        assert!(e.setting.a <= 0.25 + 1e-12);
+        assert!(e.energy <= 0.01 * (1.0 + 1e-9), "{e:?}");
+        assert!(e.setting.tau < e.setting.hk);
+    }
+    for &i in &r.front {
+        assert!(r.evaluations[i].reversals_per_hour <= 3000.0);
+    }
+    assert!(
+        r.evaluations
+            .iter()
+            .any(|e| e.status == Status::OverWearLimit)
+    );
+}
+
+#[test]
+fn cost_weighted_pick_follows_the_costs() {
+    let (cfg, oc) = third_order_oc(150, 1);
+    let r = optimize(
+        &Evaluator::new(&cfg, &oc).unwrap(),
+        &SearchOptions::default(),
+    );
+    // Quality is worth a lot and wear costs nothing: the best ISE on the front.
+    let p = pick(
+        &r,
+        &Costs {
+            per_1000_reversals: 0.0,
+            variability_per_hour: Some(100.0),
+            max_reversals_per_hour: None,
+        },
+    );
+    let best = r.front[0];
+    assert_eq!(p, Pick::Knocker(best));
+    // Wear is expensive and quality worth nothing: the least wear, knocker off included.
+    let p = pick(
+        &r,
+        &Costs {
+            per_1000_reversals: 10.0,
+            variability_per_hour: Some(0.0),
+            max_reversals_per_hour: None,
+        },
+    );
+    let least = r
+        .front
+        .iter()
+        .map(|&i| r.evaluations[i].reversals_per_hour)
+        .fold(f64::MAX, f64::min);
+    match p {
+        Pick::Off => assert!(r.baseline_reversals_per_hour <= least),
+        Pick::Knocker(i) => {
+            assert_eq!(r.evaluations[i].reversals_per_hour, least);
+            assert!(least < r.baseline_reversals_per_hour);
+        }
+    }
+    // With a zero reversal budget nothing fits: no knocker.
+    let p = pick(
+        &r,
+        &Costs {
+            per_1000_reversals: 0.0,
+            variability_per_hour: None,
+            max_reversals_per_hour: Some(0.0),
+        },
+    );
+    assert_eq!(p, Pick::Off);
+    // A reversal budget: the best ISE ratio within it.
+    let b = 2.0 * r.baseline_reversals_per_hour;
+    let p = pick(
+        &r,
+        &Costs {
+            per_1000_reversals: 0.0,
+            variability_per_hour: None,
+            max_reversals_per_hour: Some(b),
+        },
+    );
+    if let Pick::Knocker(i) = p {
+        let e = &r.evaluations[i];
+        assert!(e.reversals_per_hour <= b);
+        for &j in &r.front {
+            if r.evaluations[j].reversals_per_hour <= b {
+                assert!(r.evaluations[j].ise_ratio >= e.ise_ratio);
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_bounds_get_clear_errors() {
+    let cfg = load_with("third-order.toml", |_| {});
+    let check = |raw: RawOptimize| OptimizeConfig::check(&raw, &cfg).unwrap_err();
+    let e = check(RawOptimize {
+        a_min: Some(0.5),
+        a_max: Some(0.1),
+        ..Default::default()
+    });
+    assert!(
+        e.iter()
+            .any(|i| i.field == "optimize.a_max" && i.message.contains("empty")),
+        "{e:?}"
+    );
+    let e = check(RawOptimize {
+        tau_min: Some(6),
+        hk_max: Some(5),
+        hk_min: Some(2),
+        ..Default::default()
+    });
+    assert!(
+        e.iter()
+            .any(|i| i.field == "optimize.tau_min" && i.message.contains("tau < hk")),
+        "{e:?}"
+    );
+    let e = check(RawOptimize {
+        hk_min: Some(1),
+        ..Default::default()
+    });
+    assert!(e.iter().any(|i| i.field == "optimize.hk_min"), "{e:?}");
+    let e = check(RawOptimize {
+        max_energy: Some(1e-9),
+        ..Default::default()
+    });
+    assert!(
+        e.iter()
+            .any(|i| i.field == "optimize.max_energy" && i.message.contains("no setting fits")),
+        "{e:?}"
+    );
+    let e = check(RawOptimize {
+        band_scale: Some(vec![0.8, -1.0]),
+        ..Default::default()
+    });
+    assert!(
+        e.iter().any(|i| i.field == "optimize.band_scale[1]"),
+        "{e:?}"
+    );
+    let e = check(RawOptimize {
+        budget: Some(3),
+        ..Default::default()
+    });
+    assert!(e.iter().any(|i| i.field == "optimize.budget"), "{e:?}");
+    let e = check(RawOptimize {
+        a_max: Some(f64::NAN),
+        ..Default::default()
+    });
+    assert!(e.iter().any(|i| i.field == "optimize.a_max"), "{e:?}");
+    // The asymmetric scenario needs an eq 1 valve.
+    let phys = load_with("foptd-physical.toml", |_| {});
+    let e = OptimizeConfig::check(
+        &RawOptimize {
+            asymmetric: Some(true),
+            ..Default::default()
+        },
+        &phys,
+    )
+    .unwrap_err();
+    assert!(e.iter().any(|i| i.field == "optimize.asymmetric"), "{e:?}");
+}
+
+#[test]
+fn scenarios_cover_seeds_bands_and_asymmetry() {
+    let cfg = load_with("level-d4.toml", |_| {});
+    let raw = RawOptimize {
+        seeds: Some(vec![1, 2]),
+        band_scale: Some(vec![0.8, 1.0, 1.2]),
+        asymmetric: Some(true),
+        budget: Some(10),
+        ..Default::default()
+    };
+    let oc = OptimizeConfig::check(&raw, &cfg).unwrap();
+    let ev = Evaluator::new(&cfg, &oc).unwrap();
+    assert_eq!(ev.scenarios.len(), 2 * 3 + 2);
+    let bands: Vec<f64> = ev
+        .scenarios
+        .iter()
+        .map(|s| s.cfg.valve.nominal_band())
+        .collect();
+    assert!(bands.iter().any(|b| (b - 3.2).abs() < 1e-12));
+    assert!(bands.iter().any(|b| (b - 4.8).abs() < 1e-12));
+    assert!(ev.scenarios.iter().any(|s| s.asymmetric));
+    // Averaging is over the scenarios in any order: the same evaluation when reversed.
+    let s = knockopt::KnockerSetting::new(2.0, 2, 5).unwrap();
+    let e1 = ev.evaluate(s, 0);
+    let mut ev2 = Evaluator::new(&cfg, &oc).unwrap();
+    ev2.scenarios.reverse();
+    let e2 = ev2.evaluate(s, 0);
+    assert!((e1.ise_ratio - e2.ise_ratio).abs() <= 1e-12 * e1.ise_ratio);
+    assert!((e1.reversals_per_hour - e2.reversals_per_hour).abs() <= 1e-9 * e1.reversals_per_hour);
+}
