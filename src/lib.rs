@@ -44,6 +44,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod estimate;
 pub mod heuristic;
 pub mod metrics;
 pub mod optimize;

@@ -534,3 +534,18 @@ fn scenarios_cover_seeds_bands_and_asymmetry() {
     assert!((e1.ise_ratio - e2.ise_ratio).abs() <= 1e-12 * e1.ise_ratio);
     assert!((e1.reversals_per_hour - e2.reversals_per_hour).abs() <= 1e-9 * e1.reversals_per_hour);
 }
+
+#[test]
+fn tight_budgets_end_cleanly() {
+    // Regression: with a few evaluations left, a subproblem's cap is reached inside a
+    // solver; that must end the subproblem, not panic (argmin's Nelder-Mead unwraps cost
+    // errors).
+    for b in [10usize, 23, 37, 61, 97] {
+        let (cfg, oc) = third_order_oc(b, 5);
+        let r = optimize(
+            &Evaluator::new(&cfg, &oc).unwrap(),
+            &SearchOptions::default(),
+        );
+        assert_eq!(r.evaluations.len(), b);
+    }
+}

@@ -341,13 +341,9 @@ impl CostFunction for AmplitudeProblem<'_> {
             tau: self.tau,
             hk: self.hk,
         };
-        match self.log.get(s) {
-            Some(e) => Ok(self.cheb.value(&e)),
-            None => Err(argmin::core::ArgminError::NotInitialized {
-                text: "evaluation budget of this subproblem is spent".into(),
-            }
-            .into()),
-        }
+        // When the subproblem's budget is spent, report the infeasibility penalty instead
+        // of an error (argmin's Nelder-Mead unwraps cost errors); max_iters ends the solver.
+        Ok(self.log.get(s).map_or(INFEASIBLE, |e| self.cheb.value(&e)))
     }
 }
 
@@ -404,12 +400,8 @@ impl CostFunction for RelaxedProblem<'_> {
     type Output = f64;
     fn cost(&self, u: &Vec<f64>) -> Result<f64, ArgminError> {
         let s = decode(u, &self.log.ev.oc);
-        match self.log.get(s) {
-            Some(e) => Ok(self.cheb.value(&e)),
-            None => Err(argmin::core::ArgminError::NotInitialized {
-                text: "evaluation budget of this subproblem is spent".into(),
-            }
-            .into()),
-        }
+        // When the subproblem's budget is spent, report the infeasibility penalty instead
+        // of an error (argmin's Nelder-Mead unwraps cost errors); max_iters ends the solver.
+        Ok(self.log.get(s).map_or(INFEASIBLE, |e| self.cheb.value(&e)))
     }
 }

@@ -498,10 +498,15 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
                         hk: *hk,
                     };
                     let solver = BrentOpt::new(lo, hi);
-                    let _ = Executor::new(prob, solver)
-                        .configure(|s| s.max_iters(per as u64))
-                        .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
-                        .run();
+                    let run = || {
+                        Executor::new(prob, solver)
+                            .configure(|s| s.max_iters(per as u64))
+                            .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
+                            .run()
+                    };
+                    // A solver failure (error or panic inside argmin) ends this subproblem
+                    // only; its evaluations so far are kept.
+                    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run));
                 }
                 log.into_new()
             })
@@ -570,10 +575,13 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
                         cheb: *c,
                     };
                     if let Ok(nm) = NelderMead::new(simplex).with_sd_tolerance(1e-6) {
-                        let _ = Executor::new(prob, nm)
-                            .configure(|st| st.max_iters(per as u64))
-                            .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
-                            .run();
+                        let run = || {
+                            Executor::new(prob, nm)
+                                .configure(|st| st.max_iters(per as u64))
+                                .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
+                                .run()
+                        };
+                        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run));
                     }
                     Some(log.into_new())
                 })

@@ -1,0 +1,154 @@
+//! Accuracy of the stiction estimate on simulated loops with a known band, on stiction-free
+//! oscillating loops, and on the ISDB loops. `cargo run --release --example estimate_accuracy`.
+
+use std::path::Path;
+
+use knockopt::estimate::data::{LoadOptions, LoopData, load};
+use knockopt::estimate::estimate;
+use knockopt::estimate::shape::LoopType;
+use knockopt::problem::{ProblemFile, RawDisturbance, RawNoise, RawValve};
+use knockopt::sim::{Exogenous, Trace, rollout};
+
+fn simulate(file: &str, edit: impl FnOnce(&mut ProblemFile)) -> (LoopData, f64) {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(file);
+    let mut raw = ProblemFile::read(&p).unwrap();
+    raw.knocker = None;
+    edit(&mut raw);
+    let cfg = raw.check(&p).unwrap();
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+    let n = tr.t.len();
+    let d = LoopData::from_trace(&tr, cfg.timing.h, true).slice(n / 4, n);
+    (d, cfg.noise_std)
+}
+
+fn main() {
+    let cases = [
+        ("first-order.toml", LoopType::Flow),
+        ("third-order.toml", LoopType::Temperature),
+        ("foptd-physical.toml", LoopType::Temperature),
+        ("level-d4.toml", LoopType::Level),
+    ];
+    let mut ok = 0;
+    let mut total = 0;
+    println!("case, d, noise x, verdict, d_shape, d_model, combined, within 15%");
+    for (file, lt) in cases {
+        for d in [1.0, 2.0, 4.0, 6.0, 8.0] {
+            for nx in [0.5, 1.0, 2.0] {
+                let (data, _) = simulate(file, |p| {
+                    p.valve = RawValve::OneParameter { d };
+                    let n = p.noise.clone().unwrap_or_default();
+                    // Noise relative to the band: the files' noise is scaled by d / their band.
+                    p.noise = Some(RawNoise {
+                        std: n.std * nx,
+                        seed: n.seed + (d as u64) * 7,
+                    });
+                    if let Some(k) = p.knocker.as_mut() {
+                        k.d_estimate = None;
+                    }
+                });
+                let e = estimate(&data, lt, 0.5);
+                let within = e.d.is_some_and(|x| (x - d).abs() <= 0.15 * d);
+                total += 1;
+                ok += within as usize;
+                println!(
+                    "{file}, {d}, {nx}, {:?}, {:.3}, {:.3}, {:?}, {within}",
+                    e.verdict,
+                    e.shape.as_ref().map_or(f64::NAN, |s| s.d),
+                    e.model.as_ref().map_or(f64::NAN, |m| m.d),
+                    e.d
+                );
+            }
+        }
+    }
+    println!("known band: {ok} of {total} within 15%");
+    // Stiction-free oscillating loops.
+    let mut fp = 0;
+    let mut nf = 0;
+    for (file, lt) in cases {
+        for k in 0..3 {
+            let (data, _) = simulate(file, |p| {
+                p.valve = RawValve::Linear;
+                let period = match file {
+                    "first-order.toml" => 0.5,
+                    "level-d4.toml" => 150.0,
+                    _ => 40.0,
+                } * (1.0 + 0.3 * k as f64);
+                p.disturbances.push(RawDisturbance::Sine {
+                    at: Default::default(),
+                    amplitude: 1.0,
+                    period,
+                    phase: 0.0,
+                    start: 0.0,
+                });
+            });
+            let e = estimate(&data, lt, 0.5);
+            nf += 1;
+            fp += e.stiction() as usize;
+            println!("sine {file} {k}: {:?} by {:?}", e.verdict, e.detected_by);
+        }
+        for k in 0..3 {
+            let (data, _) = simulate(file, |p| {
+                p.valve = RawValve::Linear;
+                p.controller.kc *= 3.0 + k as f64;
+            });
+            let e = estimate(&data, lt, 0.5);
+            nf += 1;
+            fp += e.stiction() as usize;
+            println!(
+                "aggressive PI {file} x{}: {:?} by {:?}",
+                3 + k,
+                e.verdict,
+                e.detected_by
+            );
+        }
+    }
+    println!("stiction-free: {fp} false detections of {nf}");
+    // ISDB.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
+    let meta = std::fs::read_to_string(dir.join("metadata.csv")).expect("shared data");
+    let mut right = 0;
+    let mut n = 0;
+    for line in meta.lines().skip(1) {
+        let f = parse_csv_line(line);
+        if !f[2].starts_with("isdb/") {
+            continue;
+        }
+        let data = load(&dir.join(&f[2]), &LoadOptions::default()).unwrap();
+        let lt = LoopType::from_code(&f[10]);
+        let e = estimate(&data, lt, 0.5);
+        let truth = f[13] == "stiction";
+        n += 1;
+        right += (e.stiction() == truth) as usize;
+        println!(
+            "{} ({:?}, label {}): {:?} by {:?}, shape conf {:.2} d {:.2}, model d {:.2} mse ratio {:.3}",
+            f[1],
+            lt,
+            f[13],
+            e.verdict,
+            e.detected_by,
+            e.shape.as_ref().map_or(0.0, |s| s.confidence),
+            e.shape.as_ref().map_or(0.0, |s| s.d),
+            e.model.as_ref().map_or(0.0, |m| m.d),
+            e.model.as_ref().map_or(0.0, |m| m.mse / m.mse_linear)
+        );
+    }
+    println!("ISDB: {right} of {n} right");
+}
+
+fn parse_csv_line(l: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut q = false;
+    for c in l.chars() {
+        match c {
+            '"' => q = !q,
+            ',' if !q => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}

@@ -1,0 +1,401 @@
+//! Routine operating data: a CSV of `t, sp, pv, op` (column names configurable), checked
+//! line by line.
+
+use std::path::{Path, PathBuf};
+
+/// What to do with empty or non-numeric cells in `pv`/`op`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+pub enum Missing {
+    /// Refuse the file, naming the first bad line.
+    #[default]
+    Reject,
+    /// Fill by linear interpolation between the neighbouring good samples.
+    Interpolate,
+    /// Drop the rows (the remaining samples are treated as consecutive).
+    Drop,
+}
+
+/// Options for reading a data file.
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Column names of time, set point, PV and OP.
+    pub columns: [String; 4],
+    /// Sampling time (overrides the time column, which is then not needed).
+    pub ts: Option<f64>,
+    /// Keep samples with `t >= from`.
+    pub from: Option<f64>,
+    /// Keep samples with `t <= to`.
+    pub to: Option<f64>,
+    /// Missing-cell policy.
+    pub missing: Missing,
+    /// Fewest samples accepted.
+    pub min_samples: usize,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            columns: ["t".into(), "sp".into(), "pv".into(), "op".into()],
+            ts: None,
+            from: None,
+            to: None,
+            missing: Missing::Reject,
+            min_samples: 200,
+        }
+    }
+}
+
+/// A loaded loop record.
+#[derive(Debug, Clone)]
+pub struct LoopData {
+    /// Source.
+    pub path: PathBuf,
+    /// Sampling time.
+    pub ts: f64,
+    /// Time stamps (or `k ts`).
+    pub t: Vec<f64>,
+    /// Set point, if recorded.
+    pub sp: Option<Vec<f64>>,
+    /// Process variable.
+    pub pv: Vec<f64>,
+    /// Controller output (% of span).
+    pub op: Vec<f64>,
+    /// Rows dropped or interpolated because of missing cells.
+    pub repaired: usize,
+}
+
+/// A data file that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}{}: {message}", line.map_or(String::new(), |l| format!(":{l}")))]
+pub struct DataError {
+    /// File.
+    pub path: String,
+    /// 1-based line, where it applies.
+    pub line: Option<usize>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+fn err(path: &Path, line: Option<usize>, m: impl Into<String>) -> DataError {
+    DataError {
+        path: path.display().to_string(),
+        line,
+        message: m.into(),
+    }
+}
+
+fn parse_cell(s: &str, decimal_comma: bool) -> Option<f64> {
+    let s = s.trim().trim_matches('"');
+    if s.is_empty() {
+        return None;
+    }
+    let v: f64 = if decimal_comma {
+        s.replace(',', ".").parse().ok()?
+    } else {
+        s.parse().ok()?
+    };
+    v.is_finite().then_some(v)
+}
+
+/// Parse CSV text (comma- or semicolon-separated; with `;` a decimal comma is accepted;
+/// CRLF and a UTF-8 byte-order mark are accepted).
+pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| err(path, None, "the file is empty"))?;
+    let sep = if header.contains(';') && !header.contains(',') {
+        ';'
+    } else {
+        ','
+    };
+    let names: Vec<String> = header
+        .split(sep)
+        .map(|s| s.trim().trim_matches('"').to_string())
+        .collect();
+    let find = |n: &str| names.iter().position(|h| h.eq_ignore_ascii_case(n));
+    let [ct, csp, cpv, cop] = &o.columns;
+    let it = find(ct);
+    let isp = find(csp);
+    let ipv = find(cpv).ok_or_else(|| {
+        err(
+            path,
+            Some(1),
+            format!("no '{cpv}' column in the header {names:?} (set the PV column name)"),
+        )
+    })?;
+    let iop = find(cop).ok_or_else(|| {
+        err(
+            path,
+            Some(1),
+            format!("no '{cop}' column in the header {names:?} (set the OP column name)"),
+        )
+    })?;
+    if it.is_none() && o.ts.is_none() {
+        return Err(err(
+            path,
+            Some(1),
+            format!("no '{ct}' time column in the header {names:?}: give the sampling time (--ts)"),
+        ));
+    }
+    let dc = sep == ';';
+    let mut t = Vec::new();
+    let mut sp: Vec<Option<f64>> = Vec::new();
+    let mut pv: Vec<Option<f64>> = Vec::new();
+    let mut op: Vec<Option<f64>> = Vec::new();
+    let mut lineno = Vec::new();
+    for (i, l) in lines {
+        let cells: Vec<&str> = l.split(sep).collect();
+        let line = i + 1;
+        let get = |c: Option<usize>| c.and_then(|c| cells.get(c).copied());
+        let tv = match it {
+            Some(c) if o.ts.is_none() => {
+                Some(parse_cell(get(Some(c)).unwrap_or(""), dc).ok_or_else(|| {
+                    err(
+                        path,
+                        Some(line),
+                        format!(
+                            "time cell '{}' is not a finite number",
+                            get(Some(c)).unwrap_or("")
+                        ),
+                    )
+                })?)
+            }
+            _ => None,
+        };
+        if let Some(tv) = tv {
+            if o.from.is_some_and(|f| tv < f) || o.to.is_some_and(|x| tv > x) {
+                continue;
+            }
+            t.push(tv);
+        }
+        lineno.push(line);
+        sp.push(get(isp).and_then(|s| parse_cell(s, dc)));
+        let p = get(Some(ipv)).and_then(|s| parse_cell(s, dc));
+        let u = get(Some(iop)).and_then(|s| parse_cell(s, dc));
+        if (p.is_none() || u.is_none()) && o.missing == Missing::Reject {
+            return Err(err(
+                path,
+                Some(line),
+                format!(
+                    "empty or non-numeric {} cell (choose --missing interpolate or drop to repair)",
+                    if p.is_none() { "pv" } else { "op" }
+                ),
+            ));
+        }
+        pv.push(p);
+        op.push(u);
+    }
+    let n0 = pv.len();
+    // Sampling time and time checks.
+    let ts = match o.ts {
+        Some(ts) => {
+            if !ts.is_finite() || ts <= 0.0 {
+                return Err(err(
+                    path,
+                    None,
+                    format!("the sampling time must be > 0, got {ts}"),
+                ));
+            }
+            ts
+        }
+        None => {
+            for k in 1..t.len() {
+                if t[k] <= t[k - 1] {
+                    return Err(err(
+                        path,
+                        Some(lineno[k]),
+                        format!(
+                            "time {} is not after the previous {}: time must increase",
+                            t[k],
+                            t[k - 1]
+                        ),
+                    ));
+                }
+            }
+            if t.len() < 2 {
+                return Err(err(
+                    path,
+                    None,
+                    format!("{} samples: at least {} needed", t.len(), o.min_samples),
+                ));
+            }
+            let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+            d.sort_by(f64::total_cmp);
+            let med = d[d.len() / 2];
+            if o.missing != Missing::Drop {
+                for k in 1..t.len() {
+                    let dt = t[k] - t[k - 1];
+                    if (dt - med).abs() > 0.01 * med {
+                        return Err(err(
+                            path,
+                            Some(lineno[k]),
+                            format!(
+                                "irregular sampling: step {dt} against the usual {med} (resample the data, or give --ts to ignore the time column)"
+                            ),
+                        ));
+                    }
+                }
+            }
+            med
+        }
+    };
+    let mut repaired = 0;
+    let fix = |v: Vec<Option<f64>>, name: &str| -> Result<(Vec<f64>, usize), DataError> {
+        let good: Vec<usize> = (0..v.len()).filter(|&i| v[i].is_some()).collect();
+        if good.is_empty() {
+            return Err(err(
+                path,
+                None,
+                format!("the {name} column has no numeric value"),
+            ));
+        }
+        let mut out = vec![0.0; v.len()];
+        let mut n = 0;
+        let mut gi = 0;
+        for i in 0..v.len() {
+            match v[i] {
+                Some(x) => out[i] = x,
+                None => {
+                    n += 1;
+                    while gi + 1 < good.len() && good[gi + 1] < i {
+                        gi += 1;
+                    }
+                    let (a, b) = if good[gi] < i {
+                        (good[gi], good.get(gi + 1).copied())
+                    } else {
+                        (good[gi], None)
+                    };
+                    out[i] = match b {
+                        Some(b) if b > i => {
+                            let f = (i - a) as f64 / (b - a) as f64;
+                            v[a].unwrap() + f * (v[b].unwrap() - v[a].unwrap())
+                        }
+                        _ => v[a].unwrap(),
+                    };
+                }
+            }
+        }
+        Ok((out, n))
+    };
+    let (mut pvv, mut opv, mut tv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut spv: Vec<Option<f64>> = Vec::new();
+    if o.missing == Missing::Drop {
+        for i in 0..n0 {
+            if let (Some(p), Some(u)) = (pv[i], op[i]) {
+                pvv.push(p);
+                opv.push(u);
+                spv.push(sp[i]);
+                if !t.is_empty() {
+                    tv.push(t[i]);
+                }
+            } else {
+                repaired += 1;
+            }
+        }
+    } else {
+        let (p, n1) = fix(pv, "pv")?;
+        let (u, n2) = fix(op, "op")?;
+        repaired = n1.max(n2);
+        pvv = p;
+        opv = u;
+        spv = sp;
+        tv = t;
+    }
+    let n = pvv.len();
+    if n < o.min_samples {
+        return Err(err(
+            path,
+            None,
+            format!("{n} usable samples: at least {} needed", o.min_samples),
+        ));
+    }
+    let spread = |v: &[f64]| {
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    if spread(&pvv) == 0.0 {
+        return Err(err(
+            path,
+            None,
+            "the pv signal is constant: nothing to analyse",
+        ));
+    }
+    if spread(&opv) == 0.0 {
+        return Err(err(
+            path,
+            None,
+            "the op signal is constant: the valve input never moves",
+        ));
+    }
+    let sp_all = spv.iter().all(|s| s.is_some());
+    let sp = if sp_all && !spv.is_empty() {
+        Some(spv.iter().map(|s| s.unwrap()).collect())
+    } else {
+        None
+    };
+    if tv.is_empty() {
+        tv = (0..n).map(|k| k as f64 * ts).collect();
+    }
+    Ok(LoopData {
+        path: path.to_path_buf(),
+        ts,
+        t: tv,
+        sp,
+        pv: pvv,
+        op: opv,
+        repaired,
+    })
+}
+
+/// Read and parse a data file.
+pub fn load(path: &Path, o: &LoadOptions) -> Result<LoopData, DataError> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
+    parse(&text, path, o)
+}
+
+impl LoopData {
+    /// The control error `sp - pv`, or the mean-removed PV (negated) when there is no set point.
+    pub fn error(&self) -> Vec<f64> {
+        match &self.sp {
+            Some(sp) => sp.iter().zip(&self.pv).map(|(s, p)| s - p).collect(),
+            None => {
+                let m = self.pv.iter().sum::<f64>() / self.pv.len() as f64;
+                self.pv.iter().map(|p| m - p).collect()
+            }
+        }
+    }
+}
+
+impl LoopData {
+    /// Data from a simulated trace (for tests and the demo): `t, sp, pv (measured), op`.
+    pub fn from_trace(tr: &crate::sim::Trace, ts: f64, with_setpoint: bool) -> LoopData {
+        LoopData {
+            path: PathBuf::from("<simulation>"),
+            ts,
+            t: tr.t.clone(),
+            sp: with_setpoint.then(|| tr.sp.clone()),
+            pv: tr.pv.clone(),
+            op: tr.op.clone(),
+            repaired: 0,
+        }
+    }
+
+    /// Keep samples `from..to` (indices).
+    pub fn slice(&self, from: usize, to: usize) -> LoopData {
+        let to = to.min(self.pv.len());
+        LoopData {
+            path: self.path.clone(),
+            ts: self.ts,
+            t: self.t[from..to].to_vec(),
+            sp: self.sp.as_ref().map(|s| s[from..to].to_vec()),
+            pv: self.pv[from..to].to_vec(),
+            op: self.op[from..to].to_vec(),
+            repaired: self.repaired,
+        }
+    }
+}

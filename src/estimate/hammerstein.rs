@@ -1,0 +1,313 @@
+//! Model-based stiction estimation (paper section 3.1.2): a grid over the band `d`; for each
+//! `d` the one-parameter model (eq 1) turns OP into a stem signal, the linear part is
+//! identified by ARX least squares with orders chosen by AIC, and the fit is scored by the
+//! mean square error of the model's simulated PV. The band is the minimiser (refined).
+
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+/// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`.
+pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
+    let mut x = op[0];
+    op.iter()
+        .map(|&u| {
+            if (u - x).abs() > d {
+                x = u;
+            }
+            x
+        })
+        .collect()
+}
+
+/// An identified linear model `y_k = -sum a_i y_{k-i} + sum b_j x_{k-nk-j} + sum c_l e_{k-l} + k0`.
+#[derive(Debug, Clone, Serialize)]
+pub struct LinearModel {
+    /// "arx" or "armax".
+    pub kind: &'static str,
+    /// AR coefficients `a_1..a_na`.
+    pub a: Vec<f64>,
+    /// Input coefficients `b_0..b_{nb-1}`.
+    pub b: Vec<f64>,
+    /// Input delay (samples).
+    pub nk: usize,
+    /// MA coefficients (ARMAX).
+    pub c: Vec<f64>,
+    /// Intercept.
+    pub k0: f64,
+    /// Residual variance (one-step).
+    pub sigma2: f64,
+    /// Akaike information criterion `N ln(sigma2) + 2 p`.
+    pub aic: f64,
+    /// Steady-state gain `sum b / (1 + sum a)`.
+    pub gain: f64,
+}
+
+fn lag_start(na: usize, nb: usize, nk: usize, nc: usize) -> usize {
+    na.max(nk + nb - 1).max(nc) + 1
+}
+
+/// Least squares with regressors built by `row(k, out)` for `k` in `k0..n`.
+fn lstsq(
+    n: usize,
+    k0: usize,
+    p: usize,
+    y: &[f64],
+    row: impl Fn(usize, &mut [f64]),
+) -> Option<(DVector<f64>, f64)> {
+    let mut xtx = DMatrix::<f64>::zeros(p, p);
+    let mut xty = DVector::<f64>::zeros(p);
+    let mut r = vec![0.0; p];
+    for k in k0..n {
+        row(k, &mut r);
+        for i in 0..p {
+            xty[i] += r[i] * y[k];
+            for j in i..p {
+                xtx[(i, j)] += r[i] * r[j];
+            }
+        }
+    }
+    for i in 0..p {
+        for j in 0..i {
+            xtx[(i, j)] = xtx[(j, i)];
+        }
+    }
+    let scale = (0..p).map(|i| xtx[(i, i)]).fold(0.0, f64::max).max(1e-300);
+    for i in 0..p {
+        xtx[(i, i)] += 1e-12 * scale;
+    }
+    let th = xtx.cholesky()?.solve(&xty);
+    let mut sse = 0.0;
+    for k in k0..n {
+        row(k, &mut r);
+        let e = y[k] - r.iter().zip(th.iter()).map(|(a, b)| a * b).sum::<f64>();
+        sse += e * e;
+    }
+    Some((th, sse / (n - k0) as f64))
+}
+
+/// ARX fit of orders (na, nb, nk).
+pub fn arx(y: &[f64], x: &[f64], na: usize, nb: usize, nk: usize) -> Option<LinearModel> {
+    let n = y.len();
+    let k0 = lag_start(na, nb, nk, 0);
+    if n < k0 + 10 * (na + nb + 1) {
+        return None;
+    }
+    let p = na + nb + 1;
+    let (th, s2) = lstsq(n, k0, p, y, |k, r| {
+        for i in 0..na {
+            r[i] = -y[k - 1 - i];
+        }
+        for j in 0..nb {
+            r[na + j] = x[k - nk - j];
+        }
+        r[p - 1] = 1.0;
+    })?;
+    let a: Vec<f64> = th.iter().take(na).copied().collect();
+    let b: Vec<f64> = th.iter().skip(na).take(nb).copied().collect();
+    let den = 1.0 + a.iter().sum::<f64>();
+    Some(LinearModel {
+        kind: "arx",
+        gain: b.iter().sum::<f64>() / den,
+        a,
+        b,
+        nk,
+        c: vec![],
+        k0: th[p - 1],
+        sigma2: s2,
+        aic: (n - k0) as f64 * s2.max(1e-300).ln() + 2.0 * p as f64,
+    })
+}
+
+/// ARMAX fit by pseudo-linear regression (extended least squares, 10 passes) starting from
+/// the ARX residuals.
+pub fn armax(
+    y: &[f64],
+    x: &[f64],
+    na: usize,
+    nb: usize,
+    nk: usize,
+    nc: usize,
+) -> Option<LinearModel> {
+    let n = y.len();
+    let k0 = lag_start(na, nb, nk, nc);
+    let p = na + nb + nc + 1;
+    if n < k0 + 10 * p {
+        return None;
+    }
+    let mut e = vec![0.0; n];
+    let mut last = None;
+    for _ in 0..10 {
+        let (th, s2) = lstsq(n, k0, p, y, |k, r| {
+            for i in 0..na {
+                r[i] = -y[k - 1 - i];
+            }
+            for j in 0..nb {
+                r[na + j] = x[k - nk - j];
+            }
+            for l in 0..nc {
+                r[na + nb + l] = e[k - 1 - l];
+            }
+            r[p - 1] = 1.0;
+        })?;
+        // New residuals, recursively.
+        let mut ne = vec![0.0; n];
+        for k in k0..n {
+            let mut pred = th[p - 1];
+            for i in 0..na {
+                pred -= th[i] * y[k - 1 - i];
+            }
+            for j in 0..nb {
+                pred += th[na + j] * x[k - nk - j];
+            }
+            for l in 0..nc {
+                pred += th[na + nb + l] * ne[k - 1 - l];
+            }
+            ne[k] = y[k] - pred;
+        }
+        e = ne;
+        last = Some((th, s2));
+    }
+    let (th, _) = last?;
+    let s2 = e[k0..].iter().map(|v| v * v).sum::<f64>() / (n - k0) as f64;
+    if !s2.is_finite() {
+        return None;
+    }
+    let a: Vec<f64> = th.iter().take(na).copied().collect();
+    let b: Vec<f64> = th.iter().skip(na).take(nb).copied().collect();
+    let c: Vec<f64> = th.iter().skip(na + nb).take(nc).copied().collect();
+    let den = 1.0 + a.iter().sum::<f64>();
+    Some(LinearModel {
+        kind: "armax",
+        gain: b.iter().sum::<f64>() / den,
+        a,
+        b,
+        nk,
+        c,
+        k0: th[p - 1],
+        sigma2: s2,
+        aic: (n - k0) as f64 * s2.max(1e-300).ln() + 2.0 * p as f64,
+    })
+}
+
+/// Mean square error of the model's simulated output (from the input only, started on
+/// the measured output), or infinity if the simulation runs away.
+pub fn simulation_mse(m: &LinearModel, y: &[f64], x: &[f64]) -> f64 {
+    let n = y.len();
+    let k0 = lag_start(m.a.len(), m.b.len(), m.nk, 0);
+    let mut yh = y[..k0.min(n)].to_vec();
+    let bound = 1e6 * (1.0 + y.iter().fold(0.0f64, |s, v| s.max(v.abs())));
+    let mut sse = 0.0;
+    for k in k0..n {
+        let mut v = m.k0;
+        for (i, a) in m.a.iter().enumerate() {
+            v -= a * yh[k - 1 - i];
+        }
+        for (j, b) in m.b.iter().enumerate() {
+            v += b * x[k - m.nk - j];
+        }
+        if !(v.abs() < bound) {
+            return f64::INFINITY;
+        }
+        yh.push(v);
+        sse += (y[k] - v).powi(2);
+    }
+    sse / (n - k0).max(1) as f64
+}
+
+/// Orders searched.
+const NA: [usize; 2] = [1, 2];
+const NB: [usize; 2] = [1, 2];
+
+/// Best ARX by AIC over the order grid for input `x`; delays `nks`.
+pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
+    let mut best: Option<LinearModel> = None;
+    for &na in &NA {
+        for &nb in &NB {
+            for &nk in nks {
+                if let Some(m) = arx(y, x, na, nb, nk)
+                    && best.as_ref().is_none_or(|b| m.aic < b.aic)
+                {
+                    best = Some(m);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Result of the model-based grid search.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelResult {
+    /// Estimated band (% of span).
+    pub d: f64,
+    /// `(d, MSE)` over the grid (coarse and refined, sorted by d).
+    pub curve: Vec<(f64, f64)>,
+    /// MSE at the minimiser.
+    pub mse: f64,
+    /// MSE without stiction (d = 0).
+    pub mse_linear: f64,
+    /// The identified linear part at the minimiser (ARX or ARMAX, whichever has the lower AIC).
+    pub model: Option<LinearModel>,
+    /// Stiction detected: the best band explains the PV clearly better than no band
+    /// (MSE at most 70% of the linear model's) and is positive.
+    pub stiction: bool,
+}
+
+/// Grid search over `d` in `[0, peak-to-peak(op)]` (31 points, then 21 around the best).
+pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelResult {
+    let n = op.len();
+    let lo = op.iter().cloned().fold(f64::MAX, f64::min);
+    let hi = op.iter().cloned().fold(f64::MIN, f64::max);
+    let span = hi - lo;
+    // Delays up to a tenth of the oscillation period.
+    let maxk = period_samples
+        .map_or(10, |p| ((p / 10.0) as usize).clamp(1, 50))
+        .min(n / 20);
+    let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
+    nks.retain(|&k| k <= maxk.max(1));
+    let score = |d: f64| -> (f64, Option<LinearModel>) {
+        let x = stem(op, d);
+        if x.iter().all(|v| *v == x[0]) {
+            return (f64::INFINITY, None);
+        }
+        match best_arx(pv, &x, &nks) {
+            Some(m) => (simulation_mse(&m, pv, &x), Some(m)),
+            None => (f64::INFINITY, None),
+        }
+    };
+    let mut curve: Vec<(f64, f64)> = Vec::new();
+    let coarse: Vec<f64> = (0..31).map(|i| span * 0.95 * i as f64 / 30.0).collect();
+    for &d in &coarse {
+        curve.push((d, score(d).0));
+    }
+    let best = |c: &[(f64, f64)]| {
+        c.iter()
+            .copied()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0.0, f64::INFINITY))
+    };
+    let (d0, _) = best(&curve);
+    let step = span * 0.95 / 30.0;
+    for i in 0..21 {
+        let d = (d0 - step + 2.0 * step * i as f64 / 20.0).max(0.0);
+        curve.push((d, score(d).0));
+    }
+    curve.sort_by(|a, b| a.0.total_cmp(&b.0));
+    curve.dedup_by(|a, b| a.0 == b.0);
+    let (d, mse) = best(&curve);
+    let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1);
+    let x = stem(op, d);
+    let model =
+        best_arx(pv, &x, &nks).map(|m| match armax(pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
+            Some(am) if am.aic < m.aic => am,
+            _ => m,
+        });
+    ModelResult {
+        d,
+        stiction: d > 0.0 && mse.is_finite() && mse <= 0.7 * mse_linear,
+        curve,
+        mse,
+        mse_linear,
+        model,
+    }
+}

@@ -1,0 +1,107 @@
+//! Oscillation detection: zero crossings with hysteresis, cycle periods and amplitudes, and
+//! a regularity index in the manner of Thornhill et al. (2003): `r = mean(T) / (3 std(T))`.
+
+use serde::Serialize;
+
+/// Mean of a slice.
+pub fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Standard deviation.
+pub fn std(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+/// Centred moving average of width `w` (odd, clipped at the ends).
+pub fn smooth(v: &[f64], w: usize) -> Vec<f64> {
+    let h = w / 2;
+    if h == 0 {
+        return v.to_vec();
+    }
+    let mut pre = vec![0.0; v.len() + 1];
+    for i in 0..v.len() {
+        pre[i + 1] = pre[i] + v[i];
+    }
+    (0..v.len())
+        .map(|i| {
+            let a = i.saturating_sub(h);
+            let b = (i + h + 1).min(v.len());
+            (pre[b] - pre[a]) / (b - a) as f64
+        })
+        .collect()
+}
+
+/// Oscillation summary of one signal.
+#[derive(Debug, Clone, Serialize)]
+pub struct Oscillation {
+    /// Indices of upward crossings (cycle starts).
+    pub up: Vec<usize>,
+    /// Full cycles found.
+    pub cycles: usize,
+    /// Mean period (time units).
+    pub period: f64,
+    /// Regularity index `mean(T) / (3 std(T))` (> 1: regular).
+    pub regularity: f64,
+    /// Mean peak-to-peak amplitude per cycle.
+    pub amplitude: f64,
+    /// Whether the signal oscillates regularly (at least 5 cycles and r > 1).
+    pub regular: bool,
+}
+
+/// Analyse a signal sampled at `ts`: mean removed, light smoothing, crossings with a
+/// hysteresis band of 0.2 standard deviations so that noise does not make crossings.
+pub fn detect(x: &[f64], ts: f64) -> Oscillation {
+    let m = mean(x);
+    let raw: Vec<f64> = x.iter().map(|v| v - m).collect();
+    let y = smooth(&raw, 5);
+    let band = 0.2 * std(&y);
+    let mut up = Vec::new();
+    let mut down = Vec::new();
+    let mut state = 0i8;
+    for (i, &v) in y.iter().enumerate() {
+        if v > band && state <= 0 {
+            if state < 0 {
+                up.push(i);
+            }
+            state = 1;
+        } else if v < -band && state >= 0 {
+            if state > 0 {
+                down.push(i);
+            }
+            state = -1;
+        }
+    }
+    let periods: Vec<f64> = up.windows(2).map(|w| (w[1] - w[0]) as f64 * ts).collect();
+    let cycles = periods.len();
+    let (period, regularity) = if cycles >= 2 {
+        let p = mean(&periods);
+        let s = std(&periods);
+        (
+            p,
+            if s > 0.0 {
+                p / (3.0 * s)
+            } else {
+                f64::INFINITY
+            },
+        )
+    } else {
+        (f64::NAN, 0.0)
+    };
+    let amps: Vec<f64> = up
+        .windows(2)
+        .map(|w| {
+            let c = &y[w[0]..w[1]];
+            c.iter().cloned().fold(f64::MIN, f64::max) - c.iter().cloned().fold(f64::MAX, f64::min)
+        })
+        .collect();
+    Oscillation {
+        cycles,
+        period,
+        regularity: regularity.min(1e6),
+        amplitude: if amps.is_empty() { 0.0 } else { mean(&amps) },
+        regular: cycles >= 5 && regularity > 1.0,
+        up,
+    }
+}

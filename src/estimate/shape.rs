@@ -1,0 +1,256 @@
+//! Shape-based stiction detection (paper section 3.1.1, Table 3): split OP and PV into
+//! cycles, compare each with templates by dynamic time warping, and report stiction when
+//! the OP/PV pair matches the loop type's sticky pattern.
+
+use serde::Serialize;
+
+use crate::estimate::oscillation::{mean, smooth};
+
+/// Template shapes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// Square wave.
+    Square,
+    /// Triangle with sharp corners.
+    TriangularSharp,
+    /// Triangle with rounded corners.
+    TriangularSmooth,
+    /// Sine.
+    Sinusoidal,
+    /// Rectangular pulse (30% duty).
+    Rectangular,
+    /// Parabolic arches.
+    Parabolic,
+}
+
+/// All templates.
+pub const SHAPES: [Shape; 6] = [
+    Shape::Square,
+    Shape::TriangularSharp,
+    Shape::TriangularSmooth,
+    Shape::Sinusoidal,
+    Shape::Rectangular,
+    Shape::Parabolic,
+];
+
+/// Loop types of Table 3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum LoopType {
+    /// Fast process (flow).
+    Flow,
+    /// Slow process (pressure).
+    Pressure,
+    /// Slow process (temperature).
+    Temperature,
+    /// Integrating process (level), also level with PI control.
+    Level,
+    /// Anything else (concentration, analyser, unknown): any sticky pattern of Table 3.
+    Other,
+}
+
+impl LoopType {
+    /// From the one-letter codes of the ISDB metadata (F, P, T, L, Q, A).
+    pub fn from_code(c: &str) -> LoopType {
+        match c.trim().to_ascii_uppercase().as_str() {
+            "F" => LoopType::Flow,
+            "P" => LoopType::Pressure,
+            "T" => LoopType::Temperature,
+            "L" => LoopType::Level,
+            _ => LoopType::Other,
+        }
+    }
+
+    /// The sticky (OP, PV) patterns of Table 3 for this loop type.
+    pub fn sticky_patterns(self) -> Vec<(Shape, Shape)> {
+        use Shape::*;
+        let flow = vec![(TriangularSharp, Square), (Rectangular, Rectangular)];
+        let slow = vec![(TriangularSmooth, Sinusoidal)];
+        let level = vec![
+            (TriangularSharp, TriangularSharp),
+            (TriangularSharp, Parabolic),
+        ];
+        match self {
+            LoopType::Flow => flow,
+            LoopType::Pressure | LoopType::Temperature => slow,
+            LoopType::Level => level,
+            LoopType::Other => [flow, slow, level].concat(),
+        }
+    }
+}
+
+/// Template of `shape` with `n` samples, one period starting at an upward zero crossing,
+/// scaled to peak 1.
+pub fn template(shape: Shape, n: usize) -> Vec<f64> {
+    let tri = |p: f64| {
+        let q = (p + 0.25).rem_euclid(1.0);
+        if q < 0.5 {
+            4.0 * q - 1.0
+        } else {
+            3.0 - 4.0 * q
+        }
+    };
+    let v: Vec<f64> = (0..n)
+        .map(|i| {
+            let p = i as f64 / n as f64;
+            let s = (2.0 * std::f64::consts::PI * p).sin();
+            match shape {
+                Shape::Sinusoidal => s,
+                Shape::Square => {
+                    if p < 0.5 {
+                        1.0
+                    } else {
+                        -1.0
+                    }
+                }
+                Shape::TriangularSharp => tri(p),
+                Shape::TriangularSmooth => 0.5 * (tri(p) + s),
+                Shape::Rectangular => {
+                    if p < 0.3 {
+                        1.0
+                    } else {
+                        -3.0 / 7.0
+                    }
+                }
+                Shape::Parabolic => {
+                    let q = (2.0 * p).fract();
+                    let a = 4.0 * q * (1.0 - q);
+                    if p < 0.5 { a } else { -a }
+                }
+            }
+        })
+        .collect();
+    normalize(&v)
+}
+
+/// Remove the mean and scale to unit peak magnitude.
+pub fn normalize(v: &[f64]) -> Vec<f64> {
+    let m = mean(v);
+    let c: Vec<f64> = v.iter().map(|x| x - m).collect();
+    let a = c.iter().fold(0.0f64, |s, x| s.max(x.abs()));
+    if a == 0.0 {
+        c
+    } else {
+        c.iter().map(|x| x / a).collect()
+    }
+}
+
+/// Linear resampling of `v` to `n` points.
+pub fn resample(v: &[f64], n: usize) -> Vec<f64> {
+    if v.len() == 1 {
+        return vec![v[0]; n];
+    }
+    (0..n)
+        .map(|i| {
+            let x = i as f64 * (v.len() - 1) as f64 / (n - 1).max(1) as f64;
+            let k = (x.floor() as usize).min(v.len() - 2);
+            let f = x - k as f64;
+            v[k] + f * (v[k + 1] - v[k])
+        })
+        .collect()
+}
+
+/// Dynamic time warping distance between `a` and `b` with cost `|a_i - b_j|` and a
+/// Sakoe-Chiba window of half-width `w` (widened to `|len a - len b|` when needed).
+pub fn dtw(a: &[f64], b: &[f64], w: usize) -> f64 {
+    let (n, m) = (a.len(), b.len());
+    if n == 0 || m == 0 {
+        return if n == m { 0.0 } else { f64::INFINITY };
+    }
+    let w = w.max(n.abs_diff(m));
+    let inf = f64::INFINITY;
+    let mut prev = vec![inf; m + 1];
+    let mut cur = vec![inf; m + 1];
+    prev[0] = 0.0;
+    for i in 1..=n {
+        cur.iter_mut().for_each(|c| *c = inf);
+        let lo = i.saturating_sub(w).max(1);
+        let hi = (i + w).min(m);
+        for j in lo..=hi {
+            let c = (a[i - 1] - b[j - 1]).abs();
+            cur[j] = c + prev[j].min(cur[j - 1]).min(prev[j - 1]);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[m]
+}
+
+/// The closest template of a cycle and its DTW distance.
+pub fn classify(cycle: &[f64]) -> (Shape, f64) {
+    const N: usize = 64;
+    let c = normalize(&resample(cycle, N));
+    SHAPES
+        .iter()
+        .map(|&s| (s, dtw(&c, &template(s, N), N / 10)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap()
+}
+
+/// Shape-based result.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapeResult {
+    /// Cycles analysed.
+    pub cycles: usize,
+    /// Class of each analysed cycle: (OP, PV).
+    pub classes: Vec<(Shape, Shape)>,
+    /// Share of sticky cycles.
+    pub confidence: f64,
+    /// Stiction detected (confidence >= 0.5 over at least 3 cycles).
+    pub stiction: bool,
+    /// Largest peak-to-peak OP amplitude over the analysed cycles (% of span).
+    pub d: f64,
+    /// Median peak-to-peak OP amplitude.
+    pub d_median: f64,
+}
+
+/// Classify the OP cycles (split at the OP's own upward crossings `up_op`) and the PV
+/// cycles (split at the PV's own upward crossings `up_pv`), at most 50 of each, pair them in
+/// order, and compare with the sticky patterns of `loop_type`.
+pub fn analyse(
+    op: &[f64],
+    pv: &[f64],
+    up_op: &[usize],
+    up_pv: &[usize],
+    loop_type: LoopType,
+) -> ShapeResult {
+    let pats = loop_type.sticky_patterns();
+    let cyc = |v: &[f64], up: &[usize]| -> Vec<(usize, usize)> {
+        up.windows(2)
+            .filter(|w| w[1] - w[0] >= 8)
+            .map(|w| (w[0], w[1]))
+            .take(50)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .map(|(a, b)| (a, b.min(v.len())))
+            .collect()
+    };
+    let co = cyc(op, up_op);
+    let cp = cyc(pv, up_pv);
+    let mut classes = Vec::new();
+    let mut p2p = Vec::new();
+    for (&(a, b), &(c, d)) in co.iter().zip(&cp) {
+        let opc = &op[a..b];
+        let (so, _) = classify(opc);
+        let (sp, _) = classify(&pv[c..d]);
+        classes.push((so, sp));
+        let sm = smooth(opc, ((b - a) / 20) | 1);
+        p2p.push(
+            sm.iter().cloned().fold(f64::MIN, f64::max)
+                - sm.iter().cloned().fold(f64::MAX, f64::min),
+        );
+    }
+    let sticky = classes.iter().filter(|c| pats.contains(c)).count();
+    let n = classes.len();
+    let confidence = if n > 0 { sticky as f64 / n as f64 } else { 0.0 };
+    let mut s = p2p.clone();
+    s.sort_by(f64::total_cmp);
+    ShapeResult {
+        cycles: n,
+        classes,
+        confidence,
+        stiction: n >= 3 && confidence >= 0.5,
+        d: s.last().copied().unwrap_or(0.0),
+        d_median: if s.is_empty() { 0.0 } else { s[s.len() / 2] },
+    }
+}
