@@ -6,9 +6,15 @@
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-/// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`.
+/// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`, starting at `op[0]`.
 pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
-    let mut x = op[0];
+    stem_from(op, d, op[0])
+}
+
+/// Eq 1 from the initial stem position `x0` (unknown in recorded data: the stem may sit
+/// anywhere within the band around the first OP value).
+pub fn stem_from(op: &[f64], d: f64, x0: f64) -> Vec<f64> {
+    let mut x = x0;
     op.iter()
         .map(|&u| {
             if (u - x).abs() > d {
@@ -46,6 +52,8 @@ fn lag_start(na: usize, nb: usize, nk: usize, nc: usize) -> usize {
     na.max(nk + nb - 1).max(nc) + 1
 }
 
+// Rows are built from lagged indices of several series: index loops are the clear form.
+#[allow(clippy::needless_range_loop)]
 /// Least squares with regressors built by `row(k, out)` for `k` in `k0..n`.
 fn lstsq(
     n: usize,
@@ -205,7 +213,8 @@ pub fn simulation_mse(m: &LinearModel, y: &[f64], x: &[f64]) -> f64 {
         for (j, b) in m.b.iter().enumerate() {
             v += b * x[k - m.nk - j];
         }
-        if !(v.abs() < bound) {
+        let bounded = v.abs() < bound; // false for NaN too
+        if !bounded {
             return f64::INFINITY;
         }
         yh.push(v);
@@ -215,16 +224,46 @@ pub fn simulation_mse(m: &LinearModel, y: &[f64], x: &[f64]) -> f64 {
 }
 
 /// Orders searched.
-const NA: [usize; 2] = [1, 2];
+const NA: [usize; 3] = [1, 2, 3];
 const NB: [usize; 2] = [1, 2];
 
-/// Best ARX by AIC over the order grid for input `x`; delays `nks`.
+/// Block means of `v` over blocks of `q` samples (anti-aliased decimation).
+pub fn decimate(v: &[f64], q: usize) -> Vec<f64> {
+    if q <= 1 {
+        return v.to_vec();
+    }
+    v.chunks_exact(q)
+        .map(|c| c.iter().sum::<f64>() / q as f64)
+        .collect()
+}
+
+/// Whether the AR polynomial `1 + a_1 z^-1 + ... ` has all roots strictly inside the unit
+/// circle (a stable model whose simulated output cannot run away).
+pub fn ar_stable(a: &[f64]) -> bool {
+    let n = a.len();
+    if n == 0 {
+        return true;
+    }
+    let mut c = DMatrix::<f64>::zeros(n, n);
+    for j in 0..n {
+        c[(0, j)] = -a[j];
+    }
+    for i in 1..n {
+        c[(i, i - 1)] = 1.0;
+    }
+    c.complex_eigenvalues()
+        .iter()
+        .all(|z| z.norm() < 1.0 - 1e-9)
+}
+
+/// Best stable ARX by AIC over the order grid for input `x`; delays `nks`.
 pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
     let mut best: Option<LinearModel> = None;
     for &na in &NA {
         for &nb in &NB {
             for &nk in nks {
                 if let Some(m) = arx(y, x, na, nb, nk)
+                    && ar_stable(&m.a)
                     && best.as_ref().is_none_or(|b| m.aic < b.aic)
                 {
                     best = Some(m);
@@ -251,6 +290,8 @@ pub struct ModelResult {
     /// Stiction detected: the best band explains the PV clearly better than no band
     /// (MSE at most 70% of the linear model's) and is positive.
     pub stiction: bool,
+    /// Decimation factor of the identification (block means of this many samples).
+    pub decimation: usize,
 }
 
 /// Grid search over `d` in `[0, peak-to-peak(op)]` (31 points, then 21 around the best).
@@ -259,22 +300,47 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     let lo = op.iter().cloned().fold(f64::MAX, f64::min);
     let hi = op.iter().cloned().fold(f64::MIN, f64::max);
     let span = hi - lo;
+    // The linear part is identified on block means over about 1/40 of the oscillation
+    // period (the stem itself is computed at the full rate), so that low ARX orders suffice
+    // and the grid stays fast.
+    let q = period_samples
+        .map_or(1, |p| (p / 40.0).floor() as usize)
+        .clamp(1, (n / 400).max(1));
+    let pvq = decimate(pv, q);
+    let pv = &pvq[..];
+    let nq = pv.len();
     // Delays up to a tenth of the oscillation period.
     let maxk = period_samples
-        .map_or(10, |p| ((p / 10.0) as usize).clamp(1, 50))
-        .min(n / 20);
+        .map_or(10, |p| ((p / q as f64 / 10.0) as usize).clamp(1, 50))
+        .min(nq / 20);
+    // No delay 0: with the current OP as a regressor the fit would find the controller's
+    // own (inverse) law instead of the process (closed-loop identifiability).
     let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
     nks.retain(|&k| k <= maxk.max(1));
-    let score = |d: f64| -> (f64, Option<LinearModel>) {
-        let x = stem(op, d);
-        if x.iter().all(|v| *v == x[0]) {
-            return (f64::INFINITY, None);
+    // For each band the initial stem position is searched too (17 positions in the band):
+    // with eq 1 a wrong start shifts every later jump, for the whole record.
+    let score_x0 = |d: f64| -> (f64, f64) {
+        let mut best = (f64::INFINITY, op[0]);
+        for i in 0..17 {
+            let f = -0.999 + 1.998 * i as f64 / 16.0;
+            let x0 = op[0] + f * d;
+            let x = decimate(&stem_from(op, d, x0), q);
+            if x.iter().all(|v| *v == x[0]) {
+                continue;
+            }
+            if let Some(m) = best_arx(pv, &x, &nks) {
+                let v = simulation_mse(&m, pv, &x);
+                if v < best.0 {
+                    best = (v, x0);
+                }
+            }
+            if d == 0.0 {
+                break;
+            }
         }
-        match best_arx(pv, &x, &nks) {
-            Some(m) => (simulation_mse(&m, pv, &x), Some(m)),
-            None => (f64::INFINITY, None),
-        }
+        best
     };
+    let score = |d: f64| -> (f64, Option<LinearModel>) { (score_x0(d).0, None) };
     let mut curve: Vec<(f64, f64)> = Vec::new();
     let coarse: Vec<f64> = (0..31).map(|i| span * 0.95 * i as f64 / 30.0).collect();
     for &d in &coarse {
@@ -296,7 +362,7 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     curve.dedup_by(|a, b| a.0 == b.0);
     let (d, mse) = best(&curve);
     let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1);
-    let x = stem(op, d);
+    let x = decimate(&stem_from(op, d, score_x0(d).1), q);
     let model =
         best_arx(pv, &x, &nks).map(|m| match armax(pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
             Some(am) if am.aic < m.aic => am,
@@ -309,5 +375,6 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
         mse,
         mse_linear,
         model,
+        decimation: q,
     }
 }

@@ -136,14 +136,15 @@ pub fn normalize(v: &[f64]) -> Vec<f64> {
     }
 }
 
-/// Linear resampling of `v` to `n` points.
+/// Linear resampling of one cycle `v` (samples at phases `i / len`) to `n` points at phases
+/// `i / n`, the convention of [`template`]; the last interval is extrapolated linearly.
 pub fn resample(v: &[f64], n: usize) -> Vec<f64> {
     if v.len() == 1 {
         return vec![v[0]; n];
     }
     (0..n)
         .map(|i| {
-            let x = i as f64 * (v.len() - 1) as f64 / (n - 1).max(1) as f64;
+            let x = i as f64 * v.len() as f64 / n as f64;
             let k = (x.floor() as usize).min(v.len() - 2);
             let f = x - k as f64;
             v[k] + f * (v[k + 1] - v[k])

@@ -1,0 +1,235 @@
+//! Stiction estimation: DTW, templates, ARX/AIC, the model-based grid, data loading errors.
+
+mod common;
+
+use common::load_with;
+use knockopt::estimate::data::{LoadOptions, LoopData, Missing, parse};
+use knockopt::estimate::hammerstein::{ar_stable, arx, best_arx, estimate as model_estimate, stem};
+use knockopt::estimate::oscillation::detect;
+use knockopt::estimate::shape::{SHAPES, Shape, classify, dtw, template};
+use knockopt::problem::{RawNoise, RawValve};
+use knockopt::sim::{Exogenous, Trace, rollout};
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+
+#[test]
+fn dtw_hand_computed_cases() {
+    assert_eq!(dtw(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0], 1), 0.0);
+    // A repeated sample warps for free.
+    assert_eq!(dtw(&[1.0, 2.0, 3.0], &[1.0, 2.0, 2.0, 3.0], 1), 0.0);
+    // [0, 1] vs [1, 0]: best path costs |0-1| + |1-1|... = min over paths = 2? paths:
+    // (0,0)(1,1): 1 + 1 = 2; (0,0)(0,1)(1,1): 1 + 0 + 1 = 2; (0,0)(1,0)(1,1): 1 + 0 + 1 = 2.
+    assert_eq!(dtw(&[0.0, 1.0], &[1.0, 0.0], 1), 2.0);
+    // Window 0 forces the diagonal: sum of |a_i - b_i|.
+    assert_eq!(dtw(&[0.0, 0.0, 5.0], &[0.0, 5.0, 5.0], 0), 5.0);
+    assert_eq!(dtw(&[0.0, 0.0, 5.0], &[0.0, 5.0, 5.0], 1), 0.0);
+    assert!(dtw(&[], &[1.0], 1).is_infinite());
+}
+
+#[test]
+fn each_template_is_classified_clean_and_noisy() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for &s in &SHAPES {
+        for n in [48usize, 80, 150] {
+            let t = template(s, n);
+            assert_eq!(classify(&t).0, s, "clean {s:?} at {n} samples");
+            // Uniform noise of +-2% of the amplitude: parabolic arches and a sine differ by at
+            // most 4.3% of the amplitude, so larger noise makes those two indistinguishable.
+            let noisy: Vec<f64> = t
+                .iter()
+                .map(|x| x + 0.04 * (rng.random::<f64>() - 0.5))
+                .collect();
+            assert_eq!(classify(&noisy).0, s, "noisy {s:?} at {n} samples");
+            // Amplitude and offset do not matter.
+            let scaled: Vec<f64> = t.iter().map(|x| 40.0 + 3.0 * x).collect();
+            assert_eq!(classify(&scaled).0, s);
+        }
+    }
+    assert_ne!(
+        template(Shape::TriangularSharp, 64),
+        template(Shape::TriangularSmooth, 64)
+    );
+}
+
+#[test]
+fn arx_recovers_known_coefficients_and_aic_picks_the_order() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let n = 4000;
+    let x: Vec<f64> = (0..n)
+        .map(|k| if (k / 37) % 2 == 0 { 1.0 } else { -1.0 } + 0.3 * rng.random::<f64>())
+        .collect();
+    // y_k = 1.2 y_{k-1} - 0.5 y_{k-2} + 0.4 x_{k-2} + 0.2 + e
+    let mut y = vec![0.0; n];
+    for k in 2..n {
+        y[k] = 1.2 * y[k - 1] - 0.5 * y[k - 2]
+            + 0.4 * x[k - 2]
+            + 0.2
+            + 0.01 * (rng.random::<f64>() - 0.5);
+    }
+    let m = arx(&y, &x, 2, 1, 2).unwrap();
+    assert!(
+        (m.a[0] + 1.2).abs() < 0.01 && (m.a[1] - 0.5).abs() < 0.01,
+        "{:?}",
+        m.a
+    );
+    assert!((m.b[0] - 0.4).abs() < 0.01, "{:?}", m.b);
+    assert!((m.k0 - 0.2).abs() < 0.01);
+    let best = best_arx(&y, &x, &[1, 2, 3]).unwrap();
+    assert_eq!((best.a.len(), best.nk), (2, 2), "AIC chose {:?}", best);
+}
+
+fn simulated(d: f64, noise: f64) -> LoopData {
+    let cfg = load_with("level-d4.toml", |p| {
+        p.valve = RawValve::OneParameter { d };
+        p.noise = Some(RawNoise {
+            std: noise,
+            seed: 4,
+        });
+        p.knocker = None;
+        p.timing.duration = 3600.0;
+        p.timing.knocker_on = 3000.0;
+    });
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, 4), None, &mut tr).unwrap();
+    LoopData::from_trace(&tr, cfg.timing.h, true).slice(1200, 7200)
+}
+
+#[test]
+fn model_based_grid_finds_stiction_on_a_noise_free_sticky_loop() {
+    // Detection only: the band itself is not yet recovered to the accuracy issue 5 asks
+    // (see README, "Stiction estimation (work in progress)").
+    let data = simulated(4.0, 0.0);
+    let osc = detect(&data.error(), data.ts);
+    assert!(osc.regular, "{osc:?}");
+    let r = model_estimate(&data.op, &data.pv, Some(osc.period / data.ts));
+    assert!(
+        r.d > 0.0 && r.mse < r.mse_linear,
+        "d = {}, mse {} vs linear {}",
+        r.d,
+        r.mse,
+        r.mse_linear
+    );
+}
+
+#[test]
+fn ar_stability_check() {
+    assert!(ar_stable(&[-0.5]));
+    assert!(!ar_stable(&[-1.2]));
+    assert!(ar_stable(&[-1.2, 0.5])); // roots 0.6 +- 0.37i, |z| = 0.71
+    assert!(!ar_stable(&[-2.0, 1.0])); // double root at 1
+}
+
+#[test]
+fn eq1_stem_of_a_ramp() {
+    let op: Vec<f64> = (0..10).map(|k| k as f64).collect();
+    assert_eq!(
+        stem(&op, 2.5),
+        vec![0.0, 0.0, 0.0, 3.0, 3.0, 3.0, 6.0, 6.0, 6.0, 9.0]
+    );
+}
+
+fn opts() -> LoadOptions {
+    LoadOptions {
+        min_samples: 3,
+        ..Default::default()
+    }
+}
+
+fn data_err(text: &str, o: &LoadOptions) -> String {
+    parse(text, Path::new("d.csv"), o).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_data_gets_clear_messages_with_line_numbers() {
+    let o = opts();
+    assert!(data_err("", &o).contains("empty"));
+    assert!(data_err("t,x,y\n0,1,2\n", &o).contains("no 'pv' column"));
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,,3\n2,,1,2\n", &o);
+    assert!(
+        e.contains("d.csv:3") && e.contains("empty or non-numeric pv"),
+        "{e}"
+    );
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,NaN,3\n2,,1,2\n", &o);
+    assert!(e.contains("d.csv:3"), "{e}");
+    let e = data_err("t,sp,pv,op\n0,,1,2\n2,,2,3\n1,,1,2\n", &o);
+    assert!(
+        e.contains("d.csv:4") && e.contains("time must increase"),
+        "{e}"
+    );
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,2,3\n2,,1,2\n4,,3,1\n", &o);
+    assert!(e.contains("d.csv:5") && e.contains("irregular"), "{e}");
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,1,3\n2,,1,2\n", &o);
+    assert!(e.contains("pv signal is constant"), "{e}");
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,2,2\n2,,1,2\n", &o);
+    assert!(e.contains("op signal is constant"), "{e}");
+    let e = data_err("t,sp,pv,op\n0,,1,2\n1,,2,3\n", &LoadOptions::default());
+    assert!(e.contains("at least 200"), "{e}");
+}
+
+#[test]
+fn missing_cells_can_be_interpolated_or_dropped_and_formats_vary() {
+    let text = "t,sp,pv,op\n0,,1,2\n1,,,3\n2,,3,2\n3,,1,5\n";
+    let i = parse(
+        text,
+        Path::new("d.csv"),
+        &LoadOptions {
+            missing: Missing::Interpolate,
+            ..opts()
+        },
+    )
+    .unwrap();
+    assert_eq!(i.pv, vec![1.0, 2.0, 3.0, 1.0]);
+    assert_eq!(i.repaired, 1);
+    assert!(i.sp.is_none());
+    let d = parse(
+        text,
+        Path::new("d.csv"),
+        &LoadOptions {
+            missing: Missing::Drop,
+            ..opts()
+        },
+    )
+    .unwrap();
+    assert_eq!(d.pv, vec![1.0, 3.0, 1.0]);
+    // Semicolons with decimal commas, CRLF, a byte-order mark and other column names.
+    let text =
+        "\u{feff}time;setpoint;level;valve\r\n0;1,5;1,0;2,0\r\n1;1,5;2,5;3,0\r\n2;1,5;1,0;2,5\r\n";
+    let o = LoadOptions {
+        columns: [
+            "time".into(),
+            "setpoint".into(),
+            "level".into(),
+            "valve".into(),
+        ],
+        ..opts()
+    };
+    let r = parse(text, Path::new("d.csv"), &o).unwrap();
+    assert_eq!(r.pv, vec![1.0, 2.5, 1.0]);
+    assert_eq!(r.sp, Some(vec![1.5, 1.5, 1.5]));
+    assert_eq!(r.ts, 1.0);
+    // Without a time column, --ts is needed.
+    let e = data_err("pv,op\n1,2\n2,3\n1,2\n", &opts());
+    assert!(e.contains("--ts"), "{e}");
+    let r = parse(
+        "pv,op\n1,2\n2,3\n1,2\n",
+        Path::new("d.csv"),
+        &LoadOptions {
+            ts: Some(0.5),
+            ..opts()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.t, vec![0.0, 0.5, 1.0]);
+    // Window.
+    let r = parse(
+        "t,sp,pv,op\n0,,1,2\n1,,2,3\n2,,1,2\n3,,2,1\n4,,1,2\n",
+        Path::new("d.csv"),
+        &LoadOptions {
+            from: Some(1.0),
+            to: Some(3.0),
+            ..opts()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.t, vec![1.0, 2.0, 3.0]);
+}
