@@ -46,16 +46,56 @@ pub struct Oscillation {
     pub regularity: f64,
     /// Mean peak-to-peak amplitude per cycle.
     pub amplitude: f64,
-    /// Whether the signal oscillates regularly (at least 5 cycles and r > 1).
+    /// Whether the signal oscillates regularly (at least 3 cycles and r > 1).
     pub regular: bool,
 }
 
-/// Analyse a signal sampled at `ts`: mean removed, light smoothing, crossings with a
-/// hysteresis band of 0.2 standard deviations so that noise does not make crossings.
+/// Dominant period (samples) from the autocorrelation: the lag of its largest peak after
+/// its first zero crossing (None for no such peak). Lags up to `n / 2`.
+pub fn acf_period(x: &[f64]) -> Option<usize> {
+    let n = x.len();
+    let m = mean(x);
+    let y: Vec<f64> = x.iter().map(|v| v - m).collect();
+    let r0: f64 = y.iter().map(|v| v * v).sum();
+    if r0 == 0.0 {
+        return None;
+    }
+    let maxlag = n / 2;
+    let r = |l: usize| {
+        y[..n - l]
+            .iter()
+            .zip(&y[l..])
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / r0
+    };
+    let mut l = 1;
+    while l < maxlag && r(l) > 0.0 {
+        l += 1;
+    }
+    let mut best = (0usize, 0.0f64);
+    let mut seen_neg = false;
+    for k in l..maxlag {
+        let v = r(k);
+        if v < 0.0 {
+            seen_neg = true;
+        } else if seen_neg && v > best.1 {
+            best = (k, v);
+        } else if seen_neg && best.0 > 0 && v < best.1 * 0.5 {
+            break; // past the first peak
+        }
+    }
+    (best.0 > 0 && best.1 > 0.1).then_some(best.0)
+}
+
+/// Analyse a signal sampled at `ts`: mean removed, smoothed over an eighth of the dominant
+/// (autocorrelation) period, crossings with a hysteresis band of 0.2 standard deviations
+/// so that noise does not make crossings.
 pub fn detect(x: &[f64], ts: f64) -> Oscillation {
     let m = mean(x);
     let raw: Vec<f64> = x.iter().map(|v| v - m).collect();
-    let y = smooth(&raw, 5);
+    let w = acf_period(&raw).map_or(5, |p| (p / 8).max(1) | 1);
+    let y = smooth(&raw, w);
     let band = 0.2 * std(&y);
     let mut up = Vec::new();
     let mut down = Vec::new();
@@ -101,7 +141,7 @@ pub fn detect(x: &[f64], ts: f64) -> Oscillation {
         period,
         regularity: regularity.min(1e6),
         amplitude: if amps.is_empty() { 0.0 } else { mean(&amps) },
-        regular: cycles >= 5 && regularity > 1.0,
+        regular: cycles >= 3 && regularity > 1.0,
         up,
     }
 }
