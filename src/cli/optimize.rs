@@ -1,6 +1,5 @@
 //! `knockopt optimize FILE`.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -254,19 +253,6 @@ struct ScenarioOut {
     knocker_off_reversals_per_hour: f64,
 }
 
-fn progress(n: u64) -> indicatif::ProgressBar {
-    if std::io::stderr().is_terminal() {
-        let pb = indicatif::ProgressBar::new(n);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} evaluations, {eta} left")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        indicatif::ProgressBar::hidden()
-    }
-}
-
 /// Run the optimisation for a loop and return (config, result, pick, seconds).
 pub fn solve(
     a: &Args,
@@ -283,7 +269,7 @@ pub fn solve(
     }
     let t0 = std::time::Instant::now();
     let ev = Evaluator::new(cfg, &oc).map_err(|e| format!("knocker-off loop: {e}"))?;
-    let pb = progress(oc.budget as u64);
+    let pb = super::sweep::progress_bar(oc.budget as u64, "evaluations");
     let r = optimize(
         &ev,
         &SearchOptions {

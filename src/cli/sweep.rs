@@ -132,12 +132,15 @@ pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
     Ok(g)
 }
 
-fn progress_bar(n: u64) -> indicatif::ProgressBar {
+/// A progress bar on stderr counting `what`, hidden when stderr is not a terminal.
+pub fn progress_bar(n: u64, what: &str) -> indicatif::ProgressBar {
     if std::io::stderr().is_terminal() {
         let pb = indicatif::ProgressBar::new(n);
         pb.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} rollouts, {eta} left")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{bar:40}} {{pos}}/{{len}} {what}, {{eta}} left"
+            ))
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         pb
     } else {
@@ -165,7 +168,7 @@ pub fn run_cli(a: Args) -> Result<(), String> {
     }
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
-    let pb = progress_bar(total as u64);
+    let pb = progress_bar(total as u64, "rollouts");
     let t0 = std::time::Instant::now();
     let sw = run(&cfg, &g, &seeds, &|| pb.inc(1)).map_err(|e| format!("knocker-off loop: {e}"))?;
     pb.finish_and_clear();

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -132,6 +133,69 @@ pub fn viridis(t: f64) -> RGBColor {
 
 fn e2s<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
+}
+
+type XyChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A captioned x-y chart with a light grid and labelled axes on `area`.
+fn xy_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    (x_label, y_label): (&str, &str),
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<XyChart<'a, DB>, String> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 15))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .light_line_style(RGBColor(235, 235, 235))
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 13))
+        .draw()
+        .map_err(e2s)?;
+    Ok(chart)
+}
+
+/// A vertical viridis colour bar from `lo` to `hi` on `bar`.
+fn colour_bar<DB: DrawingBackend>(
+    bar: &DrawingArea<DB, Shift>,
+    (lo, hi): (f64, f64),
+    label: &str,
+) -> Result<(), String> {
+    let mut cb = ChartBuilder::on(bar)
+        .margin_top(40)
+        .margin_bottom(45)
+        .margin_right(10)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..1.0, lo..hi)
+        .map_err(e2s)?;
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(label)
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 13))
+        .draw()
+        .map_err(e2s)?;
+    let n = 100;
+    cb.draw_series((0..n).map(|i| {
+        let a = lo + (hi - lo) * i as f64 / n as f64;
+        let b = lo + (hi - lo) * (i + 1) as f64 / n as f64;
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            viridis(i as f64 / (n - 1) as f64).filled(),
+        )
+    }))
+    .map_err(e2s)?;
+    Ok(())
 }
 
 fn edges(v: &[f64]) -> Vec<f64> {
@@ -264,37 +328,12 @@ impl Figure for HeatMaps {
             }
             chart.draw_series(cells).map_err(e2s)?;
         }
-        // Colour bar.
-        let mut cb = ChartBuilder::on(&bar)
-            .margin_top(40)
-            .margin_bottom(40)
-            .margin_right(10)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
-            .map_err(e2s)?;
-        let log = self.log;
-        cb.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_desc(if log {
-                format!("log10 {}", self.z_label)
-            } else {
-                self.z_label.clone()
-            })
-            .label_style(("sans-serif", 12))
-            .axis_desc_style(("sans-serif", 13))
-            .draw()
-            .map_err(e2s)?;
-        let n = 100;
-        cb.draw_series((0..n).map(|i| {
-            let a = lo + (hi - lo) * i as f64 / n as f64;
-            let b = lo + (hi - lo) * (i + 1) as f64 / n as f64;
-            Rectangle::new(
-                [(0.0, a), (1.0, b)],
-                viridis(i as f64 / (n - 1) as f64).filled(),
-            )
-        }))
-        .map_err(e2s)?;
+        let label = if self.log {
+            format!("log10 {}", self.z_label)
+        } else {
+            self.z_label.clone()
+        };
+        colour_bar(&bar, (lo, hi), &label)?;
         Ok(())
     }
 }
@@ -391,22 +430,13 @@ impl Figure for LinePlots {
         for (p, area) in self.panels.iter().zip(areas.iter()) {
             let ((x0, x1), (y0, y1)) =
                 bounds(p.series.iter().flat_map(|s| s.points.iter().copied()));
-            let mut chart = ChartBuilder::on(area)
-                .caption(&p.caption, ("sans-serif", 15))
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(64)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(e2s)?;
-            chart
-                .configure_mesh()
-                .x_desc(&p.x_label)
-                .y_desc(&p.y_label)
-                .light_line_style(RGBColor(235, 235, 235))
-                .label_style(("sans-serif", 12))
-                .axis_desc_style(("sans-serif", 13))
-                .draw()
-                .map_err(e2s)?;
+            let mut chart = xy_chart(
+                area,
+                &p.caption,
+                (&p.x_label, &p.y_label),
+                (x0, x1),
+                (y0, y1),
+            )?;
             for (x, label) in &p.vlines {
                 chart
                     .draw_series(LineSeries::new(
@@ -512,22 +542,13 @@ impl Figure for Scatter {
                 .chain(p.points.iter().map(|q| (q.0, q.1)))
                 .chain(p.marks.iter().map(|m| (m.0, m.1)));
             let ((x0, x1), (y0, y1)) = bounds(all);
-            let mut chart = ChartBuilder::on(area)
-                .caption(&p.caption, ("sans-serif", 15))
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(64)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(e2s)?;
-            chart
-                .configure_mesh()
-                .x_desc(&p.x_label)
-                .y_desc(&p.y_label)
-                .light_line_style(RGBColor(235, 235, 235))
-                .label_style(("sans-serif", 12))
-                .axis_desc_style(("sans-serif", 13))
-                .draw()
-                .map_err(e2s)?;
+            let mut chart = xy_chart(
+                area,
+                &p.caption,
+                (&p.x_label, &p.y_label),
+                (x0, x1),
+                (y0, y1),
+            )?;
             chart
                 .draw_series(
                     p.background
@@ -569,31 +590,7 @@ impl Figure for Scatter {
                     .map_err(e2s)?;
             }
         }
-        let mut cb = ChartBuilder::on(&bar)
-            .margin_top(40)
-            .margin_bottom(50)
-            .margin_right(10)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..1.0, clo..chi)
-            .map_err(e2s)?;
-        cb.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_desc(&self.c_label)
-            .label_style(("sans-serif", 12))
-            .axis_desc_style(("sans-serif", 13))
-            .draw()
-            .map_err(e2s)?;
-        let n = 100;
-        cb.draw_series((0..n).map(|i| {
-            let a = clo + (chi - clo) * i as f64 / n as f64;
-            let b = clo + (chi - clo) * (i + 1) as f64 / n as f64;
-            Rectangle::new(
-                [(0.0, a), (1.0, b)],
-                viridis(i as f64 / (n - 1) as f64).filled(),
-            )
-        }))
-        .map_err(e2s)?;
+        colour_bar(&bar, (clo, chi), &self.c_label)?;
         Ok(())
     }
 }

@@ -244,6 +244,19 @@ fn new_core<P: Plant, V: Valve>(
     }
 }
 
+/// A knocker-less core simulated over `[0, knocker_on)`: the state every setting shares.
+fn prefix<P: Plant, V: Valve>(
+    plant: P,
+    valve: V,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    x0: f64,
+) -> Result<Core<P, V>, SimError> {
+    let mut core = new_core(plant, valve, cfg, None, x0);
+    core.run_phase::<false, false, NoTrace>(exo, 0..cfg.timing.k_on, &mut NoTrace)?;
+    Ok(core)
+}
+
 impl<P: Plant, V: Valve> Core<P, V> {
     /// Samples from the switch-on time to the end, with or without the knocker.
     fn finish<R: Recorder>(
@@ -314,12 +327,10 @@ impl Job for Many<'_> {
         x0: f64,
     ) -> Self::Out {
         use rayon::prelude::*;
-        let mut core = new_core(plant, valve, self.cfg, None, x0);
-        if let Err(e) =
-            core.run_phase::<false, false, NoTrace>(self.exo, 0..self.cfg.timing.k_on, &mut NoTrace)
-        {
-            return vec![Err(e); self.settings.len()];
-        }
+        let core = match prefix(plant, valve, self.cfg, self.exo, x0) {
+            Ok(c) => c,
+            Err(e) => return vec![Err(e); self.settings.len()],
+        };
         let core = &core;
         self.settings
             .par_iter()
@@ -403,8 +414,7 @@ impl Job for Prepare<'_> {
         valve: V,
         x0: f64,
     ) -> Self::Out {
-        let mut core = new_core(plant, valve, self.cfg, None, x0);
-        core.run_phase::<false, false, NoTrace>(self.exo, 0..self.cfg.timing.k_on, &mut NoTrace)?;
+        let core = prefix(plant, valve, self.cfg, self.exo, x0)?;
         Ok(Prepared(Box::new(PreparedCore {
             core,
             cfg: self.cfg.clone(),
