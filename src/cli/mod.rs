@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod batch;
 mod check;
 mod heuristic;
 mod optimize;
@@ -29,6 +30,10 @@ enum Cmd {
     Heuristic(heuristic::Args),
     /// Search the Pareto front of ISE ratio, valve wear and pulse energy; recommend a setting.
     Optimize(optimize::Args),
+    /// Optimise many loops (problem files, directories walked) in parallel; resumable, shardable.
+    Batch(batch::Args),
+    /// Combine the summaries of batch shards.
+    Merge(batch::MergeArgs),
     /// Regenerate REPRODUCTION.md: the paper's tables and findings beside ours.
     Reproduce(reproduce::Args),
 }
@@ -43,6 +48,8 @@ pub fn run() -> i32 {
         Cmd::Heuristic(a) => heuristic::run(a),
         Cmd::Reproduce(a) => reproduce::run(a),
         Cmd::Optimize(a) => optimize::run(a),
+        Cmd::Batch(a) => batch::run(a),
+        Cmd::Merge(a) => batch::merge(a),
     };
     match res {
         Ok(()) => 0,

@@ -1,0 +1,654 @@
+//! `knockopt batch INPUTS... --out DIR` and `knockopt merge DIR... --out DIR`.
+
+use std::path::{Path, PathBuf};
+
+use knockopt::optimize::search::{Costs, Pick, hourly_cost};
+use knockopt::problem::{LoopConfig, ProcessConfig, load};
+use knockopt::report::plot::{Scatter, ScatterPanel, save};
+use knockopt::report::{write_atomic, write_json};
+use rayon::prelude::*;
+
+/// Arguments of `batch`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Problem files (TOML) and directories (walked for *.toml).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output directory: loops/<id>/{result.json, front.csv}, summary.csv, summary.md, plot.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Evaluation budget per loop (default: each problem's [optimize] budget, else 500).
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// Cost of 1000 stem reversals (currency), for the recommended setting.
+    #[arg(long, default_value_t = 0.0)]
+    pub cost_per_1000_reversals: f64,
+    /// Hourly cost of the knocker-off loop's output variability (currency per hour).
+    #[arg(long)]
+    pub variability_cost: Option<f64>,
+    /// Run only slice K of N (1-based): loop i (in sorted order) belongs to shard i mod N + 1.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Redo loops whose results are already complete.
+    #[arg(long)]
+    pub force: bool,
+    /// Format of the comparison plot.
+    #[arg(long, value_enum, default_value = "svg")]
+    pub format: super::sweep::PlotFormat,
+}
+
+/// Arguments of `merge`.
+#[derive(Debug, clap::Args)]
+pub struct MergeArgs {
+    /// Batch output directories (shards) to combine.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Where the merged summary goes.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Format of the comparison plot.
+    #[arg(long, value_enum, default_value = "svg")]
+    pub format: super::sweep::PlotFormat,
+}
+
+/// Parse `K/N`.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("--shard takes K/N with 1 <= K <= N, e.g. 2/8; got '{s}'");
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let k: usize = k.trim().parse().map_err(|_| bad())?;
+    let n: usize = n.trim().parse().map_err(|_| bad())?;
+    if n == 0 || k == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Collect problem files under `p` with their loop ids (the input directory's name and the
+/// relative path for files found in a directory, the file stem for a file given directly).
+fn collect(p: &Path, out: &mut Vec<(String, PathBuf)>) -> Result<(), String> {
+    let mut files = Vec::new();
+    walk(p, &mut files)?;
+    for f in files {
+        let id = if p.is_dir() {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let rel = f.strip_prefix(p).unwrap_or(&f);
+            loop_id(&Path::new(&name).join(rel))
+        } else {
+            loop_id(Path::new(f.file_name().unwrap_or_default()))
+        };
+        out.push((id, f));
+    }
+    Ok(())
+}
+
+fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
+    if p.is_dir() {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
+            .map_err(|e| format!("{}: cannot read directory: {e}", p.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        entries.sort();
+        for e in entries {
+            if e.is_dir() || e.extension().is_some_and(|x| x == "toml") {
+                walk(&e, out)?;
+            }
+        }
+        Ok(())
+    } else if p.extension().is_some_and(|x| x == "csv") {
+        Err(format!(
+            "{}: data CSV inputs need `knockopt tune` (stiction estimation), which is not available yet; give problem files",
+            p.display()
+        ))
+    } else if p.exists() {
+        out.push(p.to_path_buf());
+        Ok(())
+    } else {
+        Err(format!("{}: no such file or directory", p.display()))
+    }
+}
+
+/// Loop id from the path: the path with separators replaced, safe as a directory name.
+fn loop_id(p: &Path) -> String {
+    let s = p.to_string_lossy();
+    let s = s.trim_start_matches("./").trim_end_matches(".toml");
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn fnv(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf29ce484222325u64, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x100000001b3)
+    })
+}
+
+/// One summary row.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct Row {
+    /// Loop id.
+    pub id: String,
+    /// Problem file.
+    pub file: String,
+    /// "ok" or the error.
+    pub status: String,
+    /// Process description.
+    pub process: String,
+    /// Valve model.
+    pub valve: String,
+    /// Stiction band used by the heuristic (%).
+    pub d: Option<f64>,
+    /// Recommended setting: a (%), tau and hk (samples); none = no knocker.
+    pub a: Option<f64>,
+    /// Pulse width (samples).
+    pub tau: Option<u32>,
+    /// Period (samples).
+    pub hk: Option<u32>,
+    /// Predicted ISE ratio of the recommendation.
+    pub ise_ratio: Option<f64>,
+    /// Predicted reversals per hour.
+    pub reversals_per_hour: Option<f64>,
+    /// Hourly cost under the batch's costs.
+    pub cost_per_hour: Option<f64>,
+    /// Knocker-off reversals per hour.
+    pub off_reversals_per_hour: Option<f64>,
+    /// The paper's heuristic: ISE ratio.
+    pub heuristic_ise_ratio: Option<f64>,
+    /// The paper's heuristic: reversals per hour.
+    pub heuristic_reversals_per_hour: Option<f64>,
+}
+
+const HEADER: &str = "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour";
+
+fn opt<T: ToString>(v: &Option<T>) -> String {
+    v.as_ref().map_or(String::new(), |x| x.to_string())
+}
+
+fn csv_cell(s: &str) -> String {
+    if s.contains(',') || s.contains('"') || s.contains('\n') {
+        format!("\"{}\"", s.replace('"', "\"\"").replace('\n', " "))
+    } else {
+        s.to_string()
+    }
+}
+
+fn to_csv(rows: &[Row]) -> String {
+    let mut s = format!("{HEADER}\n");
+    for r in rows {
+        s += &[
+            csv_cell(&r.id),
+            csv_cell(&r.file),
+            csv_cell(&r.status),
+            csv_cell(&r.process),
+            csv_cell(&r.valve),
+            opt(&r.d),
+            opt(&r.a),
+            opt(&r.tau),
+            opt(&r.hk),
+            opt(&r.ise_ratio),
+            opt(&r.reversals_per_hour),
+            opt(&r.cost_per_hour),
+            opt(&r.off_reversals_per_hour),
+            opt(&r.heuristic_ise_ratio),
+            opt(&r.heuristic_reversals_per_hour),
+        ]
+        .join(",");
+        s.push('\n');
+    }
+    s
+}
+
+fn to_md(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| loop | process | valve | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | status |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
+    for r in rows {
+        let rec = match (r.a, r.tau, r.hk) {
+            (Some(a), Some(t), Some(h)) => format!("{a:.4}, {t}, {h}"),
+            _ if r.status == "ok" => "no knocker".into(),
+            _ => "-".into(),
+        };
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}, {} | {} |\n",
+            r.id,
+            r.process,
+            r.valve,
+            f(r.d, 3),
+            rec,
+            f(r.ise_ratio, 4),
+            f(r.reversals_per_hour, 0),
+            f(r.cost_per_hour, 3),
+            f(r.off_reversals_per_hour, 0),
+            f(r.heuristic_ise_ratio, 4),
+            f(r.heuristic_reversals_per_hour, 0),
+            r.status.replace('|', "/").replace('\n', " ")
+        );
+    }
+    s
+}
+
+fn process_kind(cfg: &LoopConfig) -> String {
+    match &cfg.process {
+        ProcessConfig::Lti(l) => {
+            let mut s = format!("LTI order {}", l.n);
+            if l.integrators > 0 {
+                s += ", integrating";
+            }
+            if l.dead_time > 0.0 {
+                s += ", dead time";
+            }
+            s
+        }
+        ProcessConfig::Cstr(_) => "CSTR".into(),
+    }
+}
+
+fn run_loop(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) -> Row {
+    let row = run_loop_inner(id, file, dir, a, costs);
+    if row.status != "ok" {
+        // Error rows are recorded too (for merge), but never count as complete.
+        let _ = std::fs::create_dir_all(dir).and_then(|_| {
+            let _ = std::fs::remove_file(dir.join("result.json"));
+            write_json(&dir.join("error.json"), &row).map_err(std::io::Error::other)
+        });
+    } else {
+        let _ = std::fs::remove_file(dir.join("error.json"));
+    }
+    row
+}
+
+fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) -> Row {
+    let id = id.to_string();
+    let mut row = Row {
+        id: id.clone(),
+        file: file.display().to_string(),
+        status: String::new(),
+        process: String::new(),
+        valve: String::new(),
+        d: None,
+        a: None,
+        tau: None,
+        hk: None,
+        ise_ratio: None,
+        reversals_per_hour: None,
+        cost_per_hour: None,
+        off_reversals_per_hour: None,
+        heuristic_ise_ratio: None,
+        heuristic_reversals_per_hour: None,
+    };
+    let cfg = match load(file) {
+        Ok(c) => c,
+        Err(e) => {
+            row.status = format!("error: {e}");
+            return row;
+        }
+    };
+    row.process = process_kind(&cfg);
+    row.valve = cfg.valve.describe();
+    row.d = Some(cfg.knocker.d_estimate);
+    let oa = super::optimize::Args {
+        file: file.to_path_buf(),
+        budget: a.budget,
+        seed: None,
+        seeds: None,
+        band_scale: None,
+        asymmetric: false,
+        a_min: None,
+        a_max: None,
+        tau_max: None,
+        hk_max: None,
+        max_energy: None,
+        max_reversals_per_hour: None,
+        reference: None,
+        cost_per_1000_reversals: a.cost_per_1000_reversals,
+        variability_cost: a.variability_cost,
+        reversal_budget: None,
+        time_limit: None,
+        out: dir.to_path_buf(),
+        format: super::sweep::PlotFormat::Svg,
+        full: false,
+    };
+    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        super::optimize::solve(&oa, &cfg)
+    }));
+    let (oc, ev, r, p, _secs) = match res {
+        Ok(Ok(x)) => x,
+        Ok(Err(e)) => {
+            row.status = format!("error: {e}");
+            return row;
+        }
+        Err(_) => {
+            row.status =
+                "error: internal panic while optimising this loop (a bug: please report it)".into();
+            return row;
+        }
+    };
+    row.off_reversals_per_hour = Some(r.baseline_reversals_per_hour);
+    if let Some(i) = r.heuristic {
+        row.heuristic_ise_ratio = Some(r.evaluations[i].ise_ratio);
+        row.heuristic_reversals_per_hour = Some(r.evaluations[i].reversals_per_hour);
+    }
+    // With no quality value given, recommend the knee; else the cost-weighted pick.
+    let rec = if costs.variability_per_hour.is_some() {
+        match p {
+            Pick::Knocker(i) => Some(i),
+            Pick::Off => None,
+        }
+    } else {
+        r.knee
+    };
+    if let Some(i) = rec {
+        let e = &r.evaluations[i];
+        row.a = Some(e.setting.a);
+        row.tau = Some(e.setting.tau);
+        row.hk = Some(e.setting.hk);
+        row.ise_ratio = Some(e.ise_ratio);
+        row.reversals_per_hour = Some(e.reversals_per_hour);
+        row.cost_per_hour = Some(hourly_cost(e, costs));
+    }
+    let front: Vec<_> = r.front.iter().map(|&i| &r.evaluations[i]).collect();
+    #[derive(serde::Serialize)]
+    struct Out<'a> {
+        complete: bool,
+        problem_hash: String,
+        software: String,
+        row: &'a Row,
+        optimizer: &'a knockopt::optimize::OptimizeConfig,
+        scenarios: usize,
+        front: Vec<&'a knockopt::optimize::objective::Evaluation>,
+        hypervolume: f64,
+    }
+    let text = std::fs::read(file).unwrap_or_default();
+    row.status = "ok".into();
+    let res = std::fs::create_dir_all(dir)
+        .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
+        .and_then(|_| {
+            write_atomic(
+                &dir.join("front.csv"),
+                front
+                    .iter()
+                    .map(|e| {
+                        format!(
+                            "{},{},{},{},{},{}\n",
+                            e.setting.a,
+                            e.setting.tau,
+                            e.setting.hk,
+                            e.ise_ratio,
+                            e.reversals_per_hour,
+                            e.energy
+                        )
+                    })
+                    .fold(
+                        "a,tau_samples,hk_samples,ise_ratio,reversals_per_hour,energy\n"
+                            .to_string(),
+                        |s, l| s + &l,
+                    )
+                    .as_bytes(),
+            )
+            .map_err(|e| e.to_string())
+        })
+        .and_then(|_| {
+            // result.json last: its presence marks the loop complete.
+            write_json(
+                &dir.join("result.json"),
+                &Out {
+                    complete: true,
+                    problem_hash: format!("{:016x}", fnv(&text)),
+                    software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+                    row: &row,
+                    optimizer: &oc,
+                    scenarios: ev.scenarios.len(),
+                    front,
+                    hypervolume: r.hypervolume,
+                },
+            )
+            .map_err(|e| e.to_string())
+        });
+    if let Err(e) = res {
+        row.status = format!("error: {e}");
+    }
+    row
+}
+
+/// A finished loop's row, if `dir/result.json` is complete and for the same problem text.
+fn finished(file: &Path, dir: &Path) -> Option<Row> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).ok()?).ok()?;
+    let text = std::fs::read(file).ok()?;
+    if v["complete"] != true || v["problem_hash"] != format!("{:016x}", fnv(&text)) {
+        return None;
+    }
+    serde_json::from_value(v["row"].clone()).ok()
+}
+
+struct Lock(PathBuf);
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+fn write_summary(
+    out: &Path,
+    name: &str,
+    rows: &[Row],
+    fmt: knockopt::report::plot::Format,
+) -> Result<(), String> {
+    write_atomic(&out.join(format!("{name}.csv")), to_csv(rows).as_bytes())
+        .map_err(|e| e.to_string())?;
+    write_atomic(&out.join(format!("{name}.md")), to_md(rows).as_bytes())
+        .map_err(|e| e.to_string())?;
+    // Every recommended setting, coloured by its loop's band; up to 12 loops also get a
+    // labelled marker (process type and id).
+    let pts: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| Some((r.reversals_per_hour?, r.ise_ratio?.log10(), r.d?)))
+        .collect();
+    let marks: Vec<(f64, f64, String)> = if pts.len() <= 12 {
+        rows.iter()
+            .filter_map(|r| {
+                Some((
+                    r.reversals_per_hour?,
+                    r.ise_ratio?.log10(),
+                    format!("{}: {}", r.process, r.id),
+                ))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let fig = Scatter {
+        title: format!("{} loops: recommended settings by process type", rows.len()),
+        c_label: "stiction band d (% of span)".into(),
+        panels: vec![ScatterPanel {
+            caption: "predicted quality against wear".into(),
+            x_label: "stem reversals per hour".into(),
+            y_label: "log10 (ISE_knocker / ISE_PI)".into(),
+            background: vec![],
+            points: pts,
+            marks,
+        }],
+    };
+    save(&fig, &out.join(format!("{name}.{}", fmt.ext()))).map_err(|e| e.to_string())
+}
+
+/// Run `batch`.
+pub fn run(a: Args) -> Result<(), String> {
+    let costs = Costs {
+        per_1000_reversals: a.cost_per_1000_reversals,
+        variability_per_hour: a.variability_cost,
+        max_reversals_per_hour: None,
+    };
+    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    let mut files = Vec::new();
+    for i in &a.inputs {
+        collect(i, &mut files)?;
+    }
+    files.sort();
+    files.dedup();
+    if files.is_empty() {
+        return Err("no problem files (*.toml) among the inputs".into());
+    }
+    for w in files.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(format!(
+                "two inputs have the same loop id '{}' ({} and {}): rename one",
+                w[0].0,
+                w[0].1.display(),
+                w[1].1.display()
+            ));
+        }
+    }
+    let files: Vec<(String, PathBuf)> = match shard {
+        Some((k, n)) => files
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| i % n == k - 1)
+            .map(|(_, f)| f)
+            .collect(),
+        None => files,
+    };
+    // Fail fast: the output directory must be writable, and no other batch may use it.
+    std::fs::create_dir_all(&a.out).map_err(|e| {
+        format!(
+            "{}: cannot create the output directory: {e}",
+            a.out.display()
+        )
+    })?;
+    let lock_path = a.out.join(".knockopt-batch.lock");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&lock_path)
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                format!(
+                    "{}: another batch is writing to this directory (lock file {}); if none is running, delete the lock file",
+                    a.out.display(),
+                    lock_path.display()
+                )
+            } else {
+                format!("{}: the output directory is not writable: {e}", a.out.display())
+            }
+        })?;
+    let _lock = Lock(lock_path);
+    let pb = super::sweep::progress_bar(files.len() as u64, "loops");
+    let skipped = std::sync::atomic::AtomicUsize::new(0);
+    let rows: Vec<Row> = files
+        .par_iter()
+        .map(|(id, f)| {
+            let dir = a.out.join("loops").join(id);
+            let r = match (!a.force).then(|| finished(f, &dir)).flatten() {
+                Some(r) => {
+                    skipped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    r
+                }
+                None => run_loop(id, f, &dir, &a, &costs),
+            };
+            pb.inc(1);
+            r
+        })
+        .collect();
+    pb.finish_and_clear();
+    let name = match shard {
+        Some((k, n)) => format!("summary-shard-{k}-of-{n}"),
+        None => "summary".into(),
+    };
+    write_summary(&a.out, &name, &rows, a.format.into())?;
+    let failed = rows.iter().filter(|r| r.status != "ok").count();
+    println!(
+        "batch: {} loop(s), {} already complete (skipped), {} failed; wrote {name}.csv, {name}.md and the plot in {}",
+        rows.len(),
+        skipped.into_inner(),
+        failed,
+        a.out.display()
+    );
+    for r in rows.iter().filter(|r| r.status != "ok") {
+        println!("  {}: {}", r.id, r.status);
+    }
+    Ok(())
+}
+
+fn read_rows(p: &Path) -> Result<Vec<Row>, String> {
+    // Rows are re-read from the per-loop JSON files (result.json, or error.json for a loop
+    // that failed) named by the summary's first column, so merging does not parse CSV cells.
+    let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(HEADER) {
+        return Err(format!(
+            "{}:1: not a knockopt batch summary (unexpected header)",
+            p.display()
+        ));
+    }
+    let dir = p.parent().unwrap_or(Path::new("."));
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate() {
+        let id = l.split(',').next().unwrap_or("");
+        let ld = dir.join("loops").join(id);
+        let read = |f: &str| -> Option<serde_json::Value> {
+            serde_json::from_str(&std::fs::read_to_string(ld.join(f)).ok()?).ok()
+        };
+        let row = match (read("result.json"), read("error.json")) {
+            (Some(v), _) if v["complete"] == true => serde_json::from_value(v["row"].clone()).ok(),
+            (_, Some(v)) => serde_json::from_value(v).ok(),
+            _ => None,
+        };
+        rows.push(row.ok_or_else(|| {
+            format!(
+                "{}:{}: loop '{id}' has neither a complete result.json nor an error.json in {}",
+                p.display(),
+                i + 2,
+                ld.display()
+            )
+        })?);
+    }
+    Ok(rows)
+}
+
+/// Run `merge`.
+pub fn merge(a: MergeArgs) -> Result<(), String> {
+    let mut rows = Vec::new();
+    for d in &a.dirs {
+        let mut found = false;
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(d)
+            .map_err(|e| format!("{}: cannot read: {e}", d.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("summary") && n.ends_with(".csv"))
+            })
+            .collect();
+        entries.sort();
+        for p in entries {
+            found = true;
+            rows.extend(read_rows(&p)?);
+        }
+        if !found {
+            return Err(format!(
+                "{}: no summary*.csv (is it a batch output directory?)",
+                d.display()
+            ));
+        }
+    }
+    rows.sort_by(|x, y| x.id.cmp(&y.id).then(x.file.cmp(&y.file)));
+    rows.dedup_by(|x, y| x.id == y.id);
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    write_summary(&a.out, "summary", &rows, a.format.into())?;
+    println!(
+        "merged {} loop(s) into {}",
+        rows.len(),
+        a.out.join("summary.csv").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,207 @@
+//! `knockopt batch` and `knockopt merge`: failures isolated, resume, shards, locking.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn knockopt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_knockopt"))
+}
+
+/// A folder of small problems (short budgets) plus one broken file.
+fn study(dir: &Path) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/batch");
+    let inp = dir.join("in");
+    std::fs::create_dir_all(&inp).unwrap();
+    for e in std::fs::read_dir(&root).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let t = std::fs::read_to_string(&p)
+                .unwrap()
+                .replace("budget = 200", "budget = 40");
+            std::fs::write(inp.join(p.file_name().unwrap()), t).unwrap();
+        }
+    }
+    let good = std::fs::read_to_string(root.join("cstr-d2.toml")).unwrap();
+    std::fs::write(
+        inp.join("broken.toml"),
+        good.replace("h = 0.01", "h = -0.01"),
+    )
+    .unwrap();
+    inp
+}
+
+fn batch(inp: &Path, out: &Path, extra: &[&str]) -> (bool, String, String) {
+    let o = knockopt()
+        .arg("batch")
+        .arg(inp)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8(o.stdout).unwrap(),
+        String::from_utf8(o.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn broken_loop_gets_an_error_row_and_the_rest_finish() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    let (ok, s, e) = batch(&inp, &out, &[]);
+    assert!(ok, "{e}");
+    assert!(
+        s.contains("9 loop(s), 0 already complete (skipped), 1 failed"),
+        "{s}"
+    );
+    let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(sum.lines().count(), 10);
+    let broken = sum.lines().find(|l| l.contains("broken")).unwrap();
+    assert!(
+        broken.contains("error:") && broken.contains("timing.h"),
+        "{broken}"
+    );
+    assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
+    assert!(out.join("summary.md").exists() && out.join("summary.svg").exists());
+    assert!(
+        !out.join(".knockopt-batch.lock").exists(),
+        "lock left behind"
+    );
+}
+
+#[test]
+fn rerun_skips_complete_loops_and_redoes_missing_ones() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    assert!(batch(&inp, &out, &[]).0);
+    let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    // As if killed before one loop finished: its completion marker is missing and a
+    // temporary file is left over.
+    let loops = out.join("loops");
+    let victim = std::fs::read_dir(&loops)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    std::fs::remove_file(victim.join("result.json")).unwrap();
+    std::fs::write(victim.join(".result.json.tmp-1"), "{ half").unwrap();
+    let (ok, s, _) = batch(&inp, &out, &[]);
+    assert!(ok);
+    assert!(s.contains("7 already complete (skipped)"), "{s}");
+    assert!(victim.join("result.json").exists());
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        first
+    );
+    // --force redoes everything and gives the same results.
+    let (ok, s, _) = batch(&inp, &out, &["--force"]);
+    assert!(ok && s.contains("0 already complete"), "{s}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        first
+    );
+    // A changed problem file is redone.
+    let f = inp.join("cstr-d2.toml");
+    let t = std::fs::read_to_string(&f)
+        .unwrap()
+        .replace("budget = 40", "budget = 41");
+    std::fs::write(&f, t).unwrap();
+    let (_, s, _) = batch(&inp, &out, &[]);
+    assert!(s.contains("7 already complete"), "{s}");
+}
+
+#[test]
+fn killed_batch_leaves_no_partial_result_and_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    let mut child = knockopt()
+        .arg("batch")
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(150));
+    let _ = child.kill();
+    let _ = child.wait();
+    // Whatever finished is complete JSON; nothing else claims completion.
+    if let Ok(rd) = std::fs::read_dir(out.join("loops")) {
+        for e in rd {
+            let p = e.unwrap().path().join("result.json");
+            if p.exists() {
+                let v: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+                assert_eq!(v["complete"], true);
+            }
+        }
+    }
+    // The killed run's lock is stale: the rerun is refused until it is removed.
+    let lock = out.join(".knockopt-batch.lock");
+    if lock.exists() {
+        let (ok, _, e) = batch(&inp, &out, &[]);
+        assert!(!ok && e.contains("another batch"), "{e}");
+        std::fs::remove_file(&lock).unwrap();
+    }
+    let (ok, s, e) = batch(&inp, &out, &[]);
+    assert!(ok, "{e}");
+    assert!(s.contains("9 loop(s)"), "{s}");
+    let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
+}
+
+#[test]
+fn shards_merged_equal_the_unsharded_run() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let all = d.path().join("all");
+    assert!(batch(&inp, &all, &[]).0);
+    let mut dirs = Vec::new();
+    for k in 1..=3 {
+        let o = d.path().join(format!("s{k}"));
+        let (ok, s, e) = batch(&inp, &o, &["--shard", &format!("{k}/3")]);
+        assert!(ok, "{e}");
+        assert!(
+            o.join(format!("summary-shard-{k}-of-3.csv")).exists(),
+            "{s}"
+        );
+        dirs.push(o);
+    }
+    let merged = d.path().join("merged");
+    let o = knockopt()
+        .arg("merge")
+        .args(&dirs)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(merged.join("summary.csv")).unwrap(),
+        std::fs::read_to_string(all.join("summary.csv")).unwrap()
+    );
+    for bad in ["0/3", "4/3", "1/0", "x"] {
+        let (ok, _, e) = batch(&inp, &d.path().join("bad"), &["--shard", bad]);
+        assert!(!ok && e.contains("K/N"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn unusable_output_directory_fails_before_any_work() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let file = d.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let (ok, _, e) = batch(&inp, &file.join("out"), &[]);
+    assert!(
+        !ok && e.contains("cannot create the output directory"),
+        "{e}"
+    );
+    let (ok, _, e) = batch(&d.path().join("nope"), &d.path().join("o"), &[]);
+    assert!(!ok && e.contains("no such file"), "{e}");
+}
