@@ -317,25 +317,34 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     // own (inverse) law instead of the process (closed-loop identifiability).
     let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
     nks.retain(|&k| k <= maxk.max(1));
-    // For each band the initial stem position is searched too (17 positions in the band):
-    // with eq 1 a wrong start shifts every later jump, for the whole record.
+    // For each band the initial stem position is searched too: with eq 1 a wrong start
+    // shifts every later jump, for the whole record. 17 positions across the band, then 8
+    // more at 1/64 of the band around the best.
+    let fit = |d: f64, x0: f64| -> f64 {
+        let x = decimate(&stem_from(op, d, x0), q);
+        if x.iter().all(|v| *v == x[0]) {
+            return f64::INFINITY;
+        }
+        best_arx(pv, &x, &nks).map_or(f64::INFINITY, |m| simulation_mse(&m, pv, &x))
+    };
     let score_x0 = |d: f64| -> (f64, f64) {
+        if d == 0.0 {
+            return (fit(0.0, op[0]), op[0]);
+        }
         let mut best = (f64::INFINITY, op[0]);
         for i in 0..17 {
-            let f = -0.999 + 1.998 * i as f64 / 16.0;
-            let x0 = op[0] + f * d;
-            let x = decimate(&stem_from(op, d, x0), q);
-            if x.iter().all(|v| *v == x[0]) {
-                continue;
+            let x0 = op[0] + (-0.999 + 1.998 * i as f64 / 16.0) * d;
+            let v = fit(d, x0);
+            if v < best.0 {
+                best = (v, x0);
             }
-            if let Some(m) = best_arx(pv, &x, &nks) {
-                let v = simulation_mse(&m, pv, &x);
-                if v < best.0 {
-                    best = (v, x0);
-                }
-            }
-            if d == 0.0 {
-                break;
+        }
+        let c = best.1;
+        for i in [-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0] {
+            let x0 = (c + i * d / 64.0).clamp(op[0] - 0.999 * d, op[0] + 0.999 * d);
+            let v = fit(d, x0);
+            if v < best.0 {
+                best = (v, x0);
             }
         }
         best
