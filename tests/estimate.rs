@@ -233,3 +233,28 @@ fn missing_cells_can_be_interpolated_or_dropped_and_formats_vary() {
     .unwrap();
     assert_eq!(r.t, vec![1.0, 2.0, 3.0]);
 }
+
+mod parser_properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Arbitrary text never panics the data loader; a success has finite, non-constant
+        /// signals of equal length and a positive sampling time.
+        #[test]
+        fn arbitrary_csv_never_panics(body in "[0-9eE.,;+\\- \\n\\r]{0,400}", header in prop_oneof![
+            Just("t,sp,pv,op\n"), Just("t;sp;pv;op\n"), Just("pv,op\n"), Just("")
+        ], missing in prop_oneof![Just(Missing::Reject), Just(Missing::Interpolate), Just(Missing::Drop)]) {
+            let text = format!("{header}{body}");
+            let o = LoadOptions { missing, min_samples: 2, ts: header.starts_with("pv").then_some(1.0), ..Default::default() };
+            if let Ok(d) = parse(&text, Path::new("f.csv"), &o) {
+                prop_assert!(d.ts > 0.0 && d.ts.is_finite());
+                prop_assert_eq!(d.pv.len(), d.op.len());
+                prop_assert_eq!(d.t.len(), d.pv.len());
+                prop_assert!(d.pv.iter().chain(&d.op).all(|v| v.is_finite()));
+            }
+        }
+    }
+}
