@@ -200,3 +200,39 @@ fn optimize_rejects_bad_bounds() {
     let e = String::from_utf8(o.stderr).unwrap();
     assert!(e.contains("optimize.a_max") && e.contains("empty"), "{e}");
 }
+
+#[test]
+fn optimize_scenarios_spec() {
+    let d = tempfile::tempdir().unwrap();
+    let o = knockopt()
+        .arg("optimize")
+        .arg(problem_path("level-d4.toml"))
+        .args([
+            "--budget",
+            "20",
+            "--scenarios",
+            "seeds=0..2;band=0.8,1.2;asymmetric",
+        ])
+        .arg("--out")
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8(o.stdout)
+            .unwrap()
+            .contains("on 6 scenario(s)")
+    );
+    let o = knockopt()
+        .arg("optimize")
+        .arg(problem_path("level-d4.toml"))
+        .args(["--scenarios", "seeds=0..2;noise=3"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8(o.stderr)
+            .unwrap()
+            .contains("'noise=3' is not one of")
+    );
+}

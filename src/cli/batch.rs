@@ -302,6 +302,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         seeds: None,
         band_scale: None,
         asymmetric: false,
+        scenarios: None,
         a_min: None,
         a_max: None,
         tau_max: None,

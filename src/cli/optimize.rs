@@ -34,6 +34,10 @@ pub struct Args {
     /// Add the asymmetric-valve scenario (eq 4, d_down = 0.9 d).
     #[arg(long)]
     pub asymmetric: bool,
+    /// All scenario options at once, e.g. `seeds=0..4;band=0.8,1,1.2;asymmetric`
+    /// (the same as --seeds, --band-scale and --asymmetric).
+    #[arg(long, value_name = "SPEC")]
+    pub scenarios: Option<String>,
     /// Smallest amplitude (%).
     #[arg(long)]
     pub a_min: Option<f64>,
@@ -108,6 +112,20 @@ pub fn config(a: &Args, cfg: &LoopConfig) -> Result<OptimizeConfig, String> {
     }
     if a.asymmetric {
         raw.asymmetric = Some(true);
+    }
+    if let Some(spec) = &a.scenarios {
+        for part in spec.split(';').map(str::trim).filter(|p| !p.is_empty()) {
+            match part.split_once('=') {
+                Some(("seeds", v)) => raw.seeds = Some(super::sweep::parse_seeds(v)?),
+                Some(("band", v)) => raw.band_scale = Some(parse_list(v, "--scenarios band")?),
+                None if part == "asymmetric" => raw.asymmetric = Some(true),
+                _ => {
+                    return Err(format!(
+                        "--scenarios: '{part}' is not one of seeds=A..B, band=k1,k2,..., asymmetric (separated by ';')"
+                    ));
+                }
+            }
+        }
     }
     for (dst, src) in [
         (&mut raw.a_min, a.a_min),
