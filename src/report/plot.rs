@@ -164,6 +164,18 @@ fn xy_chart<'a, DB: DrawingBackend>(
     Ok(chart)
 }
 
+/// The legend box, upper right.
+fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut XyChart<'a, DB>) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font(("sans-serif", 12))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(e2s)
+}
+
 /// A vertical viridis colour bar from `lo` to `hi` on `bar`.
 fn colour_bar<DB: DrawingBackend>(
     bar: &DrawingArea<DB, Shift>,
@@ -468,14 +480,7 @@ impl Figure for LinePlots {
                         .map_err(e2s)?;
                 }
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(160, 160, 160))
-                .label_font(("sans-serif", 12))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(e2s)?;
+            legend(&mut chart)?;
         }
         Ok(())
     }
@@ -580,14 +585,7 @@ impl Figure for Scatter {
                     .legend(move |(a, b)| TriangleMarker::new((a + 8, b), 6, col.filled()));
             }
             if !p.marks.is_empty() {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(RGBColor(160, 160, 160))
-                    .label_font(("sans-serif", 12))
-                    .position(SeriesLabelPosition::UpperRight)
-                    .draw()
-                    .map_err(e2s)?;
+                legend(&mut chart)?;
             }
         }
         colour_bar(&bar, (clo, chi), &self.c_label)?;

@@ -257,6 +257,22 @@ fn prefix<P: Plant, V: Valve>(
     Ok(core)
 }
 
+impl<P: Plant + Clone, V: Valve + Clone> Core<P, V> {
+    /// From a copy of this switch-on state, the rest of the rollout with `setting`.
+    fn resume(
+        &self,
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        setting: Option<KnockerSetting>,
+    ) -> Result<RolloutStats, SimError> {
+        let mut c = self.clone();
+        if let Some(s) = setting {
+            c.kn.reconfigure(s);
+        }
+        c.finish(cfg, exo, setting.is_some(), &mut NoTrace)
+    }
+}
+
 impl<P: Plant, V: Valve> Core<P, V> {
     /// Samples from the switch-on time to the end, with or without the knocker.
     fn finish<R: Recorder>(
@@ -335,11 +351,7 @@ impl Job for Many<'_> {
         self.settings
             .par_iter()
             .map(|s| {
-                let mut c = core.clone();
-                if let Some(s) = s {
-                    c.kn.reconfigure(*s);
-                }
-                let r = c.finish(self.cfg, self.exo, s.is_some(), &mut NoTrace);
+                let r = core.resume(self.cfg, self.exo, *s);
                 (self.progress)();
                 r
             })
@@ -398,11 +410,7 @@ trait Resume: Send + Sync {
 
 impl<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync> Resume for PreparedCore<P, V> {
     fn resume(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError> {
-        let mut c = self.core.clone();
-        if let Some(s) = setting {
-            c.kn.reconfigure(s);
-        }
-        c.finish(&self.cfg, &self.exo, setting.is_some(), &mut NoTrace)
+        self.core.resume(&self.cfg, &self.exo, setting)
     }
 }
 
