@@ -50,6 +50,15 @@ fn main() {
                     }
                 });
                 let e = estimate(&data, lt, 0.5);
+                eprintln!(
+                    "  d/span {:.3} mse/var {:.4} lin/var {:.4} ratio {:.3} reg {:.2}/{:.2}",
+                    e.model.as_ref().map_or(0.0, |m| m.d / m.span),
+                    e.model.as_ref().map_or(0.0, |m| m.mse / m.pv_var),
+                    e.model.as_ref().map_or(0.0, |m| m.mse_linear / m.pv_var),
+                    e.model.as_ref().map_or(0.0, |m| m.mse / m.mse_linear),
+                    e.error_oscillation.regularity,
+                    e.op_oscillation.regularity
+                );
                 let within = e.d.is_some_and(|x| (x - d).abs() <= 0.15 * d);
                 total += 1;
                 ok += within as usize;
@@ -87,7 +96,16 @@ fn main() {
             let e = estimate(&data, lt, 0.5);
             nf += 1;
             fp += e.stiction() as usize;
-            println!("sine {file} {k}: {:?} by {:?}", e.verdict, e.detected_by);
+            println!(
+                "sine {file} {k}: {:?} by {:?}, model d/span {:.3}, mse ratio {:.3}, mse/var {:.4} lin/var {:.4}, reg {:.2}",
+                e.verdict,
+                e.detected_by,
+                e.model.as_ref().map_or(0.0, |m| m.d / m.span),
+                e.model.as_ref().map_or(0.0, |m| m.mse / m.mse_linear),
+                e.model.as_ref().map_or(0.0, |m| m.mse / m.pv_var),
+                e.model.as_ref().map_or(0.0, |m| m.mse_linear / m.pv_var),
+                e.error_oscillation.regularity
+            );
         }
         for k in 0..3 {
             let (data, _) = simulate(file, |p| {
@@ -98,10 +116,12 @@ fn main() {
             nf += 1;
             fp += e.stiction() as usize;
             println!(
-                "aggressive PI {file} x{}: {:?} by {:?}",
+                "aggressive PI {file} x{}: {:?} by {:?} mse/var {:.4} lin/var {:.4}",
                 3 + k,
                 e.verdict,
-                e.detected_by
+                e.detected_by,
+                e.model.as_ref().map_or(0.0, |m| m.mse / m.pv_var),
+                e.model.as_ref().map_or(0.0, |m| m.mse_linear / m.pv_var),
             );
         }
     }

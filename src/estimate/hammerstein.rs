@@ -256,14 +256,39 @@ pub fn ar_stable(a: &[f64]) -> bool {
         .all(|z| z.norm() < 1.0 - 1e-9)
 }
 
-/// Best stable ARX by AIC over the order grid for input `x`; delays `nks`.
+/// Whether the AR polynomial is an admissible process model: stable, and every complex
+/// pole pair damped to at most half its amplitude within one cycle of its own frequency
+/// (damping ratio above about 0.11). Without the second condition an AR(2) part with poles
+/// on the unit circle reproduces any sinusoidal PV from its initial values alone, whatever
+/// the input: an external sinusoidal disturbance then "fits" as a stuck valve.
+pub fn ar_admissible(a: &[f64]) -> bool {
+    let n = a.len();
+    if n == 0 {
+        return true;
+    }
+    let mut c = DMatrix::<f64>::zeros(n, n);
+    for j in 0..n {
+        c[(0, j)] = -a[j];
+    }
+    for i in 1..n {
+        c[(i, i - 1)] = 1.0;
+    }
+    c.complex_eigenvalues().iter().all(|z| {
+        let r = z.norm();
+        let th = z.im.abs().atan2(z.re);
+        r < 1.0 - 1e-9 && (th < 1e-6 || r.powf(std::f64::consts::TAU / th) <= 0.5)
+    })
+}
+
+/// Best admissible ([`ar_admissible`]) ARX by AIC over the order grid for input `x`;
+/// delays `nks`.
 pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
     let mut best: Option<LinearModel> = None;
     for &na in &NA {
         for &nb in &NB {
             for &nk in nks {
                 if let Some(m) = arx(y, x, na, nb, nk)
-                    && ar_stable(&m.a)
+                    && ar_admissible(&m.a)
                     && best.as_ref().is_none_or(|b| m.aic < b.aic)
                 {
                     best = Some(m);
@@ -283,7 +308,7 @@ pub struct ModelResult {
     pub curve: Vec<(f64, f64)>,
     /// MSE at the minimiser.
     pub mse: f64,
-    /// MSE without stiction (d = 0).
+    /// MSE without stiction (d = 0), at most the PV variance (the mean predictor).
     pub mse_linear: f64,
     /// The identified linear part at the minimiser (ARX or ARMAX, whichever has the lower AIC).
     pub model: Option<LinearModel>,
@@ -292,6 +317,10 @@ pub struct ModelResult {
     pub stiction: bool,
     /// Decimation factor of the identification (block means of this many samples).
     pub decimation: usize,
+    /// Peak-to-peak range of the OP (the grid's upper end is 0.95 of it).
+    pub span: f64,
+    /// Variance of the (decimated) PV, the scale of `mse`.
+    pub pv_var: f64,
 }
 
 /// Grid search over `d` in `[0, peak-to-peak(op)]` (31 points, then 21 around the best).
@@ -309,6 +338,8 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     let pvq = decimate(pv, q);
     let pv = &pvq[..];
     let nq = pv.len();
+    let pv_mean = pv.iter().sum::<f64>() / nq.max(1) as f64;
+    let pv_var = pv.iter().map(|v| (v - pv_mean).powi(2)).sum::<f64>() / nq.max(1) as f64;
     // Delays up to a tenth of the oscillation period.
     let maxk = period_samples
         .map_or(10, |p| ((p / q as f64 / 10.0) as usize).clamp(1, 50))
@@ -370,7 +401,10 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     curve.dedup_by(|a, b| a.0 == b.0);
     let (d, mse) = best(&curve);
-    let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1);
+    // Without any admissible linear model of PV on OP (d = 0) the baseline is the mean
+    // predictor (the PV variance): a band may not look good merely because d = 0 cannot be
+    // fitted at all.
+    let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1).min(pv_var);
     let x = decimate(&stem_from(op, d, score_x0(d).1), q);
     let model =
         best_arx(pv, &x, &nks).map(|m| match armax(pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
@@ -385,5 +419,7 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
         mse_linear,
         model,
         decimation: q,
+        span,
+        pv_var,
     }
 }

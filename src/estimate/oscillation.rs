@@ -46,7 +46,9 @@ pub struct Oscillation {
     pub regularity: f64,
     /// Mean peak-to-peak amplitude per cycle.
     pub amplitude: f64,
-    /// Whether the signal oscillates regularly (at least 3 cycles and r > 1).
+    /// Whether the signal oscillates regularly: at least 3 cycles with r > 1 (Thornhill's
+    /// test), or at least 10 cycles with r > 0.5 (a stiction limit cycle whose jump times
+    /// jitter with the noise: over 10 cycles its mean period is still known to 7%).
     pub regular: bool,
 }
 
@@ -141,7 +143,7 @@ pub fn detect(x: &[f64], ts: f64) -> Oscillation {
         period,
         regularity: regularity.min(1e6),
         amplitude: if amps.is_empty() { 0.0 } else { mean(&amps) },
-        regular: cycles >= 3 && regularity > 1.0,
+        regular: (cycles >= 3 && regularity > 1.0) || (cycles >= 10 && regularity > 0.5),
         up,
     }
 }
