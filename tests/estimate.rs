@@ -4,7 +4,9 @@ mod common;
 
 use common::load_with;
 use knockopt::estimate::data::{LoadOptions, LoopData, Missing, parse};
-use knockopt::estimate::hammerstein::{ar_stable, arx, best_arx, estimate as model_estimate, stem};
+use knockopt::estimate::hammerstein::{
+    ar_admissible, ar_stable, arx, best_arx, estimate as model_estimate, stem,
+};
 use knockopt::estimate::oscillation::detect;
 use knockopt::estimate::shape::{SHAPES, Shape, classify, dtw, template};
 use knockopt::problem::{RawNoise, RawValve};
@@ -117,6 +119,20 @@ fn ar_stability_check() {
     assert!(!ar_stable(&[-1.2]));
     assert!(ar_stable(&[-1.2, 0.5])); // roots 0.6 +- 0.37i, |z| = 0.71
     assert!(!ar_stable(&[-2.0, 1.0])); // double root at 1
+}
+
+#[test]
+fn undamped_oscillators_are_not_admissible_process_models() {
+    // Poles r e^{+-i w}: A = 1 - 2 r cos(w) z^-1 + r^2 z^-2.
+    let pair = |r: f64, w: f64| [-2.0 * r * w.cos(), r * r];
+    let w = std::f64::consts::TAU / 40.0; // 40 samples per cycle
+    // r^40 = 0.98^40 = 0.45 <= 0.5: damped enough; 0.99^40 = 0.67: a near-sustained sine.
+    assert!(ar_admissible(&pair(0.98, w)));
+    assert!(ar_stable(&pair(0.99, w)) && !ar_admissible(&pair(0.99, w)));
+    // Real poles (first-order lags, up to an almost-integrator) stay admissible.
+    assert!(ar_admissible(&[-0.999]));
+    assert!(ar_admissible(&[-1.5, 0.56])); // 0.7 and 0.8
+    assert!(!ar_admissible(&[-1.0]));
 }
 
 #[test]

@@ -237,12 +237,12 @@ pub fn decimate(v: &[f64], q: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Whether the AR polynomial `1 + a_1 z^-1 + ... ` has all roots strictly inside the unit
-/// circle (a stable model whose simulated output cannot run away).
-pub fn ar_stable(a: &[f64]) -> bool {
+/// Roots of the AR polynomial `z^n + a_1 z^(n-1) + ... + a_n` (eigenvalues of its companion
+/// matrix).
+fn ar_poles(a: &[f64]) -> Vec<nalgebra::Complex<f64>> {
     let n = a.len();
     if n == 0 {
-        return true;
+        return Vec::new();
     }
     let mut c = DMatrix::<f64>::zeros(n, n);
     for j in 0..n {
@@ -251,9 +251,13 @@ pub fn ar_stable(a: &[f64]) -> bool {
     for i in 1..n {
         c[(i, i - 1)] = 1.0;
     }
-    c.complex_eigenvalues()
-        .iter()
-        .all(|z| z.norm() < 1.0 - 1e-9)
+    c.complex_eigenvalues().iter().copied().collect()
+}
+
+/// Whether the AR polynomial `1 + a_1 z^-1 + ... ` has all roots strictly inside the unit
+/// circle (a stable model whose simulated output cannot run away).
+pub fn ar_stable(a: &[f64]) -> bool {
+    ar_poles(a).iter().all(|z| z.norm() < 1.0 - 1e-9)
 }
 
 /// Whether the AR polynomial is an admissible process model: stable, and every complex
@@ -262,18 +266,7 @@ pub fn ar_stable(a: &[f64]) -> bool {
 /// on the unit circle reproduces any sinusoidal PV from its initial values alone, whatever
 /// the input: an external sinusoidal disturbance then "fits" as a stuck valve.
 pub fn ar_admissible(a: &[f64]) -> bool {
-    let n = a.len();
-    if n == 0 {
-        return true;
-    }
-    let mut c = DMatrix::<f64>::zeros(n, n);
-    for j in 0..n {
-        c[(0, j)] = -a[j];
-    }
-    for i in 1..n {
-        c[(i, i - 1)] = 1.0;
-    }
-    c.complex_eigenvalues().iter().all(|z| {
+    ar_poles(a).iter().all(|z| {
         let r = z.norm();
         let th = z.im.abs().atan2(z.re);
         r < 1.0 - 1e-9 && (th < 1e-6 || r.powf(std::f64::consts::TAU / th) <= 0.5)
