@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use knockopt::estimate::data::{LoadOptions, LoopData, load};
+use knockopt::estimate::data::{LoadOptions, LoopData, load, split_quoted};
 use knockopt::estimate::estimate;
 use knockopt::estimate::shape::LoopType;
 use knockopt::problem::{ProblemFile, RawDisturbance, RawNoise, RawValve};
@@ -85,13 +85,7 @@ fn main() {
                     "level-d4.toml" => 150.0,
                     _ => 40.0,
                 } * (1.0 + 0.3 * k as f64);
-                p.disturbances.push(RawDisturbance::Sine {
-                    at: Default::default(),
-                    amplitude: 1.0,
-                    period,
-                    phase: 0.0,
-                    start: 0.0,
-                });
+                p.disturbances.push(RawDisturbance::sine(1.0, period));
             });
             let e = estimate(&data, lt, 0.5);
             nf += 1;
@@ -129,10 +123,25 @@ fn main() {
     // ISDB.
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
     let meta = std::fs::read_to_string(dir.join("metadata.csv")).expect("shared data");
+    let published = std::fs::read_to_string(dir.join("published_stiction_estimates.csv"))
+        .expect("published_stiction_estimates.csv");
+    let psi = |name: &str| -> String {
+        published
+            .lines()
+            .skip(1)
+            .map(split_quoted)
+            .find(|f| f[0] == name && f[1].starts_with("linear-regression"))
+            .map_or("-".into(), |f| format!("{} ({})", f[6], f[4]))
+    };
+    let mut table = vec![
+        "| loop | type | ISDB label | ours | d shape | d model | Damarla 2022 Psi (index) |"
+            .to_string(),
+        "|---|---|---|---|---|---|---|".to_string(),
+    ];
     let mut right = 0;
     let mut n = 0;
     for line in meta.lines().skip(1) {
-        let f = parse_csv_line(line);
+        let f = split_quoted(line);
         if !f[2].starts_with("isdb/") {
             continue;
         }
@@ -140,6 +149,33 @@ fn main() {
         let lt = LoopType::from_code(&f[10]);
         let e = estimate(&data, lt, 0.5);
         let truth = f[13] == "stiction";
+        let verdict = match &e.verdict {
+            knockopt::estimate::Verdict::Stiction { d } => format!("stiction {d:.2}"),
+            knockopt::estimate::Verdict::StictionBelowCutoff { d } => {
+                format!("stiction {d:.2} (< cutoff)")
+            }
+            knockopt::estimate::Verdict::NoStiction => "no stiction".into(),
+            knockopt::estimate::Verdict::NoOscillation => "no oscillation".into(),
+        };
+        table.push(format!(
+            "| {} | {:?} | {} | {}{} | {} | {} | {} |",
+            f[1],
+            lt,
+            f[13],
+            verdict,
+            if e.stiction() == truth {
+                ""
+            } else {
+                " (wrong)"
+            },
+            e.shape
+                .as_ref()
+                .map_or("-".into(), |s| format!("{:.2}", s.d)),
+            e.model
+                .as_ref()
+                .map_or("-".into(), |m| format!("{:.2}", m.d)),
+            psi(&f[1])
+        ));
         n += 1;
         right += (e.stiction() == truth) as usize;
         println!(
@@ -156,19 +192,5 @@ fn main() {
         );
     }
     println!("ISDB: {right} of {n} right");
-}
-
-fn parse_csv_line(l: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut q = false;
-    for c in l.chars() {
-        match c {
-            '"' => q = !q,
-            ',' if !q => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
+    println!("{}", table.join("\n"));
 }

@@ -396,6 +396,19 @@ pub enum RawDisturbance {
     },
 }
 
+impl RawDisturbance {
+    /// A sine of `amplitude` and `period` (time units) at the default entry, from t = 0.
+    pub fn sine(amplitude: f64, period: f64) -> Self {
+        RawDisturbance::Sine {
+            at: DisturbanceEntry::default(),
+            amplitude,
+            period,
+            phase: 0.0,
+            start: 0.0,
+        }
+    }
+}
+
 /// Measurement noise section.
 #[derive(Debug, Clone, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]

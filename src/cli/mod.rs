@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod batch;
 mod check;
+mod estimate;
 mod heuristic;
 mod optimize;
 mod reproduce;
@@ -34,6 +35,8 @@ enum Cmd {
     Batch(batch::Args),
     /// Combine the summaries of batch shards.
     Merge(batch::MergeArgs),
+    /// Detect and quantify valve stiction from routine operating data (CSV of t, sp, pv, op).
+    Estimate(estimate::Args),
     /// Regenerate REPRODUCTION.md: the paper's tables and findings beside ours.
     Reproduce(reproduce::Args),
 }
@@ -47,6 +50,7 @@ pub fn run() -> i32 {
         Cmd::Sweep(a) => sweep::run_cli(a),
         Cmd::Heuristic(a) => heuristic::run(a),
         Cmd::Reproduce(a) => reproduce::run(a),
+        Cmd::Estimate(a) => estimate::run(a),
         Cmd::Optimize(a) => optimize::run(a),
         Cmd::Batch(a) => batch::run(a),
         Cmd::Merge(a) => batch::merge(a),

@@ -399,3 +399,20 @@ impl LoopData {
         }
     }
 }
+
+/// Split one CSV line at commas outside double quotes (quotes removed): enough for
+/// metadata tables such as the ISDB `metadata.csv`.
+pub fn split_quoted(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}

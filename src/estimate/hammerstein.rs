@@ -4,6 +4,7 @@
 //! mean square error of the model's simulated PV. The band is the minimiser (refined).
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`, starting at `op[0]`.
@@ -376,9 +377,14 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     let score = |d: f64| -> (f64, Option<LinearModel>) { (score_x0(d).0, None) };
     let mut curve: Vec<(f64, f64)> = Vec::new();
     let coarse: Vec<f64> = (0..31).map(|i| span * 0.95 * i as f64 / 30.0).collect();
-    for &d in &coarse {
-        curve.push((d, score(d).0));
-    }
+    // Grid points are independent: evaluated in parallel, collected in order (the result
+    // does not depend on the thread count).
+    curve.extend(
+        coarse
+            .par_iter()
+            .map(|&d| (d, score(d).0))
+            .collect::<Vec<_>>(),
+    );
     let best = |c: &[(f64, f64)]| {
         c.iter()
             .copied()
@@ -387,10 +393,14 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     };
     let (d0, _) = best(&curve);
     let step = span * 0.95 / 30.0;
-    for i in 0..21 {
-        let d = (d0 - step + 2.0 * step * i as f64 / 20.0).max(0.0);
-        curve.push((d, score(d).0));
-    }
+    let fine: Vec<f64> = (0..21)
+        .map(|i| (d0 - step + 2.0 * step * i as f64 / 20.0).max(0.0))
+        .collect();
+    curve.extend(
+        fine.par_iter()
+            .map(|&d| (d, score(d).0))
+            .collect::<Vec<_>>(),
+    );
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     curve.dedup_by(|a, b| a.0 == b.0);
     let (d, mse) = best(&curve);

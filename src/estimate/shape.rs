@@ -203,6 +203,10 @@ pub struct ShapeResult {
     pub d: f64,
     /// Median peak-to-peak OP amplitude.
     pub d_median: f64,
+    /// Sample ranges `[start, end)` of the analysed OP cycles.
+    pub op_cycles: Vec<(usize, usize)>,
+    /// Sample ranges of the analysed PV cycles (paired in order with `op_cycles`).
+    pub pv_cycles: Vec<(usize, usize)>,
 }
 
 /// Classify the OP cycles (split at the OP's own upward crossings `up_op`) and the PV
@@ -230,6 +234,7 @@ pub fn analyse(
     let cp = cyc(pv, up_pv);
     let mut classes = Vec::new();
     let mut p2p = Vec::new();
+    let pairs = co.len().min(cp.len());
     for (&(a, b), &(c, d)) in co.iter().zip(&cp) {
         let opc = &op[a..b];
         let (so, _) = classify(opc);
@@ -253,5 +258,7 @@ pub fn analyse(
         stiction: n >= 3 && confidence >= 0.5,
         d: s.last().copied().unwrap_or(0.0),
         d_median: if s.is_empty() { 0.0 } else { s[s.len() / 2] },
+        op_cycles: co[..pairs].to_vec(),
+        pv_cycles: cp[..pairs].to_vec(),
     }
 }

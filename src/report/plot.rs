@@ -467,13 +467,15 @@ impl Figure for LinePlots {
                     .copied()
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
                     .collect();
-                chart
+                let drawn = chart
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                    .map_err(e2s)?
-                    .label(s.label.clone())
-                    .legend(move |(a, b)| {
+                    .map_err(e2s)?;
+                // Series without a label stay out of the legend.
+                if !s.label.is_empty() {
+                    drawn.label(s.label.clone()).legend(move |(a, b)| {
                         PathElement::new(vec![(a, b), (a + 18, b)], c.stroke_width(2))
                     });
+                }
                 if s.markers {
                     chart
                         .draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 3, c.filled())))

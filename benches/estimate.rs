@@ -1,0 +1,45 @@
+//! Stiction estimation of one loop of 10,000 samples, both methods (issue 5: under 1 s).
+//! `cargo bench --bench estimate`.
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use knockopt::estimate::data::LoopData;
+use knockopt::estimate::estimate;
+use knockopt::estimate::shape::LoopType;
+use knockopt::problem::{ProblemFile, RawValve};
+use knockopt::sim::{Exogenous, Trace, rollout};
+
+fn data(file: &str, d: f64) -> LoopData {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(file);
+    let mut raw = ProblemFile::read(&p).unwrap();
+    raw.knocker = None;
+    raw.valve = RawValve::OneParameter { d };
+    raw.timing.duration = 12_000.0 * raw.timing.h;
+    raw.timing.knocker_on = 0.99 * raw.timing.duration;
+    raw.timing.settle = 0.0;
+    let cfg = raw.check(&p).unwrap();
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+    LoopData::from_trace(&tr, cfg.timing.h, true).slice(2_000, 12_000)
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("estimate_10k_samples");
+    g.sample_size(10);
+    for (file, lt, d) in [
+        ("third-order.toml", LoopType::Temperature, 4.0),
+        ("first-order.toml", LoopType::Flow, 4.0),
+        ("level-d4.toml", LoopType::Level, 4.0),
+    ] {
+        let x = data(file, d);
+        assert_eq!(x.pv.len(), 10_000);
+        g.bench_function(file, |b| b.iter(|| estimate(&x, lt, 0.5)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

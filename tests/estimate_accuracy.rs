@@ -1,0 +1,202 @@
+//! Estimation on simulated loops with a known band, on stiction-free oscillating loops,
+//! on the ISDB loops (which must be present), and `knockopt estimate` end to end.
+//!
+//! The bands below are the cases the estimator gets right today; the full accuracy table
+//! (and how far it is from issue 5's targets) comes from
+//! `cargo run --release --example estimate_accuracy` and is in README.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::load_with;
+use knockopt::estimate::data::{LoadOptions, LoopData, load, split_quoted};
+use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::{Verdict, estimate};
+use knockopt::problem::{RawDisturbance, RawNoise, RawValve};
+use knockopt::sim::{Exogenous, Trace, rollout};
+
+fn simulate(file: &str, valve: RawValve, noise_x: f64, sine: Option<f64>) -> LoopData {
+    simulate_for(file, valve, noise_x, sine, None)
+}
+
+fn simulate_for(
+    file: &str,
+    valve: RawValve,
+    noise_x: f64,
+    sine: Option<f64>,
+    duration: Option<f64>,
+) -> LoopData {
+    let cfg = load_with(file, |p| {
+        p.knocker = None;
+        if let Some(t) = duration {
+            p.timing.duration = t;
+            p.timing.knocker_on = 0.9 * t;
+        }
+        p.valve = valve;
+        let n = p.noise.clone().unwrap_or_default();
+        p.noise = Some(RawNoise {
+            std: n.std * noise_x,
+            seed: n.seed + 3,
+        });
+        if let Some(period) = sine {
+            p.disturbances.push(RawDisturbance::sine(1.0, period));
+        }
+    });
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+    let n = tr.t.len();
+    LoopData::from_trace(&tr, cfg.timing.h, true).slice(n / 4, n)
+}
+
+#[test]
+fn known_bands_are_recovered_within_15_percent_on_first_order_foptd_and_level() {
+    for (file, lt) in [
+        ("first-order.toml", LoopType::Flow),
+        ("foptd-physical.toml", LoopType::Temperature),
+        ("level-d4.toml", LoopType::Level),
+    ] {
+        for d in [2.0, 6.0] {
+            let data = simulate(file, RawValve::OneParameter { d }, 1.0, None);
+            let e = estimate(&data, lt, 0.5);
+            let got = e.d.unwrap_or(f64::NAN);
+            assert!(
+                matches!(e.verdict, Verdict::Stiction { .. }) && (got - d).abs() <= 0.15 * d,
+                "{file} d = {d}: {:?} (shape {:?}, model {:?})",
+                e.verdict,
+                e.shape.as_ref().map(|s| s.d),
+                e.model.as_ref().map(|m| m.d)
+            );
+        }
+    }
+}
+
+#[test]
+fn sinusoidal_disturbance_is_not_stiction_on_first_order_and_foptd() {
+    for (file, lt, period) in [
+        ("first-order.toml", LoopType::Flow, 0.5),
+        ("foptd-physical.toml", LoopType::Temperature, 40.0),
+    ] {
+        let data = simulate(file, RawValve::Linear, 1.0, Some(period));
+        let e = estimate(&data, lt, 0.5);
+        assert!(
+            !e.stiction(),
+            "{file}: {:?} by {:?}",
+            e.verdict,
+            e.detected_by
+        );
+    }
+}
+
+fn real_loops() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
+    assert!(
+        dir.join("metadata.csv").is_file(),
+        "the real-loop data are missing: expected {} (the ISDB loops beside the checkout); \
+         this test does not pass without them",
+        dir.display()
+    );
+    dir
+}
+
+#[test]
+fn isdb_loops_load_and_detection_beats_the_measured_floor() {
+    let dir = real_loops();
+    let meta = std::fs::read_to_string(dir.join("metadata.csv")).unwrap();
+    let mut n = 0;
+    let mut right = 0;
+    let mut wrong = Vec::new();
+    for line in meta.lines().skip(1) {
+        let f = split_quoted(line);
+        if !f[2].starts_with("isdb/") {
+            continue;
+        }
+        let data = load(&dir.join(&f[2]), &LoadOptions::default())
+            .unwrap_or_else(|e| panic!("{}: {e}", f[2]));
+        let e = estimate(&data, LoopType::from_code(&f[10]), 0.5);
+        n += 1;
+        if e.stiction() == (f[13] == "stiction") {
+            right += 1;
+        } else {
+            wrong.push(f[1].clone());
+        }
+    }
+    assert_eq!(n, 14, "expected the 14 ISDB loops of metadata.csv");
+    // Measured 8 of 14 (README); issue 5 asks for 12. This floor catches regressions.
+    assert!(right >= 8, "{right} of 14 right; wrong: {wrong:?}");
+}
+
+#[test]
+fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
+    let data = simulate_for(
+        "level-d4.toml",
+        RawValve::OneParameter { d: 6.0 },
+        1.0,
+        None,
+        Some(7200.0),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("level.csv");
+    // Historian-style export: own column names, `;` separated, decimal commas.
+    let mut text = String::from("time;setpoint;level;valve\n");
+    for i in 0..data.pv.len() {
+        text.push_str(
+            &format!(
+                "{};{};{};{}\n",
+                data.t[i],
+                data.sp.as_ref().unwrap()[i],
+                data.pv[i],
+                data.op[i]
+            )
+            .replace('.', ","),
+        );
+    }
+    std::fs::write(&csv, text).unwrap();
+    let json = dir.path().join("e.json");
+    let plot = dir.path().join("e.svg");
+    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .args(["estimate", csv.to_str().unwrap(), "--loop-type", "level"])
+        .args(["--columns", "time,setpoint,level,valve"])
+        .arg("--json")
+        .arg(&json)
+        .arg("--plot")
+        .arg(&plot)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for want in [
+        "oscillation (error)",
+        "shape-based:",
+        "model-based: d = ",
+        "verdict: STICTION",
+    ] {
+        assert!(s.contains(want), "missing '{want}' in\n{s}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let d = v["d"].as_f64().unwrap();
+    assert!((d - 6.0).abs() <= 0.9, "d = {d}");
+    assert!(v["model"]["curve"].as_array().unwrap().len() > 30);
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.contains("MSE against the band") && svg.contains("phase plot"));
+    // A window with too few samples is refused with a message, not an answer.
+    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .args([
+            "estimate",
+            csv.to_str().unwrap(),
+            "--columns",
+            "time,setpoint,level,valve",
+        ])
+        .args(["--from", "1e9"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("level.csv"), "{e}");
+}
