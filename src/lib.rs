@@ -53,6 +53,7 @@ pub mod report;
 pub mod reproduce;
 pub mod sim;
 pub mod sweep;
+pub mod tune;
 
 pub use error::{ProblemError, SimError};
 pub use problem::{KnockerSetting, LoopConfig, load};

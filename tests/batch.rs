@@ -205,3 +205,80 @@ fn unusable_output_directory_fails_before_any_work() {
     let (ok, _, e) = batch(&d.path().join("nope"), &d.path().join("o"), &[]);
     assert!(!ok && e.contains("no such file"), "{e}");
 }
+
+/// Two hours of level-loop plant data (d = 6%), exported as by a historian.
+fn level_data(dir: &Path) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/level-d6.toml");
+    let t = std::fs::read_to_string(src)
+        .unwrap()
+        .replace("duration = 1800.0", "duration = 7200.0")
+        .replace("knocker_on = 900.0", "knocker_on = 7000.0");
+    let p = dir.join("plant.toml");
+    std::fs::write(&p, t).unwrap();
+    let csv = dir.join("level.csv");
+    let o = knockopt()
+        .arg("simulate")
+        .arg(&p)
+        .arg("--off")
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    csv
+}
+
+#[test]
+fn data_csvs_and_a_manifest_are_tuned_and_a_broken_csv_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let inp = dir.path().join("in");
+    std::fs::create_dir_all(inp.join("data")).unwrap();
+    let csv = level_data(dir.path());
+    std::fs::copy(&csv, inp.join("data/level.csv")).unwrap();
+    std::fs::write(inp.join("data/broken.csv"), "t,sp,pv,op\n0,1,2,\n1,1,2,3\n").unwrap();
+    // The manifest gives this loop its type and controller.
+    std::fs::write(
+        inp.join("manifest.csv"),
+        "file,loop_type,kc,ti,action,variability_cost\ndata/level.csv,level,0.88,72.46,direct,10\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let (ok, so, se) = batch(&inp, &out, &["--budget", "100"]);
+    assert!(ok, "{so}{se}");
+    assert!(
+        so.contains("3 loop(s), 0 already complete (skipped), 1 failed"),
+        "{so}"
+    );
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let row = |id: &str| {
+        summary
+            .lines()
+            .find(|l| l.starts_with(id))
+            .unwrap_or_else(|| panic!("{id} in {summary}"))
+            .to_string()
+    };
+    assert!(row("in_data_broken,").contains("broken.csv:2"), "{summary}");
+    for id in ["in_data_level,", "in_manifest.level,"] {
+        let r = row(id);
+        assert!(r.contains(",ok,") && r.contains("stiction, d = "), "{r}");
+    }
+    assert!(row("in_manifest.level,").contains("data (level)"));
+    assert!(out.join("loops/in_manifest.level/tune/report.md").is_file());
+    // A rerun redoes only the broken loop.
+    let (ok, so, _) = batch(&inp, &out, &["--budget", "100"]);
+    assert!(
+        ok && so.contains("2 already complete (skipped), 1 failed"),
+        "{so}"
+    );
+    // A bad manifest is refused with its line.
+    std::fs::write(
+        inp.join("manifest.csv"),
+        "file,loop_type\ndata/level.csv,lvl\n",
+    )
+    .unwrap();
+    let (ok, _, se) = batch(&inp, &out, &["--budget", "100"]);
+    assert!(
+        !ok && se.contains("manifest.csv:2") && se.contains("loop_type 'lvl'"),
+        "{se}"
+    );
+}

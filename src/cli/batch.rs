@@ -11,7 +11,9 @@ use rayon::prelude::*;
 /// Arguments of `batch`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Problem files (TOML) and directories (walked for *.toml).
+    /// Problem files (TOML), data CSVs (`t,sp,pv,op`: tuned as by `knockopt tune`),
+    /// manifest CSVs (a `file` column and optional loop_type, kc, ti, action, columns, ts,
+    /// cost_per_1000_reversals, variability_cost), and directories (walked for *.toml, *.csv).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
     /// Output directory: loops/<id>/{result.json, front.csv}, summary.csv, summary.md, plot.
@@ -20,12 +22,8 @@ pub struct Args {
     /// Evaluation budget per loop (default: each problem's [optimize] budget, else 500).
     #[arg(long)]
     pub budget: Option<usize>,
-    /// Cost of 1000 stem reversals (currency), for the recommended setting.
-    #[arg(long, default_value_t = 0.0)]
-    pub cost_per_1000_reversals: f64,
-    /// Hourly cost of the knocker-off loop's output variability (currency per hour).
-    #[arg(long)]
-    pub variability_cost: Option<f64>,
+    #[command(flatten)]
+    pub cost: super::optimize::CostArgs,
     /// Run only slice K of N (1-based): loop i (in sorted order) belongs to shard i mod N + 1.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
@@ -63,9 +61,14 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((k, n))
 }
 
-/// Collect problem files under `p` with their loop ids (the input directory's name and the
-/// relative path for files found in a directory, the file stem for a file given directly).
-fn collect(p: &Path, out: &mut Vec<(String, PathBuf)>) -> Result<(), String> {
+/// One loop of a batch: its id, its file, and for a data CSV the tuning options.
+pub type Job = (String, PathBuf, Option<DataJob>);
+
+/// Collect the loops under `p` with their ids (the input directory's name and the relative
+/// path for files found in a directory, the file stem for a file given directly): problem
+/// files (*.toml), data CSVs (tuned with `knockopt tune`), and manifests (CSVs with a `file`
+/// column, one loop per row).
+fn collect(p: &Path, out: &mut Vec<Job>) -> Result<(), String> {
     let mut files = Vec::new();
     walk(p, &mut files)?;
     for f in files {
@@ -79,9 +82,29 @@ fn collect(p: &Path, out: &mut Vec<(String, PathBuf)>) -> Result<(), String> {
         } else {
             loop_id(Path::new(f.file_name().unwrap_or_default()))
         };
-        out.push((id, f));
+        let is_csv = f.extension().is_some_and(|x| x == "csv");
+        if is_csv && is_manifest(&f) {
+            for (file, job) in parse_manifest(&f)? {
+                let stem = file.file_name().unwrap_or_default().to_owned();
+                let id = format!("{id}.{}", loop_id(Path::new(&stem)));
+                let job = file.extension().is_some_and(|x| x == "csv").then_some(job);
+                out.push((id, file, job));
+            }
+        } else {
+            out.push((id, f, is_csv.then(DataJob::default)));
+        }
     }
     Ok(())
+}
+
+/// Hash of a loop's inputs (file text and tuning options): a finished result counts only
+/// for the same inputs.
+fn input_hash(file: &Path, job: Option<&DataJob>) -> Option<String> {
+    let mut text = std::fs::read(file).ok()?;
+    if let Some(j) = job {
+        text.extend_from_slice(format!("{j:?}").as_bytes());
+    }
+    Some(format!("{:016x}", fnv(&text)))
 }
 
 fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
@@ -92,16 +115,11 @@ fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
             .collect();
         entries.sort();
         for e in entries {
-            if e.is_dir() || e.extension().is_some_and(|x| x == "toml") {
+            if e.is_dir() || e.extension().is_some_and(|x| x == "toml" || x == "csv") {
                 walk(&e, out)?;
             }
         }
         Ok(())
-    } else if p.extension().is_some_and(|x| x == "csv") {
-        Err(format!(
-            "{}: data CSV inputs need `knockopt tune` (stiction estimation), which is not available yet; give problem files",
-            p.display()
-        ))
     } else if p.exists() {
         out.push(p.to_path_buf());
         Ok(())
@@ -113,7 +131,10 @@ fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
 /// Loop id from the path: the path with separators replaced, safe as a directory name.
 fn loop_id(p: &Path) -> String {
     let s = p.to_string_lossy();
-    let s = s.trim_start_matches("./").trim_end_matches(".toml");
+    let s = s
+        .trim_start_matches("./")
+        .trim_end_matches(".toml")
+        .trim_end_matches(".csv");
     s.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
@@ -123,6 +144,140 @@ fn loop_id(p: &Path) -> String {
             }
         })
         .collect()
+}
+
+/// A data CSV to tune, with its per-loop options (from a manifest row or the defaults).
+#[derive(Debug, Clone, Default)]
+pub struct DataJob {
+    /// Loop type (default `other`).
+    pub loop_type: Option<String>,
+    /// PI gain magnitude.
+    pub kc: Option<f64>,
+    /// PI integral time.
+    pub ti: Option<f64>,
+    /// Controller action: "direct" or "reverse".
+    pub action: Option<String>,
+    /// Column names `t,sp,pv,op`.
+    pub columns: Option<String>,
+    /// Sampling time.
+    pub ts: Option<f64>,
+    /// Cost of 1000 reversals (overrides the batch's).
+    pub cost_per_1000_reversals: Option<f64>,
+    /// Hourly variability cost (overrides the batch's).
+    pub variability_cost: Option<f64>,
+}
+
+/// Columns a manifest may have besides `file`.
+const MANIFEST_COLUMNS: &[&str] = &[
+    "file",
+    "loop_type",
+    "kc",
+    "ti",
+    "action",
+    "columns",
+    "ts",
+    "cost_per_1000_reversals",
+    "variability_cost",
+];
+
+/// Whether a CSV is a manifest (its header has a `file` column) rather than loop data.
+fn is_manifest(p: &Path) -> bool {
+    std::fs::read_to_string(p).ok().is_some_and(|t| {
+        t.lines().next().is_some_and(|h| {
+            knockopt::estimate::data::split_quoted(h.trim_start_matches('\u{feff}'))
+                .iter()
+                .any(|c| c.trim() == "file")
+        })
+    })
+}
+
+/// Parse a manifest: one loop per row, `file` relative to the manifest's directory (a
+/// problem file or a data CSV), other columns optional and empty for "default".
+pub fn parse_manifest(p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String> {
+    let text =
+        std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
+    let mut lines = text.lines().enumerate();
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| format!("{}: empty manifest", p.display()))?;
+    let cols: Vec<String> =
+        knockopt::estimate::data::split_quoted(header.trim_start_matches('\u{feff}'))
+            .into_iter()
+            .map(|c| c.trim().to_string())
+            .collect();
+    for c in &cols {
+        if !MANIFEST_COLUMNS.contains(&c.as_str()) {
+            return Err(format!(
+                "{}:1: unknown manifest column '{c}'; allowed: {}",
+                p.display(),
+                MANIFEST_COLUMNS.join(", ")
+            ));
+        }
+    }
+    let base = p.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let at = |m: String| format!("{}:{}: {m}", p.display(), i + 1);
+        let f = knockopt::estimate::data::split_quoted(line);
+        if f.len() != cols.len() {
+            return Err(at(format!(
+                "{} fields, the header has {}",
+                f.len(),
+                cols.len()
+            )));
+        }
+        let get = |name: &str| -> Option<String> {
+            cols.iter()
+                .position(|c| c == name)
+                .map(|k| f[k].trim().to_string())
+                .filter(|v| !v.is_empty())
+        };
+        let num = |name: &str| -> Result<Option<f64>, String> {
+            get(name)
+                .map(|v| {
+                    v.parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite() && *x >= 0.0)
+                        .ok_or_else(|| at(format!("{name}: '{v}' is not a finite number >= 0")))
+                })
+                .transpose()
+        };
+        let file = get("file").ok_or_else(|| at("empty 'file'".into()))?;
+        if let Some(lt) = get("loop_type") {
+            <knockopt::estimate::shape::LoopType as clap::ValueEnum>::from_str(&lt, true).map_err(
+                |_| {
+                    at(format!(
+                        "loop_type '{lt}' is not one of flow, pressure, temperature, level, other"
+                    ))
+                },
+            )?;
+        }
+        if let Some(act) = get("action")
+            && act != "direct"
+            && act != "reverse"
+        {
+            return Err(at(format!("action '{act}' is not direct or reverse")));
+        }
+        let job = DataJob {
+            loop_type: get("loop_type"),
+            kc: num("kc")?,
+            ti: num("ti")?,
+            action: get("action"),
+            columns: get("columns"),
+            ts: num("ts")?,
+            cost_per_1000_reversals: num("cost_per_1000_reversals")?,
+            variability_cost: num("variability_cost")?,
+        };
+        let path = base.join(&file);
+        if !path.is_file() {
+            return Err(at(format!("file '{}' does not exist", path.display())));
+        }
+        out.push((path, job));
+    }
+    Ok(out)
 }
 
 fn fnv(bytes: &[u8]) -> u64 {
@@ -208,7 +363,7 @@ fn to_csv(rows: &[Row]) -> String {
 
 fn to_md(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| loop | process | valve | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | status |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| loop | process | valve / verdict | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | status |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
     for r in rows {
@@ -252,8 +407,18 @@ fn process_kind(cfg: &LoopConfig) -> String {
     }
 }
 
-fn run_loop(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) -> Row {
-    let row = run_loop_inner(id, file, dir, a, costs);
+fn run_loop(
+    id: &str,
+    file: &Path,
+    job: Option<&DataJob>,
+    dir: &Path,
+    a: &Args,
+    costs: &Costs,
+) -> Row {
+    let row = match job {
+        Some(j) => run_data_loop(id, file, j, dir, a),
+        None => run_loop_inner(id, file, dir, a, costs),
+    };
     if row.status != "ok" {
         // Error rows are recorded too (for merge), but never count as complete.
         let _ = std::fs::create_dir_all(dir).and_then(|_| {
@@ -267,24 +432,7 @@ fn run_loop(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) -> Row {
 }
 
 fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) -> Row {
-    let id = id.to_string();
-    let mut row = Row {
-        id: id.clone(),
-        file: file.display().to_string(),
-        status: String::new(),
-        process: String::new(),
-        valve: String::new(),
-        d: None,
-        a: None,
-        tau: None,
-        hk: None,
-        ise_ratio: None,
-        reversals_per_hour: None,
-        cost_per_hour: None,
-        off_reversals_per_hour: None,
-        heuristic_ise_ratio: None,
-        heuristic_reversals_per_hour: None,
-    };
+    let mut row = empty_row(id, file);
     let cfg = match load(file) {
         Ok(c) => c,
         Err(e) => {
@@ -295,29 +443,12 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     row.process = process_kind(&cfg);
     row.valve = cfg.valve.describe();
     row.d = Some(cfg.knocker.d_estimate);
-    let oa = super::optimize::Args {
-        file: file.to_path_buf(),
-        budget: a.budget,
-        seed: None,
-        seeds: None,
-        band_scale: None,
-        asymmetric: false,
-        scenarios: None,
-        a_min: None,
-        a_max: None,
-        tau_max: None,
-        hk_max: None,
-        max_energy: None,
-        max_reversals_per_hour: None,
-        reference: None,
-        cost_per_1000_reversals: a.cost_per_1000_reversals,
-        variability_cost: a.variability_cost,
-        reversal_budget: None,
-        time_limit: None,
-        out: dir.to_path_buf(),
-        format: super::sweep::PlotFormat::Svg,
-        full: false,
-    };
+    let oa = super::optimize::Args::for_problem(
+        file.to_path_buf(),
+        dir.to_path_buf(),
+        a.budget,
+        a.cost.clone(),
+    );
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         super::optimize::solve(&oa, &cfg)
     }));
@@ -368,7 +499,6 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         front: Vec<&'a knockopt::optimize::objective::Evaluation>,
         hypervolume: f64,
     }
-    let text = std::fs::read(file).unwrap_or_default();
     row.status = "ok".into();
     let res = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
@@ -403,7 +533,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
                 &dir.join("result.json"),
                 &Out {
                     complete: true,
-                    problem_hash: format!("{:016x}", fnv(&text)),
+                    problem_hash: input_hash(file, None).unwrap_or_default(),
                     software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
                     row: &row,
                     optimizer: &oc,
@@ -420,12 +550,133 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     row
 }
 
+/// Tune one data CSV (`knockopt tune` into `dir/tune/`) and record its row; the
+/// completion marker `dir/result.json` is written last.
+fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> Row {
+    let mut row = empty_row(id, file);
+    let mut cost = a.cost.clone();
+    if let Some(c) = job.cost_per_1000_reversals {
+        cost.cost_per_1000_reversals = c;
+    }
+    if let Some(v) = job.variability_cost {
+        cost.variability_cost = Some(v);
+    }
+    let loop_type = job.loop_type.as_deref().unwrap_or("other");
+    let ta = super::tune::Args {
+        data: super::estimate::DataArgs {
+            file: file.to_path_buf(),
+            loop_type: <knockopt::estimate::shape::LoopType as clap::ValueEnum>::from_str(
+                loop_type, true,
+            )
+            .unwrap_or(knockopt::estimate::shape::LoopType::Other),
+            columns: job.columns.clone().unwrap_or_else(|| "t,sp,pv,op".into()),
+            ts: job.ts,
+            from: None,
+            to: None,
+            missing: knockopt::estimate::data::Missing::Reject,
+            cutoff: 0.5,
+        },
+        kc: job.kc,
+        ti: job.ti,
+        action: job.action.as_deref().map(|x| {
+            if x == "direct" {
+                super::tune::ActionArg::Direct
+            } else {
+                super::tune::ActionArg::Reverse
+            }
+        }),
+        budget: a.budget.unwrap_or(300),
+        seeds: "0..3".into(),
+        cost: cost.clone(),
+        out: dir.join("tune"),
+        format: super::sweep::PlotFormat::Svg,
+    };
+    row.process = format!("data ({loop_type})");
+    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        super::tune::tune(&ta, false)
+    }));
+    let t = match res {
+        Ok(Ok(t)) => t,
+        Ok(Err(e)) => {
+            row.status = format!("error: {e}");
+            return row;
+        }
+        Err(_) => {
+            row.status =
+                "error: internal panic while tuning this loop (a bug: please report it)".into();
+            return row;
+        }
+    };
+    row.valve = t.verdict.clone();
+    row.d = t.d;
+    if let Some(p) = &t.process {
+        row.process = format!("data ({loop_type}): {p}");
+    }
+    row.off_reversals_per_hour = t.off_reversals;
+    if let Some(h) = &t.heuristic {
+        row.heuristic_ise_ratio = Some(h.ise_ratio);
+        row.heuristic_reversals_per_hour = Some(h.reversals_per_hour);
+    }
+    if let Some(p) = &t.pick {
+        row.a = Some(p.a);
+        row.tau = Some(p.tau_samples);
+        row.hk = Some(p.hk_samples);
+        row.ise_ratio = Some(p.ise_ratio);
+        row.reversals_per_hour = Some(p.reversals_per_hour);
+        let c = super::optimize::costs(&cost).ok();
+        row.cost_per_hour = c.map(|c| {
+            c.per_1000_reversals * p.reversals_per_hour / 1000.0
+                + c.variability_per_hour.unwrap_or(0.0) * p.ise_ratio
+        });
+    }
+    row.status = "ok".into();
+    #[derive(serde::Serialize)]
+    struct Out<'a> {
+        complete: bool,
+        problem_hash: String,
+        software: String,
+        row: &'a Row,
+    }
+    let res = write_json(
+        &dir.join("result.json"),
+        &Out {
+            complete: true,
+            problem_hash: input_hash(file, Some(job)).unwrap_or_default(),
+            software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+            row: &row,
+        },
+    );
+    if let Err(e) = res {
+        row.status = format!("error: {e}");
+    }
+    row
+}
+
+fn empty_row(id: &str, file: &Path) -> Row {
+    Row {
+        id: id.to_string(),
+        file: file.display().to_string(),
+        status: String::new(),
+        process: String::new(),
+        valve: String::new(),
+        d: None,
+        a: None,
+        tau: None,
+        hk: None,
+        ise_ratio: None,
+        reversals_per_hour: None,
+        cost_per_hour: None,
+        off_reversals_per_hour: None,
+        heuristic_ise_ratio: None,
+        heuristic_reversals_per_hour: None,
+    }
+}
+
 /// A finished loop's row, if `dir/result.json` is complete and for the same problem text.
-fn finished(file: &Path, dir: &Path) -> Option<Row> {
+fn finished(file: &Path, job: Option<&DataJob>, dir: &Path) -> Option<Row> {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).ok()?).ok()?;
-    let text = std::fs::read(file).ok()?;
-    if v["complete"] != true || v["problem_hash"] != format!("{:016x}", fnv(&text)) {
+    if v["complete"] != true || v["problem_hash"] != input_hash(file, job)? {
         return None;
     }
     serde_json::from_value(v["row"].clone()).ok()
@@ -485,20 +736,18 @@ fn write_summary(
 
 /// Run `batch`.
 pub fn run(a: Args) -> Result<(), String> {
-    let costs = Costs {
-        per_1000_reversals: a.cost_per_1000_reversals,
-        variability_per_hour: a.variability_cost,
-        max_reversals_per_hour: None,
-    };
+    let costs = super::optimize::costs(&a.cost)?;
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
-    let mut files = Vec::new();
+    let mut files: Vec<Job> = Vec::new();
     for i in &a.inputs {
         collect(i, &mut files)?;
     }
-    files.sort();
-    files.dedup();
+    files.sort_by(|x, y| (&x.0, &x.1).cmp(&(&y.0, &y.1)));
+    files.dedup_by(|x, y| x.0 == y.0 && x.1 == y.1);
     if files.is_empty() {
-        return Err("no problem files (*.toml) among the inputs".into());
+        return Err(
+            "no loops among the inputs (problem files *.toml, data or manifest CSVs)".into(),
+        );
     }
     for w in files.windows(2) {
         if w[0].0 == w[1].0 {
@@ -510,7 +759,7 @@ pub fn run(a: Args) -> Result<(), String> {
             ));
         }
     }
-    let files: Vec<(String, PathBuf)> = match shard {
+    let files: Vec<Job> = match shard {
         Some((k, n)) => files
             .into_iter()
             .enumerate()
@@ -547,14 +796,17 @@ pub fn run(a: Args) -> Result<(), String> {
     let skipped = std::sync::atomic::AtomicUsize::new(0);
     let rows: Vec<Row> = files
         .par_iter()
-        .map(|(id, f)| {
+        .map(|(id, f, job)| {
             let dir = a.out.join("loops").join(id);
-            let r = match (!a.force).then(|| finished(f, &dir)).flatten() {
+            let r = match (!a.force)
+                .then(|| finished(f, job.as_ref(), &dir))
+                .flatten()
+            {
                 Some(r) => {
                     skipped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     r
                 }
-                None => run_loop(id, f, &dir, &a, &costs),
+                None => run_loop(id, f, job.as_ref(), &dir, &a, &costs),
             };
             pb.inc(1);
             r

@@ -4,12 +4,14 @@ use clap::{Parser, Subcommand};
 
 mod batch;
 mod check;
+mod demo;
 mod estimate;
 mod heuristic;
 mod optimize;
 mod reproduce;
 mod simulate;
 mod sweep;
+mod tune;
 
 /// knockopt: tune stiction compensation (Hägglund's knocker) for sticky control valves.
 #[derive(Debug, Parser)]
@@ -37,6 +39,10 @@ enum Cmd {
     Merge(batch::MergeArgs),
     /// Detect and quantify valve stiction from routine operating data (CSV of t, sp, pv, op).
     Estimate(estimate::Args),
+    /// From plant data to a wear-aware knocker setting: estimate, build the loop, optimise.
+    Tune(tune::Args),
+    /// Run the whole framework on a bundled level loop: data, estimate, optimise, report.
+    Demo(demo::Args),
     /// Regenerate REPRODUCTION.md: the paper's tables and findings beside ours.
     Reproduce(reproduce::Args),
 }
@@ -51,6 +57,8 @@ pub fn run() -> i32 {
         Cmd::Heuristic(a) => heuristic::run(a),
         Cmd::Reproduce(a) => reproduce::run(a),
         Cmd::Estimate(a) => estimate::run(a),
+        Cmd::Tune(a) => tune::run(a),
+        Cmd::Demo(a) => demo::run(a),
         Cmd::Optimize(a) => optimize::run(a),
         Cmd::Batch(a) => batch::run(a),
         Cmd::Merge(a) => batch::merge(a),

@@ -59,16 +59,8 @@ pub struct Args {
     /// Hypervolume reference point `ise_ratio,reversals_per_hour,energy`.
     #[arg(long, value_name = "I,R,E")]
     pub reference: Option<String>,
-    /// Cost of 1000 stem reversals (currency), for the cost-weighted pick.
-    #[arg(long, default_value_t = 0.0)]
-    pub cost_per_1000_reversals: f64,
-    /// Cost per hour of the knocker-off output variability (currency per hour); a setting
-    /// costs this times its ISE ratio.
-    #[arg(long)]
-    pub variability_cost: Option<f64>,
-    /// Instead of costs: pick the best ISE ratio within this reversal rate (per hour).
-    #[arg(long)]
-    pub reversal_budget: Option<f64>,
+    #[command(flatten)]
+    pub cost: CostArgs,
     /// Stop starting new batches after this many seconds (results then depend on speed).
     #[arg(long)]
     pub time_limit: Option<f64>,
@@ -81,6 +73,49 @@ pub struct Args {
     /// Print every front member (default: at most 25 rows).
     #[arg(long)]
     pub full: bool,
+}
+
+/// The cost options of the cost-weighted pick (shared by optimize, tune and batch).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct CostArgs {
+    /// Cost of 1000 stem reversals (currency), for the cost-weighted pick.
+    #[arg(long, default_value_t = 0.0)]
+    pub cost_per_1000_reversals: f64,
+    /// Cost per hour of the knocker-off output variability (currency per hour); a setting
+    /// costs this times its ISE ratio.
+    #[arg(long)]
+    pub variability_cost: Option<f64>,
+    /// Instead of costs: pick the best ISE ratio within this reversal rate (per hour).
+    #[arg(long)]
+    pub reversal_budget: Option<f64>,
+}
+
+impl Args {
+    /// Options for `file` with the file's own `[optimize]` section, the given budget and
+    /// costs, writing to `out` (used by `tune` and `batch`).
+    pub fn for_problem(file: PathBuf, out: PathBuf, budget: Option<usize>, cost: CostArgs) -> Self {
+        Args {
+            file,
+            budget,
+            seed: None,
+            seeds: None,
+            band_scale: None,
+            asymmetric: false,
+            scenarios: None,
+            a_min: None,
+            a_max: None,
+            tau_max: None,
+            hk_max: None,
+            max_energy: None,
+            max_reversals_per_hour: None,
+            reference: None,
+            cost,
+            time_limit: None,
+            out,
+            format: super::sweep::PlotFormat::Svg,
+            full: false,
+        }
+    }
 }
 
 fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
@@ -162,7 +197,8 @@ pub fn config(a: &Args, cfg: &LoopConfig) -> Result<OptimizeConfig, String> {
     })
 }
 
-fn costs(a: &Args) -> Result<Costs, String> {
+/// The cost options, checked.
+pub fn costs(a: &CostArgs) -> Result<Costs, String> {
     if !a.cost_per_1000_reversals.is_finite() || a.cost_per_1000_reversals < 0.0 {
         return Err(format!(
             "--cost-per-1000-reversals must be a finite number >= 0, got {}",
@@ -277,7 +313,7 @@ pub fn solve(
     cfg: &LoopConfig,
 ) -> Result<(OptimizeConfig, Evaluator, SearchResult, Pick, f64), String> {
     let oc = config(a, cfg)?;
-    let c = costs(a)?;
+    let c = costs(&a.cost)?;
     if let Some(t) = a.time_limit
         && (!t.is_finite() || t <= 0.0)
     {
@@ -304,7 +340,7 @@ pub fn solve(
 pub fn run(a: Args) -> Result<(), String> {
     let cfg = load(&a.file).map_err(|e| e.to_string())?;
     let (oc, ev, r, p, secs) = solve(&a, &cfg)?;
-    let c = costs(&a)?;
+    let c = costs(&a.cost)?;
     print!(
         "{}",
         report(&a.file, &cfg, &oc, &ev, &r, &p, &c, secs, a.full)

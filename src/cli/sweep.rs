@@ -53,6 +53,13 @@ pub enum PlotFormat {
     Png,
 }
 
+impl PlotFormat {
+    /// File extension.
+    pub fn ext(self) -> &'static str {
+        Format::from(self).ext()
+    }
+}
+
 impl From<PlotFormat> for Format {
     fn from(p: PlotFormat) -> Format {
         match p {

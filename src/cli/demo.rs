@@ -1,0 +1,102 @@
+//! `knockopt demo`: the whole framework on a bundled level loop, in seconds.
+
+use std::path::{Path, PathBuf};
+
+use knockopt::metrics::evaluate;
+use knockopt::problem::{KnockerSetting, ProblemFile};
+use knockopt::report::{trace_csv, write_atomic};
+use knockopt::sim::{Exogenous, Trace, rollout};
+
+/// The bundled plant: the paper's level pilot plant with a 6% band.
+const PLANT: &str = include_str!("../../problems/level-d6.toml");
+
+/// Arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "knockopt-demo")]
+    pub out: PathBuf,
+    /// Optimiser budget.
+    #[arg(long, default_value_t = 300)]
+    pub budget: usize,
+}
+
+/// Run.
+pub fn run(a: Args) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
+    // 1. "Plant data": two hours of the sticky loop, knocker off, as a historian would have it.
+    let src = Path::new("problems/level-d6.toml (bundled)");
+    let mut raw = ProblemFile::from_toml(PLANT, src).map_err(|e| e.to_string())?;
+    raw.knocker = None;
+    raw.timing.duration = 7200.0;
+    raw.timing.knocker_on = 7000.0;
+    let cfg = raw.check(src).map_err(|e| e.to_string())?;
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).map_err(|e| e.to_string())?;
+    let csv = a.out.join("plant-data.csv");
+    write_atomic(&csv, trace_csv(&tr).as_bytes()).map_err(|e| e.to_string())?;
+    println!(
+        "knockopt demo: level loop (K = -4.5, T = 80 s, PI Kc = 0.88, Ti = 72.46 s, true band 6%),\n\
+         2 h of knocker-off data at h = 0.5 s in {}\n",
+        csv.display()
+    );
+    // 2-3. Estimate, build the loop from the estimate, optimise: `knockopt tune`.
+    let ta = super::tune::Args {
+        data: super::estimate::DataArgs {
+            file: csv.clone(),
+            loop_type: knockopt::estimate::shape::LoopType::Level,
+            columns: "t,sp,pv,op".into(),
+            ts: None,
+            from: None,
+            to: None,
+            missing: knockopt::estimate::data::Missing::Reject,
+            cutoff: 0.5,
+        },
+        kc: None,
+        ti: None,
+        action: None,
+        budget: a.budget,
+        seeds: "0..3".into(),
+        cost: super::optimize::CostArgs {
+            cost_per_1000_reversals: 0.5,
+            variability_cost: Some(10.0),
+            reversal_budget: None,
+        },
+        out: a.out.clone(),
+        format: super::sweep::PlotFormat::Svg,
+    };
+    println!(
+        "$ knockopt tune {} --loop-type level --variability-cost 10 --cost-per-1000-reversals 0.5\n",
+        csv.display()
+    );
+    let t = super::tune::tune(&ta, true)?;
+    // 4. The check a simulation allows and a plant does not: the pick on the true loop.
+    let true_cfg = ProblemFile::from_toml(PLANT, src)
+        .and_then(|p| p.check(src))
+        .map_err(|e| e.to_string())?;
+    if let Some(p) = &t.pick {
+        let s = KnockerSetting {
+            a: p.a,
+            tau: p.tau_samples,
+            hk: p.hk_samples,
+        };
+        let c = evaluate(
+            &true_cfg,
+            &Exogenous::new(&true_cfg, true_cfg.seed),
+            Some(s),
+        )
+        .map_err(|e| e.to_string())?;
+        println!(
+            "\ncheck on the true loop (problems/level-d6.toml): the pick gives ISE_knocker/ISE_PI = {:.4} (predicted {:.4}) at {:.0} reversals/h (predicted {:.0})",
+            c.ise_ratio, p.ise_ratio, c.knocker.reversals_per_hour, p.reversals_per_hour
+        );
+    }
+    println!(
+        "\nreport: {}  ({:.1} s)",
+        a.out.join("report.md").display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,229 @@
+//! `knockopt tune` end to end: simulated plant data with a known band and process.
+
+use std::path::Path;
+use std::process::Command;
+
+fn knockopt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_knockopt"))
+}
+
+/// Simulate `problem` (edited: knocker off, `duration`) and export `t,sp,pv,op,...` as CSV.
+fn plant_data(
+    dir: &Path,
+    problem: &str,
+    edits: &[(&str, &str)],
+    append: &str,
+) -> std::path::PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(problem);
+    let mut text = std::fs::read_to_string(src).unwrap();
+    for (a, b) in edits {
+        assert!(text.contains(a), "{a}");
+        text = text.replace(a, b);
+    }
+    text.push_str(append);
+    let p = dir.join("plant.toml");
+    std::fs::write(&p, text).unwrap();
+    let csv = dir.join("plant.csv");
+    let out = knockopt()
+        .arg("simulate")
+        .arg(&p)
+        .arg("--off")
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    csv
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// True-loop ISE ratio and reversal rate of a setting `a,tau,hk` (time units).
+fn resimulate(problem: &str, knocker: &str, dir: &Path) -> (f64, f64) {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(problem);
+    let j = dir.join("sim.json");
+    let out = knockopt()
+        .arg("simulate")
+        .arg(&p)
+        .args(["--knocker", knocker, "--json"])
+        .arg(&j)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&j);
+    (
+        v["ise_ratio"].as_f64().unwrap(),
+        v["knocker"]["reversals_per_hour"].as_f64().unwrap(),
+    )
+}
+
+#[test]
+fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
+    let dir = tempfile::tempdir().unwrap();
+    // Level pilot plant with d = 6% (problems/level-d6.toml is the same loop), 2 h of data.
+    let csv = plant_data(
+        dir.path(),
+        "level-d6.toml",
+        &[
+            ("duration = 1800.0", "duration = 7200.0"),
+            ("knocker_on = 900.0", "knocker_on = 7000.0"),
+        ],
+        "",
+    );
+    let out_dir = dir.path().join("tune");
+    let out = knockopt()
+        .arg("tune")
+        .arg(&csv)
+        .args(["--loop-type", "level", "--variability-cost", "10"])
+        .args(["--cost-per-1000-reversals", "0.5", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t = json(&out_dir.join("tune.json"));
+    assert_eq!(t["outcome"], "compensate");
+    // Band within 15% of the true 6%.
+    let d = t["estimate"]["d"].as_f64().unwrap();
+    assert!((d - 6.0).abs() <= 0.9, "d = {d}");
+    // The PI law is identified exactly from the data: Kc 0.88, Ti 72.46 s, direct action.
+    let pi = &t["tuning"]["pi"];
+    assert!((pi["kc"].as_f64().unwrap() - 0.88).abs() < 1e-3, "{pi}");
+    assert!((pi["ti"].as_f64().unwrap() - 72.46).abs() < 0.1, "{pi}");
+    assert_eq!(pi["action"], "direct");
+    // The process: 100 s of limit cycle do not pin the static gain (-4.5, T = 80 s) but
+    // they do pin the initial slope K/T = -0.05625 %/s per %: within 15%.
+    let p = &t["tuning"]["process"];
+    let slope = p["gain"].as_f64().unwrap() / p["time_constant"].as_f64().unwrap();
+    assert!((slope / -0.05625 - 1.0).abs() <= 0.15, "{p}");
+    // Every setting reported, with the files beside it.
+    for f in [
+        "report.md",
+        "problem.toml",
+        "front.csv",
+        "estimate.svg",
+        "front.svg",
+    ] {
+        assert!(out_dir.join(f).is_file(), "{f}");
+    }
+    let pick = t["settings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["role"] == "pick")
+        .expect("a pick at these costs");
+    let h = 0.5;
+    let knocker = format!(
+        "{},{},{}",
+        pick["a"].as_f64().unwrap(),
+        pick["tau_samples"].as_f64().unwrap() * h,
+        pick["hk_samples"].as_f64().unwrap() * h
+    );
+    let (ise_true, rev_true) = resimulate("level-d6.toml", &knocker, dir.path());
+    let ise_pred = pick["ise_ratio"].as_f64().unwrap();
+    let rev_pred = pick["reversals_per_hour"].as_f64().unwrap();
+    // Stated factors (README): the true ISE ratio within 6x of the prediction and below 1
+    // (the setting helps the real loop), the reversal rate within 2x.
+    assert!(
+        ise_true < 1.0,
+        "the pick does not help the true loop: {ise_true}"
+    );
+    assert!(
+        ise_true / ise_pred <= 6.0 && ise_pred / ise_true <= 6.0,
+        "ISE ratio: predicted {ise_pred}, true {ise_true}"
+    );
+    assert!(
+        rev_true / rev_pred <= 2.0 && rev_pred / rev_true <= 2.0,
+        "reversals/h: predicted {rev_pred}, true {rev_true}"
+    );
+}
+
+#[test]
+fn tune_on_a_stiction_free_loop_recommends_no_compensation() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = plant_data(
+        dir.path(),
+        "first-order.toml",
+        &[("model = \"one_parameter\"\nd = 0.6", "model = \"linear\"")],
+        // It oscillates, but from an external sine, not from the valve.
+        "\n[[disturbances]]\nkind = \"sine\"\namplitude = 1.0\nperiod = 0.5\n",
+    );
+    let out_dir = dir.path().join("tune");
+    let out = knockopt()
+        .arg("tune")
+        .arg(&csv)
+        .args(["--loop-type", "flow", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        s.contains("oscillation (error)") && s.contains("-> regular"),
+        "{s}"
+    );
+    assert!(s.contains("recommendation: no stiction detected"), "{s}");
+    let t = json(&out_dir.join("tune.json"));
+    assert_eq!(t["outcome"], "no_compensation");
+    assert!(
+        std::fs::read_to_string(out_dir.join("report.md"))
+            .unwrap()
+            .contains("no compensation")
+    );
+}
+
+#[test]
+fn demo_runs_end_to_end_and_writes_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = knockopt()
+        .arg("demo")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for want in [
+        "verdict: STICTION",
+        "cost-weighted pick: a = ",
+        "check on the true loop",
+    ] {
+        assert!(s.contains(want), "missing '{want}' in\n{s}");
+    }
+    let d = dir.path().join("knockopt-demo");
+    for f in [
+        "plant-data.csv",
+        "report.md",
+        "tune.json",
+        "front.svg",
+        "estimate.svg",
+        "problem.toml",
+    ] {
+        assert!(d.join(f).is_file(), "{f}");
+    }
+}
