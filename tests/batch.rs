@@ -141,15 +141,14 @@ fn killed_batch_leaves_no_partial_result_and_resumes() {
             }
         }
     }
-    // The killed run's lock is stale: the rerun is refused until it is removed.
+    // The killed run's lock names a process that is gone: the rerun removes it and resumes.
     let lock = out.join(".knockopt-batch.lock");
-    if lock.exists() {
-        let (ok, _, e) = batch(&inp, &out, &[]);
-        assert!(!ok && e.contains("another batch"), "{e}");
-        std::fs::remove_file(&lock).unwrap();
-    }
+    let had_lock = lock.exists();
     let (ok, s, e) = batch(&inp, &out, &[]);
     assert!(ok, "{e}");
+    if had_lock {
+        assert!(e.contains("removing the stale lock"), "{e}");
+    }
     assert!(s.contains("9 loop(s)"), "{s}");
     let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
@@ -281,4 +280,81 @@ fn data_csvs_and_a_manifest_are_tuned_and_a_broken_csv_is_reported() {
         !ok && se.contains("manifest.csv:2") && se.contains("loop_type 'lvl'"),
         "{se}"
     );
+}
+
+#[test]
+fn sigint_mid_batch_releases_the_lock_and_the_rerun_completes_only_the_rest() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    let child = knockopt()
+        .arg("batch")
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .args(["--budget", "400"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    // SAFETY: sending SIGINT to our own child.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let o = child.wait_with_output().unwrap();
+    let done: Vec<String> = std::fs::read_dir(out.join("loops"))
+        .map(|rd| {
+            rd.filter_map(|e| {
+                let p = e.ok()?.path();
+                let r = p.join("result.json");
+                r.exists().then(|| {
+                    let v: serde_json::Value =
+                        serde_json::from_str(&std::fs::read_to_string(&r).unwrap()).unwrap();
+                    assert_eq!(v["complete"], true, "{}", r.display());
+                    p.file_name().unwrap().to_string_lossy().to_string()
+                })
+            })
+            .collect()
+        })
+        .unwrap_or_default();
+    // Interrupted (the run takes about 1 s) with 128 + SIGINT, and the handler removed the lock.
+    assert_eq!(o.status.code(), Some(130), "{o:?}");
+    assert!(!out.join(".knockopt-batch.lock").exists());
+    let (ok, s, e) = batch(&inp, &out, &["--budget", "400"]);
+    assert!(ok, "{e}");
+    assert!(
+        s.contains(&format!("{} already complete (skipped)", done.len())),
+        "{} finished before the interrupt; rerun: {s}",
+        done.len()
+    );
+    let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
+}
+
+#[test]
+fn a_panicking_worker_is_that_loops_error_and_the_others_finish() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    let o = knockopt()
+        .arg("batch")
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .env("KNOCKOPT_FAULT_PANIC", "in_cstr-d2")
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{s}");
+    let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let row = sum.lines().find(|l| l.starts_with("in_cstr-d2,")).unwrap();
+    assert!(row.contains("internal panic"), "{row}");
+    // 9 loops: the broken file and the panicking one fail, 7 finish.
+    assert_eq!(
+        sum.lines().filter(|l| l.contains(",ok,")).count(),
+        7,
+        "{sum}"
+    );
+    assert!(out.join("loops/in_cstr-d2/error.json").is_file());
+    assert!(!out.join("loops/in_cstr-d2/result.json").exists());
 }

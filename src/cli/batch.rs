@@ -450,6 +450,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         a.cost.clone(),
     );
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        inject_fault(id);
         super::optimize::solve(&oa, &cfg)
     }));
     let (oc, ev, r, p, _secs) = match res {
@@ -593,6 +594,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
     };
     row.process = format!("data ({loop_type})");
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        inject_fault(id);
         super::tune::tune(&ta, false)
     }));
     let t = match res {
@@ -652,6 +654,14 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
     row
 }
 
+/// Fault injection for the reliability tests: `KNOCKOPT_FAULT_PANIC=<loop id>` makes that
+/// loop's worker panic, as a bug would.
+fn inject_fault(id: &str) {
+    if std::env::var("KNOCKOPT_FAULT_PANIC").is_ok_and(|v| v == id) {
+        panic!("injected fault in loop {id} (KNOCKOPT_FAULT_PANIC)");
+    }
+}
+
 fn empty_row(id: &str, file: &Path) -> Row {
     Row {
         id: id.to_string(),
@@ -683,6 +693,107 @@ fn finished(file: &Path, job: Option<&DataJob>, dir: &Path) -> Option<Row> {
 }
 
 struct Lock(PathBuf);
+
+/// Whether process `pid` is running (Unix: signal 0; elsewhere assumed running).
+fn process_alive(pid: u32) -> bool {
+    #[cfg(unix)]
+    {
+        // SAFETY: kill with signal 0 only checks for the process; no signal is sent.
+        let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
+        r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = pid;
+        true
+    }
+}
+
+/// Create the lock file (holding our PID). A lock whose process is gone (a batch killed by
+/// SIGKILL or a crash) is stale: it is removed with a message and taken over.
+fn take_lock(lock_path: &Path, out: &Path) -> Result<(), String> {
+    use std::io::Write;
+    for _ in 0..2 {
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(lock_path)
+        {
+            Ok(mut f) => {
+                let _ = write!(f, "{}", std::process::id());
+                return Ok(());
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let pid = std::fs::read_to_string(lock_path)
+                    .ok()
+                    .and_then(|t| t.trim().parse::<u32>().ok());
+                match pid {
+                    Some(p) if !process_alive(p) => {
+                        eprintln!(
+                            "note: removing the stale lock {} of batch process {p}, which is not running",
+                            lock_path.display()
+                        );
+                        let _ = std::fs::remove_file(lock_path);
+                    }
+                    _ => {
+                        return Err(format!(
+                            "{}: another batch{} is writing to this directory (lock file {}); if none is running, delete the lock file",
+                            out.display(),
+                            pid.map_or(String::new(), |p| format!(" (process {p})")),
+                            lock_path.display()
+                        ));
+                    }
+                }
+            }
+            Err(e) => {
+                return Err(format!(
+                    "{}: the output directory is not writable: {e}",
+                    out.display()
+                ));
+            }
+        }
+    }
+    Err(format!(
+        "{}: could not take the lock {}",
+        out.display(),
+        lock_path.display()
+    ))
+}
+
+#[cfg(unix)]
+static LOCK_PATH: std::sync::OnceLock<std::ffi::CString> = std::sync::OnceLock::new();
+
+#[cfg(unix)]
+extern "C" fn on_signal(sig: libc::c_int) {
+    // Only async-signal-safe calls: unlink the lock, then exit with 128 + signal. Results
+    // already written are complete (atomic renames); temporary files of a write in progress
+    // are ignored and overwritten by the rerun.
+    if let Some(p) = LOCK_PATH.get() {
+        // SAFETY: unlink and _exit are async-signal-safe; the path outlives the process.
+        unsafe {
+            libc::unlink(p.as_ptr());
+        }
+    }
+    unsafe { libc::_exit(128 + sig) }
+}
+
+/// On SIGINT or SIGTERM remove the lock and exit (a rerun then resumes).
+fn release_lock_on_signal(lock_path: &Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        if let Ok(c) = std::ffi::CString::new(lock_path.as_os_str().as_bytes()) {
+            let _ = LOCK_PATH.set(c);
+            // SAFETY: installing a handler that only calls async-signal-safe functions.
+            unsafe {
+                libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+                libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = lock_path;
+}
 
 impl Drop for Lock {
     fn drop(&mut self) {
@@ -776,22 +887,9 @@ pub fn run(a: Args) -> Result<(), String> {
         )
     })?;
     let lock_path = a.out.join(".knockopt-batch.lock");
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&lock_path)
-        .map_err(|e| {
-            if e.kind() == std::io::ErrorKind::AlreadyExists {
-                format!(
-                    "{}: another batch is writing to this directory (lock file {}); if none is running, delete the lock file",
-                    a.out.display(),
-                    lock_path.display()
-                )
-            } else {
-                format!("{}: the output directory is not writable: {e}", a.out.display())
-            }
-        })?;
-    let _lock = Lock(lock_path);
+    take_lock(&lock_path, &a.out)?;
+    let _lock = Lock(lock_path.clone());
+    release_lock_on_signal(&lock_path);
     let pb = super::sweep::progress_bar(files.len() as u64, "loops");
     let skipped = std::sync::atomic::AtomicUsize::new(0);
     let rows: Vec<Row> = files
