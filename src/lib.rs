@@ -43,6 +43,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod error;
 pub mod estimate;
 pub mod heuristic;

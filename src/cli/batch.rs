@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use knockopt::batch::{DataJob, HEADER, Row, is_manifest, parse_manifest, row_from_json};
 use knockopt::optimize::search::{Costs, Pick, hourly_cost};
 use knockopt::problem::{LoopConfig, ProcessConfig, load};
 use knockopt::report::plot::{Scatter, ScatterPanel, save};
@@ -146,182 +147,11 @@ fn loop_id(p: &Path) -> String {
         .collect()
 }
 
-/// A data CSV to tune, with its per-loop options (from a manifest row or the defaults).
-#[derive(Debug, Clone, Default)]
-pub struct DataJob {
-    /// Loop type (default `other`).
-    pub loop_type: Option<String>,
-    /// PI gain magnitude.
-    pub kc: Option<f64>,
-    /// PI integral time.
-    pub ti: Option<f64>,
-    /// Controller action: "direct" or "reverse".
-    pub action: Option<String>,
-    /// Column names `t,sp,pv,op`.
-    pub columns: Option<String>,
-    /// Sampling time.
-    pub ts: Option<f64>,
-    /// Cost of 1000 reversals (overrides the batch's).
-    pub cost_per_1000_reversals: Option<f64>,
-    /// Hourly variability cost (overrides the batch's).
-    pub variability_cost: Option<f64>,
-}
-
-/// Columns a manifest may have besides `file`.
-const MANIFEST_COLUMNS: &[&str] = &[
-    "file",
-    "loop_type",
-    "kc",
-    "ti",
-    "action",
-    "columns",
-    "ts",
-    "cost_per_1000_reversals",
-    "variability_cost",
-];
-
-/// Whether a CSV is a manifest (its header has a `file` column) rather than loop data.
-fn is_manifest(p: &Path) -> bool {
-    std::fs::read_to_string(p).ok().is_some_and(|t| {
-        t.lines().next().is_some_and(|h| {
-            knockopt::estimate::data::split_quoted(h.trim_start_matches('\u{feff}'))
-                .iter()
-                .any(|c| c.trim() == "file")
-        })
-    })
-}
-
-/// Parse a manifest: one loop per row, `file` relative to the manifest's directory (a
-/// problem file or a data CSV), other columns optional and empty for "default".
-pub fn parse_manifest(p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String> {
-    let text =
-        std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
-    let mut lines = text.lines().enumerate();
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| format!("{}: empty manifest", p.display()))?;
-    let cols: Vec<String> =
-        knockopt::estimate::data::split_quoted(header.trim_start_matches('\u{feff}'))
-            .into_iter()
-            .map(|c| c.trim().to_string())
-            .collect();
-    for c in &cols {
-        if !MANIFEST_COLUMNS.contains(&c.as_str()) {
-            return Err(format!(
-                "{}:1: unknown manifest column '{c}'; allowed: {}",
-                p.display(),
-                MANIFEST_COLUMNS.join(", ")
-            ));
-        }
-    }
-    let base = p.parent().unwrap_or(Path::new("."));
-    let mut out = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let at = |m: String| format!("{}:{}: {m}", p.display(), i + 1);
-        let f = knockopt::estimate::data::split_quoted(line);
-        if f.len() != cols.len() {
-            return Err(at(format!(
-                "{} fields, the header has {}",
-                f.len(),
-                cols.len()
-            )));
-        }
-        let get = |name: &str| -> Option<String> {
-            cols.iter()
-                .position(|c| c == name)
-                .map(|k| f[k].trim().to_string())
-                .filter(|v| !v.is_empty())
-        };
-        let num = |name: &str| -> Result<Option<f64>, String> {
-            get(name)
-                .map(|v| {
-                    v.parse::<f64>()
-                        .ok()
-                        .filter(|x| x.is_finite() && *x >= 0.0)
-                        .ok_or_else(|| at(format!("{name}: '{v}' is not a finite number >= 0")))
-                })
-                .transpose()
-        };
-        let file = get("file").ok_or_else(|| at("empty 'file'".into()))?;
-        if let Some(lt) = get("loop_type") {
-            <knockopt::estimate::shape::LoopType as clap::ValueEnum>::from_str(&lt, true).map_err(
-                |_| {
-                    at(format!(
-                        "loop_type '{lt}' is not one of flow, pressure, temperature, level, other"
-                    ))
-                },
-            )?;
-        }
-        if let Some(act) = get("action")
-            && act != "direct"
-            && act != "reverse"
-        {
-            return Err(at(format!("action '{act}' is not direct or reverse")));
-        }
-        let job = DataJob {
-            loop_type: get("loop_type"),
-            kc: num("kc")?,
-            ti: num("ti")?,
-            action: get("action"),
-            columns: get("columns"),
-            ts: num("ts")?,
-            cost_per_1000_reversals: num("cost_per_1000_reversals")?,
-            variability_cost: num("variability_cost")?,
-        };
-        let path = base.join(&file);
-        if !path.is_file() {
-            return Err(at(format!("file '{}' does not exist", path.display())));
-        }
-        out.push((path, job));
-    }
-    Ok(out)
-}
-
 fn fnv(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf29ce484222325u64, |h, b| {
         (h ^ *b as u64).wrapping_mul(0x100000001b3)
     })
 }
-
-/// One summary row.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
-pub struct Row {
-    /// Loop id.
-    pub id: String,
-    /// Problem file.
-    pub file: String,
-    /// "ok" or the error.
-    pub status: String,
-    /// Process description.
-    pub process: String,
-    /// Valve model.
-    pub valve: String,
-    /// Stiction band used by the heuristic (%).
-    pub d: Option<f64>,
-    /// Recommended setting: a (%), tau and hk (samples); none = no knocker.
-    pub a: Option<f64>,
-    /// Pulse width (samples).
-    pub tau: Option<u32>,
-    /// Period (samples).
-    pub hk: Option<u32>,
-    /// Predicted ISE ratio of the recommendation.
-    pub ise_ratio: Option<f64>,
-    /// Predicted reversals per hour.
-    pub reversals_per_hour: Option<f64>,
-    /// Hourly cost under the batch's costs.
-    pub cost_per_hour: Option<f64>,
-    /// Knocker-off reversals per hour.
-    pub off_reversals_per_hour: Option<f64>,
-    /// The paper's heuristic: ISE ratio.
-    pub heuristic_ise_ratio: Option<f64>,
-    /// The paper's heuristic: reversals per hour.
-    pub heuristic_reversals_per_hour: Option<f64>,
-}
-
-const HEADER: &str = "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour";
 
 fn opt<T: ToString>(v: &Option<T>) -> String {
     v.as_ref().map_or(String::new(), |x| x.to_string())
@@ -946,14 +776,11 @@ fn read_rows(p: &Path) -> Result<Vec<Row>, String> {
     for (i, l) in lines.enumerate() {
         let id = l.split(',').next().unwrap_or("");
         let ld = dir.join("loops").join(id);
-        let read = |f: &str| -> Option<serde_json::Value> {
-            serde_json::from_str(&std::fs::read_to_string(ld.join(f)).ok()?).ok()
-        };
-        let row = match (read("result.json"), read("error.json")) {
-            (Some(v), _) if v["complete"] == true => serde_json::from_value(v["row"].clone()).ok(),
-            (_, Some(v)) => serde_json::from_value(v).ok(),
-            _ => None,
-        };
+        let read = |f: &str| std::fs::read_to_string(ld.join(f)).ok();
+        let row = row_from_json(
+            read("result.json").as_deref(),
+            read("error.json").as_deref(),
+        );
         rows.push(row.ok_or_else(|| {
             format!(
                 "{}:{}: loop '{id}' has neither a complete result.json nor an error.json in {}",
