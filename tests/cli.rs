@@ -236,3 +236,63 @@ fn optimize_scenarios_spec() {
             .contains("'noise=3' is not one of")
     );
 }
+
+#[test]
+fn memory_guards_refuse_oversized_work_up_front_with_the_size() {
+    // A sweep typo: 14.5 million grid points.
+    let out = knockopt()
+        .arg("sweep")
+        .arg(problem_path("level-d4.toml"))
+        .args(["--a", "0:10:100000", "--tau", "1:10:10", "--hk", "2:20:19"])
+        .args([
+            "--max-rollouts",
+            "1000000000",
+            "--out",
+            "/nonexistent/never-created",
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        e.contains("14500000 points") && e.contains("MB of memory") && e.contains("--max-memory"),
+        "{e}"
+    );
+    // A batch with an absurd budget.
+    let out = knockopt()
+        .arg("batch")
+        .arg(problem_path("first-order.toml"))
+        .args([
+            "--budget",
+            "100000000000",
+            "--out",
+            "/nonexistent/never-created",
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && e.contains("MB of memory"), "{e}");
+    // A data file larger than the limit.
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("d.csv");
+    let mut t = String::from("t,sp,pv,op\n");
+    for k in 0..5000 {
+        t.push_str(&format!(
+            "{k},1,{},{}\n",
+            (k as f64 * 0.1).sin(),
+            (k as f64 * 0.1).cos()
+        ));
+    }
+    std::fs::write(&csv, t).unwrap();
+    let out = knockopt()
+        .arg("estimate")
+        .arg(&csv)
+        .args(["--max-memory", "0.01"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && e.contains("d.csv (about 50") && e.contains("MB of memory"),
+        "{e}"
+    );
+}

@@ -25,6 +25,13 @@ pub struct Args {
     pub budget: Option<usize>,
     #[command(flatten)]
     pub cost: super::optimize::CostArgs,
+    /// Per loop: stop starting new optimiser batches after this many seconds.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Refuse batches whose loops in flight would take more memory than this (MB,
+    /// estimated from the budget and the thread count).
+    #[arg(long, default_value_t = 4096.0)]
+    pub max_memory: f64,
     /// Run only slice K of N (1-based): loop i (in sorted order) belongs to shard i mod N + 1.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
@@ -84,6 +91,9 @@ fn collect(p: &Path, out: &mut Vec<Job>) -> Result<(), String> {
             loop_id(Path::new(f.file_name().unwrap_or_default()))
         };
         let is_csv = f.extension().is_some_and(|x| x == "csv");
+        if is_csv && p.is_dir() && is_summary(&f) {
+            continue; // a batch summary found while walking (e.g. problems/batch/summary.csv)
+        }
         if is_csv && is_manifest(&f) {
             for (file, job) in parse_manifest(&f)? {
                 let stem = file.file_name().unwrap_or_default().to_owned();
@@ -96,6 +106,15 @@ fn collect(p: &Path, out: &mut Vec<Job>) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// Whether a CSV is a batch summary (its header is [`HEADER`]).
+fn is_summary(p: &Path) -> bool {
+    use std::io::BufRead;
+    std::fs::File::open(p)
+        .ok()
+        .and_then(|f| std::io::BufReader::new(f).lines().next()?.ok())
+        .is_some_and(|h| h.trim_end() == HEADER)
 }
 
 /// Hash of a loop's inputs (file text and tuning options): a finished result counts only
@@ -273,12 +292,13 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     row.process = process_kind(&cfg);
     row.valve = cfg.valve.describe();
     row.d = Some(cfg.knocker.d_estimate);
-    let oa = super::optimize::Args::for_problem(
+    let mut oa = super::optimize::Args::for_problem(
         file.to_path_buf(),
         dir.to_path_buf(),
         a.budget,
         a.cost.clone(),
     );
+    oa.time_limit = a.time_limit;
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         inject_fault(id);
         super::optimize::solve(&oa, &cfg)
@@ -406,6 +426,8 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
             to: None,
             missing: knockopt::estimate::data::Missing::Reject,
             cutoff: 0.5,
+            max_samples: 200_000,
+            max_memory: 4096.0,
         },
         kc: job.kc,
         ti: job.ti,
@@ -709,6 +731,22 @@ pub fn run(a: Args) -> Result<(), String> {
             .collect(),
         None => files,
     };
+    if let Some(t) = a.time_limit
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(format!(
+            "--time-limit must be a finite number of seconds > 0, got {t}"
+        ));
+    }
+    // Loops in flight (one per thread) each hold their evaluations (budget x scenarios of
+    // them, 16 scenarios assumed at most) and every loop its summary row.
+    let threads = rayon::current_num_threads() as f64;
+    let per_eval = std::mem::size_of::<knockopt::optimize::objective::Evaluation>() as f64;
+    knockopt::report::memory_guard(
+        &format!("the batch of {} loops", files.len()),
+        threads * a.budget.unwrap_or(500) as f64 * 16.0 * per_eval + files.len() as f64 * 4096.0,
+        a.max_memory,
+    )?;
     // Fail fast: the output directory must be writable, and no other batch may use it.
     std::fs::create_dir_all(&a.out).map_err(|e| {
         format!(

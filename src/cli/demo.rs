@@ -53,6 +53,8 @@ pub fn run(a: Args) -> Result<(), String> {
             to: None,
             missing: knockopt::estimate::data::Missing::Reject,
             cutoff: 0.5,
+            max_samples: 200_000,
+            max_memory: 4096.0,
         },
         kc: None,
         ti: None,

@@ -37,6 +37,14 @@ pub struct DataArgs {
     /// Stiction bands below this (% of span) get no compensation (the paper's 0.5%).
     #[arg(long, default_value_t = 0.5)]
     pub cutoff: f64,
+    /// Analyse at most the last this many samples of the window (the whole file is still
+    /// read and checked, streamed).
+    #[arg(long, default_value_t = 200_000)]
+    pub max_samples: usize,
+    /// Refuse files whose samples would take more memory than this (MB, estimated from the
+    /// file size and the length of its first lines; 44 bytes per sample while loading).
+    #[arg(long, default_value_t = 4096.0)]
+    pub max_memory: f64,
 }
 
 impl DataArgs {
@@ -69,9 +77,44 @@ impl DataArgs {
         })
     }
 
+    /// The memory guard: rows estimated from the file size and the first 64 KiB.
+    fn memory_check(&self) -> Result<(), String> {
+        use std::io::Read;
+        let Ok(meta) = std::fs::metadata(&self.file) else {
+            return Ok(()); // the loader reports the missing file
+        };
+        let mut head = vec![0u8; 1 << 16];
+        let got = std::fs::File::open(&self.file)
+            .and_then(|mut f| f.read(&mut head))
+            .unwrap_or(0);
+        let lines = head[..got].iter().filter(|&&b| b == b'\n').count().max(1);
+        let rows = meta.len() as f64 * lines as f64 / got.max(1) as f64;
+        knockopt::report::memory_guard(
+            &format!("{} (about {rows:.0} rows)", self.file.display()),
+            rows * 44.0,
+            self.max_memory,
+        )
+    }
+
     /// Load the data and run the estimation.
     pub fn run(&self) -> Result<(LoopData, Estimate), String> {
-        let data = load(&self.file, &self.options()?).map_err(|e| e.to_string())?;
+        self.memory_check()?;
+        let mut data = load(&self.file, &self.options()?).map_err(|e| e.to_string())?;
+        let n = data.pv.len();
+        if self.max_samples < 200 {
+            return Err(format!(
+                "--max-samples must be at least 200, got {}",
+                self.max_samples
+            ));
+        }
+        if n > self.max_samples {
+            eprintln!(
+                "note: {}: {n} samples; analysing the last {} (--max-samples)",
+                self.file.display(),
+                self.max_samples
+            );
+            data = data.slice(n - self.max_samples, n);
+        }
         let est = estimate(&data, self.loop_type, self.cutoff);
         Ok((data, est))
     }

@@ -42,6 +42,9 @@ pub struct Args {
     /// Refuse sweeps of more rollouts than this (grid points x seeds).
     #[arg(long, default_value_t = 2_000_000)]
     pub max_rollouts: usize,
+    /// Refuse sweeps whose results would take more memory than this (MB, estimated).
+    #[arg(long, default_value_t = 4096.0)]
+    pub max_memory: f64,
 }
 
 /// Plot format option.
@@ -173,6 +176,14 @@ pub fn run_cli(a: Args) -> Result<(), String> {
             a.max_rollouts
         ));
     }
+    // Per (point, seed) the metrics of one rollout; per point its averages and output rows.
+    let bytes = total as f64 * std::mem::size_of::<knockopt::metrics::Metrics>() as f64
+        + n_points as f64 * (std::mem::size_of::<knockopt::sweep::SweepPoint>() as f64 + 1024.0);
+    knockopt::report::memory_guard(
+        &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
+        bytes,
+        a.max_memory,
+    )?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
     let pb = progress_bar(total as u64, "rollouts");

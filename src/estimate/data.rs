@@ -100,14 +100,31 @@ fn parse_cell(s: &str, decimal_comma: bool) -> Option<f64> {
 /// Parse CSV text (comma- or semicolon-separated; with `;` a decimal comma is accepted;
 /// CRLF and a UTF-8 byte-order mark are accepted).
 pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+    parse_lines(
+        text.lines().map(|l| Ok::<_, std::io::Error>(l.to_string())),
+        path,
+        o,
+    )
+}
+
+/// Parse from a stream of lines (numbered from 1): the file is never held whole in
+/// memory; per sample the loader keeps 4 numbers and a line number (36 bytes).
+pub fn parse_lines<I>(lines: I, path: &Path, o: &LoadOptions) -> Result<LoopData, DataError>
+where
+    I: Iterator<Item = Result<String, std::io::Error>>,
+{
+    let mut lines = lines.enumerate().filter_map(|(i, l)| match l {
+        Ok(l) if l.trim().is_empty() => None,
+        Ok(l) => Some(Ok((i, l))),
+        Err(e) => Some(Err(err(path, Some(i + 1), format!("cannot read: {e}")))),
+    });
     let (_, header) = lines
         .next()
-        .ok_or_else(|| err(path, None, "the file is empty"))?;
+        .ok_or_else(|| err(path, None, "the file is empty"))??;
+    let header = header
+        .strip_prefix('\u{feff}')
+        .unwrap_or(&header)
+        .to_string();
     let sep = if header.contains(';') && !header.contains(',') {
         ';'
     } else {
@@ -143,12 +160,14 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
         ));
     }
     let dc = sep == ';';
+    // Missing cells are NaN here (parsed cells are finite by construction).
     let mut t = Vec::new();
-    let mut sp: Vec<Option<f64>> = Vec::new();
-    let mut pv: Vec<Option<f64>> = Vec::new();
-    let mut op: Vec<Option<f64>> = Vec::new();
-    let mut lineno = Vec::new();
-    for (i, l) in lines {
+    let mut sp: Vec<f64> = Vec::new();
+    let mut pv: Vec<f64> = Vec::new();
+    let mut op: Vec<f64> = Vec::new();
+    let mut lineno: Vec<u32> = Vec::new();
+    for item in lines {
+        let (i, l) = item?;
         let cells: Vec<&str> = l.split(sep).collect();
         let line = i + 1;
         let get = |c: Option<usize>| c.and_then(|c| cells.get(c).copied());
@@ -173,8 +192,8 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
             }
             t.push(tv);
         }
-        lineno.push(line);
-        sp.push(get(isp).and_then(|s| parse_cell(s, dc)));
+        lineno.push(u32::try_from(line).unwrap_or(u32::MAX));
+        sp.push(get(isp).and_then(|s| parse_cell(s, dc)).unwrap_or(f64::NAN));
         let p = get(Some(ipv)).and_then(|s| parse_cell(s, dc));
         let u = get(Some(iop)).and_then(|s| parse_cell(s, dc));
         if (p.is_none() || u.is_none()) && o.missing == Missing::Reject {
@@ -187,8 +206,8 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
                 ),
             ));
         }
-        pv.push(p);
-        op.push(u);
+        pv.push(p.unwrap_or(f64::NAN));
+        op.push(u.unwrap_or(f64::NAN));
     }
     let n0 = pv.len();
     // Sampling time and time checks.
@@ -208,7 +227,7 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
                 if t[k] <= t[k - 1] {
                     return Err(err(
                         path,
-                        Some(lineno[k]),
+                        Some(lineno[k] as usize),
                         format!(
                             "time {} is not after the previous {}: time must increase",
                             t[k],
@@ -233,7 +252,7 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
                     if (dt - med).abs() > 0.01 * med {
                         return Err(err(
                             path,
-                            Some(lineno[k]),
+                            Some(lineno[k] as usize),
                             format!(
                                 "irregular sampling: step {dt} against the usual {med} (resample the data, or give --ts to ignore the time column)"
                             ),
@@ -245,48 +264,51 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
         }
     };
     let mut repaired = 0;
-    let fix = |v: Vec<Option<f64>>, name: &str| -> Result<(Vec<f64>, usize), DataError> {
-        let good: Vec<usize> = (0..v.len()).filter(|&i| v[i].is_some()).collect();
-        if good.is_empty() {
+    // Linear interpolation over NaN gaps, in place (ends: the nearest good value).
+    let fix = |mut v: Vec<f64>, name: &str| -> Result<(Vec<f64>, usize), DataError> {
+        let Some(first) = v.iter().position(|x| !x.is_nan()) else {
             return Err(err(
                 path,
                 None,
                 format!("the {name} column has no numeric value"),
             ));
-        }
-        let mut out = vec![0.0; v.len()];
+        };
         let mut n = 0;
-        let mut gi = 0;
-        for i in 0..v.len() {
-            match v[i] {
-                Some(x) => out[i] = x,
-                None => {
-                    n += 1;
-                    while gi + 1 < good.len() && good[gi + 1] < i {
-                        gi += 1;
-                    }
-                    let (a, b) = if good[gi] < i {
-                        (good[gi], good.get(gi + 1).copied())
-                    } else {
-                        (good[gi], None)
-                    };
-                    out[i] = match b {
-                        Some(b) if b > i => {
-                            let f = (i - a) as f64 / (b - a) as f64;
-                            v[a].unwrap() + f * (v[b].unwrap() - v[a].unwrap())
+        let fill = v[first];
+        for x in &mut v[..first] {
+            *x = fill;
+            n += 1;
+        }
+        let mut last = first;
+        let mut i = first + 1;
+        while i < v.len() {
+            if v[i].is_nan() {
+                let next = (i..v.len()).find(|&k| !v[k].is_nan());
+                let end = next.unwrap_or(v.len());
+                for k in i..end {
+                    v[k] = match next {
+                        Some(b) => {
+                            let f = (k - last) as f64 / (b - last) as f64;
+                            v[last] + f * (v[b] - v[last])
                         }
-                        _ => v[a].unwrap(),
+                        None => v[last],
                     };
+                    n += 1;
                 }
+                i = end;
+            } else {
+                last = i;
+                i += 1;
             }
         }
-        Ok((out, n))
+        Ok((v, n))
     };
     let (mut pvv, mut opv, mut tv) = (Vec::new(), Vec::new(), Vec::new());
-    let mut spv: Vec<Option<f64>> = Vec::new();
+    let mut spv: Vec<f64> = Vec::new();
     if o.missing == Missing::Drop {
         for i in 0..n0 {
-            if let (Some(p), Some(u)) = (pv[i], op[i]) {
+            let (p, u) = (pv[i], op[i]);
+            if !p.is_nan() && !u.is_nan() {
                 pvv.push(p);
                 opv.push(u);
                 spv.push(sp[i]);
@@ -331,12 +353,8 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
             "the op signal is constant: the valve input never moves",
         ));
     }
-    let sp_all = spv.iter().all(|s| s.is_some());
-    let sp = if sp_all && !spv.is_empty() {
-        Some(spv.iter().map(|s| s.unwrap()).collect())
-    } else {
-        None
-    };
+    let sp_all = spv.iter().all(|s| !s.is_nan());
+    let sp = (sp_all && !spv.is_empty()).then_some(spv);
     if tv.is_empty() {
         tv = (0..n).map(|k| k as f64 * ts).collect();
     }
@@ -353,9 +371,13 @@ pub fn parse(text: &str, path: &Path, o: &LoadOptions) -> Result<LoopData, DataE
 
 /// Read and parse a data file.
 pub fn load(path: &Path, o: &LoadOptions) -> Result<LoopData, DataError> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
-    parse(&text, path, o)
+    use std::io::BufRead;
+    let f = std::fs::File::open(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
+    parse_lines(
+        std::io::BufReader::with_capacity(1 << 16, f).lines(),
+        path,
+        o,
+    )
 }
 
 impl LoopData {

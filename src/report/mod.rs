@@ -64,3 +64,16 @@ pub fn trace_csv(tr: &Trace) -> String {
 pub fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
+
+/// Refuse work whose estimated memory exceeds `limit_mb`: `what` names the work and
+/// `bytes` is the estimate (stated in the message, with the option that raises the limit).
+pub fn memory_guard(what: &str, bytes: f64, limit_mb: f64) -> Result<(), String> {
+    let mb = bytes / (1024.0 * 1024.0);
+    if mb > limit_mb {
+        Err(format!(
+            "{what} would take about {mb:.0} MB of memory, more than --max-memory {limit_mb} MB; narrow it or raise the limit"
+        ))
+    } else {
+        Ok(())
+    }
+}
