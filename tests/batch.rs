@@ -358,3 +358,24 @@ fn a_panicking_worker_is_that_loops_error_and_the_others_finish() {
     assert!(out.join("loops/in_cstr-d2/error.json").is_file());
     assert!(!out.join("loops/in_cstr-d2/result.json").exists());
 }
+
+#[test]
+fn a_second_batch_on_the_same_directory_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    // A live batch holds the lock (here: this test process's PID).
+    let lock = out.join(".knockopt-batch.lock");
+    std::fs::write(&lock, std::process::id().to_string()).unwrap();
+    let (ok, _, e) = batch(&inp, &out, &[]);
+    assert!(
+        !ok && e.contains("another batch") && e.contains(&std::process::id().to_string()),
+        "{e}"
+    );
+    assert!(
+        !out.join("loops").exists(),
+        "work was done despite the lock"
+    );
+    assert!(lock.exists(), "the live lock was removed");
+}
