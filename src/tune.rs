@@ -119,41 +119,61 @@ fn fit_foptd_grid(
     let step = (max_delay / nm.max(1)).max(1);
     let mut best: Option<(f64, f64, usize, f64)> = None; // (mse, T, m, K)
     let mut z = vec![0.0; n];
-    for &t in &ts_grid {
-        let phi = (-ts / t).exp();
-        for m in (0..=max_delay.min(n / 4)).step_by(step) {
-            z[0] = x[0];
-            for k in 1..n {
-                let u = x[k.saturating_sub(1 + m)];
-                z[k] = phi * z[k - 1] + (1.0 - phi) * u;
-            }
-            // Normal equations for [1, z_k, phi^k].
-            let mut a = [[0.0f64; 3]; 3];
-            let mut b = [0.0f64; 3];
-            let mut p = 1.0;
-            for k in 0..n {
-                let r = [1.0, z[k], p];
-                for i in 0..3 {
-                    b[i] += r[i] * y[k];
-                    for j in 0..3 {
-                        a[i][j] += r[i] * r[j];
-                    }
+    let ms: Vec<usize> = (0..=max_delay.min(n / 4)).step_by(step).collect();
+    let mut pairs: Vec<(f64, usize)> = ts_grid
+        .iter()
+        .flat_map(|&t| ms.iter().map(move |&m| (t, m)))
+        .collect();
+    // Then a finer pass around the best: 24 time constants within one grid step either side,
+    // and every delay within one delay step.
+    let ratio = (50.0 * record / ts).powf(1.0 / (nt - 1).max(1) as f64);
+    let mut pass = 0;
+    let passes = if nt >= 20 { 2 } else { 1 };
+    while pass < passes {
+        for &(t, m) in &pairs {
+            let phi = (-ts / t).exp();
+            {
+                z[0] = x[0];
+                for k in 1..n {
+                    let u = x[k.saturating_sub(1 + m)];
+                    z[k] = phi * z[k - 1] + (1.0 - phi) * u;
                 }
-                p *= phi;
-            }
-            let Some(th) = solve3(a, b) else { continue };
-            let mut sse = 0.0;
-            let mut p = 1.0;
-            for k in 0..n {
-                let e = y[k] - th[0] - th[1] * z[k] - th[2] * p;
-                sse += e * e;
-                p *= phi;
-            }
-            let mse = sse / n as f64;
-            if mse.is_finite() && best.is_none_or(|bb| mse < bb.0) {
-                best = Some((mse, t, m, th[1]));
+                // Normal equations for [1, z_k, phi^k].
+                let mut a = [[0.0f64; 3]; 3];
+                let mut b = [0.0f64; 3];
+                let mut p = 1.0;
+                for k in 0..n {
+                    let r = [1.0, z[k], p];
+                    for i in 0..3 {
+                        b[i] += r[i] * y[k];
+                        for j in 0..3 {
+                            a[i][j] += r[i] * r[j];
+                        }
+                    }
+                    p *= phi;
+                }
+                let Some(th) = solve3(a, b) else { continue };
+                let mut sse = 0.0;
+                let mut p = 1.0;
+                for k in 0..n {
+                    let e = y[k] - th[0] - th[1] * z[k] - th[2] * p;
+                    sse += e * e;
+                    p *= phi;
+                }
+                let mse = sse / n as f64;
+                if mse.is_finite() && best.is_none_or(|bb| mse < bb.0) {
+                    best = Some((mse, t, m, th[1]));
+                }
             }
         }
+        pass += 1;
+        let (_, tb, mb, _) = best?;
+        let lo_m = mb.saturating_sub(step);
+        let hi_m = (mb + step).min(max_delay.min(n / 4));
+        pairs = (0..=24)
+            .map(|i| tb * ratio.powf(-1.0 + i as f64 / 12.0))
+            .flat_map(|t| (lo_m..=hi_m).map(move |m| (t, m)))
+            .collect();
     }
     let (mse, t, m, k) = best?;
     let integrating = t > 5.0 * record;
@@ -199,6 +219,63 @@ pub fn fit_foptd_stem(
         ts,
         max_delay,
     )
+}
+
+/// Sharpen the band with the process: eq 1 puts the stem on a lattice of OP values that
+/// the band and the start shift for the whole record, so the stem of the true band (and
+/// start) explains the PV far better than any other (on the level loop with a true 6%:
+/// simulated-PV MSE 0.027 at 5.998 against 2.5-3.5 elsewhere in 5.2-6.5). Bands from
+/// `0.88 d` to `1.12 d` in steps of 0.1%, each with 9 starts, are scored by a coarse FOPTD
+/// fit (6 time constants, 3 delays) on block means of 4 samples; the best is accepted only
+/// if its MSE is below a fifth of the median over the scan (a sharp match, not noise), and
+/// then fitted on the full grid. Returns `(band, process, mse)`.
+pub fn refine_band(
+    op: &[f64],
+    y: &[f64],
+    ts: f64,
+    d: f64,
+    max_delay: usize,
+) -> Option<(f64, ReducedProcess, f64)> {
+    use crate::estimate::hammerstein::{decimate, stem_from};
+    use rayon::prelude::*;
+    const Q: usize = 4;
+    let u0 = *op.first()?;
+    let yq = decimate(y, Q);
+    let bands: Vec<f64> = (0..=240).map(|i| d * (0.88 + 0.001 * i as f64)).collect();
+    let scored: Vec<(f64, f64, f64)> = bands
+        .par_iter()
+        .map(|&dd| {
+            (0..9)
+                .map(|j| {
+                    let x0 = u0 + dd * (-0.999 + 1.998 * j as f64 / 8.0);
+                    let x = decimate(&stem_from(op, dd, x0), Q);
+                    let m = fit_foptd_grid(&x, &yq, ts * Q as f64, max_delay / Q, 6, 3)
+                        .map_or(f64::INFINITY, |f| f.1);
+                    (m, dd, x0)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .unwrap_or((f64::INFINITY, dd, u0))
+        })
+        .collect();
+    let mut ms: Vec<f64> = scored
+        .iter()
+        .map(|s| s.0)
+        .filter(|m| m.is_finite())
+        .collect();
+    if ms.is_empty() {
+        return None;
+    }
+    ms.sort_by(f64::total_cmp);
+    let median = ms[ms.len() / 2];
+    let (m, dd, _) = scored
+        .iter()
+        .copied()
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))?;
+    if m >= 0.2 * median {
+        return None;
+    }
+    let (p, mse) = fit_foptd_stem(op, y, ts, dd, max_delay)?;
+    Some((dd, p, mse))
 }
 
 /// A stem that is continuous in the band, for fitting the process: it tracks the OP
@@ -299,6 +376,11 @@ pub struct TuneOptions {
 pub struct TuneProblem {
     /// The loop problem (knocker = the paper's heuristic; `[optimize]` = the scenarios).
     pub problem: ProblemFile,
+    /// The band of the problem (% of span): the estimate, or the estimate sharpened by the
+    /// process fit ([`refine_band`]).
+    pub band: f64,
+    /// The combined estimate from [`crate::estimate::estimate`].
+    pub band_estimated: f64,
     /// The controller used.
     pub pi: PiEstimate,
     /// Whether the controller was identified from the data (else given).
@@ -359,7 +441,20 @@ pub fn build_problem(
     };
     // Two stems of the band: eq 1 itself (start searched) and the tracking stem that does
     // not depend on the start; the better simulated-PV fit is kept.
-    let eq1 = fit_foptd_stem(&data.op, &data.pv, data.ts, d, max_delay);
+    let d_estimated = d;
+    let mut d = d;
+    let mut refined = None;
+    if let Some((dd, p, m)) = refine_band(&data.op, &data.pv, data.ts, d, max_delay) {
+        assumptions.push(format!(
+            "band: {d:.3}% from the estimate sharpened to {dd:.3}% by the process fit (the eq 1 stem of {dd:.3}% explains the PV with an MSE of {m:.4e}, below a fifth of the median over bands within 12%)"
+        ));
+        d = dd;
+        refined = Some((p, m));
+    }
+    let eq1 = match refined {
+        Some(r) => Some(r),
+        None => fit_foptd_stem(&data.op, &data.pv, data.ts, d, max_delay),
+    };
     let tracking = fit_foptd(&stem_tracking(&data.op, d), &data.pv, data.ts, max_delay);
     let (proc, mse, stem_kind) = match (eq1, tracking) {
         (Some(a), Some(b)) if a.1 <= b.1 => (a.0, a.1, "eq 1 stem (start searched)"),
@@ -551,6 +646,8 @@ pub fn build_problem(
     };
     Ok(TuneProblem {
         problem,
+        band: d,
+        band_estimated: d_estimated,
         pi,
         pi_identified,
         process: proc,

@@ -109,11 +109,18 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
     assert!((pi["kc"].as_f64().unwrap() - 0.88).abs() < 1e-3, "{pi}");
     assert!((pi["ti"].as_f64().unwrap() - 72.46).abs() < 0.1, "{pi}");
     assert_eq!(pi["action"], "direct");
-    // The process: 100 s of limit cycle do not pin the static gain (-4.5, T = 80 s) but
-    // they do pin the initial slope K/T = -0.05625 %/s per %: within 15%.
+    // The band sharpened by the process fit, and the process: K = -4.5, T = 80 s, no dead
+    // time, each within 15%.
+    let band = t["tuning"]["band"].as_f64().unwrap();
+    assert!((band - 6.0).abs() <= 0.06, "band = {band}");
     let p = &t["tuning"]["process"];
-    let slope = p["gain"].as_f64().unwrap() / p["time_constant"].as_f64().unwrap();
-    assert!((slope / -0.05625 - 1.0).abs() <= 0.15, "{p}");
+    let k = p["gain"].as_f64().unwrap();
+    let tc = p["time_constant"].as_f64().unwrap();
+    assert!(
+        (k / -4.5 - 1.0).abs() <= 0.15 && (tc / 80.0 - 1.0).abs() <= 0.15,
+        "{p}"
+    );
+    assert!(p["dead_time"].as_f64().unwrap() <= 2.0, "{p}");
     // Every setting reported, with the files beside it.
     for f in [
         "report.md",
