@@ -274,3 +274,45 @@ mod parser_properties {
         }
     }
 }
+
+#[test]
+fn non_ascii_column_names_and_a_streamed_file_with_crlf_load() {
+    // A historian export with accented names, CRLF line ends, a BOM, read from disk
+    // (the streamed path) and from text: both give the same samples.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("température.csv");
+    let mut text = String::from("\u{feff}Zeit (s);Sollwert °C;Température °C;Ventil µ%\r\n");
+    for k in 0..300 {
+        let x = k as f64 * 0.3;
+        text.push_str(&format!("{k};20,0;{};{}\r\n", x.sin(), x.cos()).replace('.', ","));
+    }
+    std::fs::write(&p, &text).unwrap();
+    let o = LoadOptions {
+        columns: [
+            "Zeit (s)".into(),
+            "Sollwert °C".into(),
+            "Température °C".into(),
+            "Ventil µ%".into(),
+        ],
+        ..opts()
+    };
+    let a = knockopt::estimate::data::load(&p, &o).unwrap();
+    let b = parse(&text, &p, &o).unwrap();
+    assert_eq!(a.pv.len(), 300);
+    assert_eq!(a.pv, b.pv);
+    assert_eq!(a.op, b.op);
+    assert_eq!(a.sp.as_ref().unwrap()[0], 20.0);
+    assert!((a.pv[10] - 3.0f64.sin()).abs() < 1e-12);
+    // A file that is not UTF-8 gets the file and the line.
+    let q = dir.path().join("latin1.csv");
+    let mut bytes = b"t,sp,pv,op\n0,1,2,3\n1,1,2,3\n".to_vec();
+    bytes.extend_from_slice(b"2,1,\xe92,3\n");
+    std::fs::write(&q, bytes).unwrap();
+    let e = knockopt::estimate::data::load(&q, &opts())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("latin1.csv:4") && e.contains("cannot read"),
+        "{e}"
+    );
+}
