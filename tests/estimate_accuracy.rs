@@ -73,10 +73,12 @@ fn known_bands_are_recovered_within_15_percent_on_first_order_foptd_and_level() 
 }
 
 #[test]
-fn sinusoidal_disturbance_is_not_stiction_on_first_order_and_foptd() {
+fn sinusoidal_disturbance_and_aggressive_tuning_are_not_stiction() {
     for (file, lt, period) in [
         ("first-order.toml", LoopType::Flow, 0.5),
         ("foptd-physical.toml", LoopType::Temperature, 40.0),
+        ("third-order.toml", LoopType::Temperature, 40.0),
+        ("level-d4.toml", LoopType::Level, 150.0),
     ] {
         let data = simulate(file, RawValve::Linear, 1.0, Some(period));
         let e = estimate(&data, lt, 0.5);
@@ -87,6 +89,44 @@ fn sinusoidal_disturbance_is_not_stiction_on_first_order_and_foptd() {
             e.detected_by
         );
     }
+    // A level loop with 4x the PI gain and no stiction: noise-driven cycles.
+    let cfg = load_with("level-d4.toml", |p| {
+        p.knocker = None;
+        p.valve = RawValve::Linear;
+        p.controller.kc *= 4.0;
+    });
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+    let n = tr.t.len();
+    let data = LoopData::from_trace(&tr, cfg.timing.h, true).slice(n / 4, n);
+    let e = estimate(&data, LoopType::Level, 0.5);
+    assert!(!e.stiction(), "{:?} by {:?}", e.verdict, e.detected_by);
+}
+
+#[test]
+fn harmonic_distortion_of_sine_triangle_and_square() {
+    use knockopt::estimate::oscillation::distortion;
+    let p = 100.0;
+    let sine: Vec<f64> = (0..2000)
+        .map(|k| (std::f64::consts::TAU * k as f64 / p).sin())
+        .collect();
+    let tri: Vec<f64> = (0..2000)
+        .map(|k| {
+            let q = (k as f64 / p + 0.25).rem_euclid(1.0);
+            if q < 0.5 {
+                4.0 * q - 1.0
+            } else {
+                3.0 - 4.0 * q
+            }
+        })
+        .collect();
+    let square: Vec<f64> = sine.iter().map(|v| v.signum()).collect();
+    // Fourier series up to the 7th harmonic: triangle sqrt(sum 1/k^4, k = 3, 5, 7) = 0.1198,
+    // square sqrt(sum 1/k^2, k = 3, 5, 7) = 0.4141.
+    assert!(distortion(&sine, p) < 1e-3);
+    let (t, q) = (distortion(&tri, p), distortion(&square, p));
+    assert!((t - 0.1198).abs() < 0.005, "{t}");
+    assert!((q - 0.4141).abs() < 0.02, "{q}");
 }
 
 fn real_loops() -> PathBuf {

@@ -270,6 +270,23 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             let _ = writeln!(s, "model-based: not run (no regular oscillation)");
         }
     }
+    if e.distortion.0.is_finite() {
+        let _ = writeln!(
+            s,
+            "harmonic distortion at the period: OP {:.3}, PV {:.3}{}",
+            e.distortion.0,
+            e.distortion.1,
+            if e.sinusoidal {
+                format!(
+                    " -> both below {}: sinusoidal, as from an external oscillation; the methods' stiction finding ({}) is overruled",
+                    knockopt::estimate::DISTORTION_MIN,
+                    e.detected_by.join(" + ")
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
     let verdict = match &e.verdict {
         Verdict::NoOscillation => {
             "no regular oscillation: no stiction verdict possible; no compensation".to_string()

@@ -63,9 +63,23 @@ pub struct Estimate {
     pub ts: f64,
     /// Whether a set point was available (else the mean-removed PV was used).
     pub had_setpoint: bool,
+    /// Harmonic distortion of OP and PV at the oscillation period
+    /// ([`oscillation::distortion`]); NaN without an oscillation.
+    pub distortion: (f64, f64),
+    /// The methods' stiction finding was overruled because OP and PV are both sinusoidal
+    /// (distortion below [`DISTORTION_MIN`]): a linear loop driven by an external
+    /// oscillation looks like that, and so, unavoidably, does stiction in a slow loop.
+    pub sinusoidal: bool,
 }
 
-/// Run both methods on `data` and combine them.
+/// Below this harmonic distortion of both OP and PV the oscillation counts as sinusoidal
+/// and no stiction is reported. Chosen from `examples/estimate_accuracy`: the stiction-free
+/// loops with a sinusoidal disturbance reach at most 0.062, the sticky first-order, FOPTD
+/// and level loops at least 0.075 (the sticky third-order loop only 0.01-0.02).
+pub const DISTORTION_MIN: f64 = 0.07;
+
+/// Run both methods on `data` and combine them. A finding of stiction is overruled when
+/// OP and PV are both sinusoidal (see [`DISTORTION_MIN`]).
 pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     let err = data.error();
     let eo = oscillation::detect(&err, data.ts);
@@ -86,8 +100,16 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     };
     let mut detected_by = Vec::new();
     let mut ds = Vec::new();
+    // The shape alone is weak evidence when no stem model explains the PV at all (an
+    // aggressively tuned level loop driven by noise has the triangular OP of Table 3 too):
+    // shape-only detections need the model's best fit to explain at least 10% of the PV
+    // variance.
+    let model_explains = model
+        .as_ref()
+        .is_some_and(|m| m.stiction || m.mse <= 0.9 * m.pv_var);
     if let Some(s) = &shape
         && s.stiction
+        && model_explains
     {
         detected_by.push("shape");
         ds.push(s.d);
@@ -97,6 +119,23 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     {
         detected_by.push("model");
         ds.push(m.d);
+    }
+    let period = if oo.period.is_finite() {
+        oo.period
+    } else {
+        eo.period
+    } / data.ts;
+    let distortion = if oscillating {
+        (
+            oscillation::distortion(&data.op, period),
+            oscillation::distortion(&data.pv, period),
+        )
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    let sinusoidal = !ds.is_empty() && distortion.0.max(distortion.1) < DISTORTION_MIN;
+    if sinusoidal {
+        ds.clear();
     }
     let d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
@@ -120,6 +159,8 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
         samples: data.pv.len(),
         ts: data.ts,
         had_setpoint: data.sp.is_some(),
+        distortion,
+        sinusoidal,
     }
 }
 

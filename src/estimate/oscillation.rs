@@ -147,3 +147,42 @@ pub fn detect(x: &[f64], ts: f64) -> Oscillation {
         up,
     }
 }
+
+/// Amplitudes of the harmonics `1..=k` of `x` at the fundamental period `period_samples`
+/// (least-squares projections on sine and cosine), the period refined first within ±10%
+/// to the one whose fundamental explains most of the variance.
+pub fn harmonics(x: &[f64], period_samples: f64, k: usize) -> Vec<f64> {
+    let n = x.len();
+    if n < 16 || !period_samples.is_finite() || period_samples < 4.0 || k == 0 {
+        return vec![0.0; k];
+    }
+    let m = mean(x);
+    let amp = |w: f64| -> f64 {
+        let (mut s, mut c) = (0.0, 0.0);
+        for (i, v) in x.iter().enumerate() {
+            let a = w * i as f64;
+            s += (v - m) * a.sin();
+            c += (v - m) * a.cos();
+        }
+        2.0 * (s * s + c * c).sqrt() / n as f64
+    };
+    let tau = std::f64::consts::TAU;
+    let best_p = (0..=40)
+        .map(|i| period_samples * (0.9 + 0.2 * i as f64 / 40.0))
+        .map(|p| (p, amp(tau / p)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(period_samples, |b| b.0);
+    (1..=k).map(|h| amp(tau * h as f64 / best_p)).collect()
+}
+
+/// Total harmonic distortion `sqrt(A_2^2 + ... + A_7^2) / A_1` of `x` at its period: near
+/// 0 for a sinusoid (what a linear loop driven by a sinusoidal disturbance produces
+/// everywhere), about 0.12 for a triangle wave and 0.48 for a square wave (the ramps and
+/// jumps of a sticky valve's limit cycle).
+pub fn distortion(x: &[f64], period_samples: f64) -> f64 {
+    let a = harmonics(x, period_samples, 7);
+    if a[0] <= 0.0 {
+        return f64::NAN;
+    }
+    a[1..].iter().map(|v| v * v).sum::<f64>().sqrt() / a[0]
+}
