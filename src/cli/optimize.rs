@@ -356,6 +356,7 @@ pub fn run(a: Args) -> Result<(), String> {
         &c,
         secs,
         a.format.into(),
+        true,
     )?;
     Ok(())
 }
@@ -527,7 +528,7 @@ fn fmt(x: f64) -> String {
     knockopt::report::figures::fmt_num(x)
 }
 
-/// Write every output of an optimisation into `dir`.
+/// Write every output of an optimisation into `dir` (`verbose`: say so on stdout).
 #[allow(clippy::too_many_arguments)]
 pub fn write_all(
     dir: &Path,
@@ -540,6 +541,7 @@ pub fn write_all(
     c: &Costs,
     secs: f64,
     fmt: knockopt::report::plot::Format,
+    verbose: bool,
 ) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create: {e}", dir.display()))?;
     let h = cfg.timing.h;
@@ -578,9 +580,11 @@ pub fn write_all(
     let ext = fmt.ext();
     let fig = front_figure(r, &cfg.name, cfg.timing.time_unit.name(), &marks(r, p));
     save(&fig, &dir.join(format!("front.{ext}"))).map_err(|e| e.to_string())?;
-    println!(
-        "wrote front.csv, evaluations.csv, result.json, front.{ext} in {}",
-        dir.display()
-    );
+    if verbose {
+        println!(
+            "wrote front.csv, evaluations.csv, result.json, front.{ext} in {}",
+            dir.display()
+        );
+    }
     Ok(())
 }

@@ -269,6 +269,7 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         &c,
         secs,
         a.format.into(),
+        verbose,
     )?;
     let mut settings = Vec::new();
     if let Some(i) = r.heuristic {
