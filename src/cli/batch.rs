@@ -299,22 +299,14 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         a.cost.clone(),
     );
     oa.time_limit = a.time_limit;
-    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        inject_fault(id);
-        super::optimize::solve(&oa, &cfg)
-    }));
-    let (oc, ev, r, p, _secs) = match res {
-        Ok(Ok(x)) => x,
-        Ok(Err(e)) => {
-            row.status = format!("error: {e}");
-            return row;
-        }
-        Err(_) => {
-            row.status =
-                "error: internal panic while optimising this loop (a bug: please report it)".into();
-            return row;
-        }
-    };
+    let (oc, ev, r, p, _secs) =
+        match isolated(id, "optimising", || super::optimize::solve(&oa, &cfg)) {
+            Ok(x) => x,
+            Err(status) => {
+                row.status = status;
+                return row;
+            }
+        };
     row.off_reversals_per_hour = Some(r.baseline_reversals_per_hour);
     if let Some(i) = r.heuristic {
         row.heuristic_ise_ratio = Some(r.evaluations[i].ise_ratio);
@@ -445,19 +437,10 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
         format: super::sweep::PlotFormat::Svg,
     };
     row.process = format!("data ({loop_type})");
-    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        inject_fault(id);
-        super::tune::tune(&ta, false)
-    }));
-    let t = match res {
-        Ok(Ok(t)) => t,
-        Ok(Err(e)) => {
-            row.status = format!("error: {e}");
-            return row;
-        }
-        Err(_) => {
-            row.status =
-                "error: internal panic while tuning this loop (a bug: please report it)".into();
+    let t = match isolated(id, "tuning", || super::tune::tune(&ta, false)) {
+        Ok(t) => t,
+        Err(status) => {
+            row.status = status;
             return row;
         }
     };
@@ -511,6 +494,21 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
 fn inject_fault(id: &str) {
     if std::env::var("KNOCKOPT_FAULT_PANIC").is_ok_and(|v| v == id) {
         panic!("injected fault in loop {id} (KNOCKOPT_FAULT_PANIC)");
+    }
+}
+
+/// Run one loop's work with panics caught (and the fault-injection hook); an error or a
+/// panic becomes the row's status text.
+fn isolated<T>(id: &str, doing: &str, f: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        inject_fault(id);
+        f()
+    })) {
+        Ok(Ok(x)) => Ok(x),
+        Ok(Err(e)) => Err(format!("error: {e}")),
+        Err(_) => Err(format!(
+            "error: internal panic while {doing} this loop (a bug: please report it)"
+        )),
     }
 }
 
