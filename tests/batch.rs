@@ -1,5 +1,7 @@
 //! `knockopt batch` and `knockopt merge`: failures isolated, resume, shards, locking.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -205,34 +207,21 @@ fn unusable_output_directory_fails_before_any_work() {
     assert!(!ok && e.contains("no such file"), "{e}");
 }
 
-/// Two hours of level-loop plant data (d = 6%), exported as by a historian.
-fn level_data(dir: &Path) -> PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/level-d6.toml");
-    let t = std::fs::read_to_string(src)
-        .unwrap()
-        .replace("duration = 1800.0", "duration = 7200.0")
-        .replace("knocker_on = 900.0", "knocker_on = 7000.0");
-    let p = dir.join("plant.toml");
-    std::fs::write(&p, t).unwrap();
-    let csv = dir.join("level.csv");
-    let o = knockopt()
-        .arg("simulate")
-        .arg(&p)
-        .arg("--off")
-        .arg("--out")
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    csv
-}
-
 #[test]
 fn data_csvs_and_a_manifest_are_tuned_and_a_broken_csv_is_reported() {
     let dir = tempfile::tempdir().unwrap();
     let inp = dir.path().join("in");
     std::fs::create_dir_all(inp.join("data")).unwrap();
-    let csv = level_data(dir.path());
+    // Two hours of level-loop plant data (d = 6%), exported as by a historian.
+    let csv = common::plant_data(
+        dir.path(),
+        "level-d6.toml",
+        &[
+            ("duration = 1800.0", "duration = 7200.0"),
+            ("knocker_on = 900.0", "knocker_on = 7000.0"),
+        ],
+        "",
+    );
     std::fs::copy(&csv, inp.join("data/level.csv")).unwrap();
     std::fs::write(inp.join("data/broken.csv"), "t,sp,pv,op\n0,1,2,\n1,1,2,3\n").unwrap();
     // The manifest gives this loop its type and controller.

@@ -1,45 +1,13 @@
 //! `knockopt tune` end to end: simulated plant data with a known band and process.
 
+mod common;
+
+use common::plant_data;
 use std::path::Path;
 use std::process::Command;
 
 fn knockopt() -> Command {
     Command::new(env!("CARGO_BIN_EXE_knockopt"))
-}
-
-/// Simulate `problem` (edited: knocker off, `duration`) and export `t,sp,pv,op,...` as CSV.
-fn plant_data(
-    dir: &Path,
-    problem: &str,
-    edits: &[(&str, &str)],
-    append: &str,
-) -> std::path::PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("problems")
-        .join(problem);
-    let mut text = std::fs::read_to_string(src).unwrap();
-    for (a, b) in edits {
-        assert!(text.contains(a), "{a}");
-        text = text.replace(a, b);
-    }
-    text.push_str(append);
-    let p = dir.join("plant.toml");
-    std::fs::write(&p, text).unwrap();
-    let csv = dir.join("plant.csv");
-    let out = knockopt()
-        .arg("simulate")
-        .arg(&p)
-        .arg("--off")
-        .arg("--out")
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    csv
 }
 
 fn json(p: &Path) -> serde_json::Value {

@@ -30,3 +30,40 @@ pub const PAPER_CASES: &[&str] = &[
     "level-asymmetric.toml",
     "cstr-d4.toml",
 ];
+
+/// Plant data: the bundled `problem` with text `edits` (each must occur) and `append`ed,
+/// simulated knocker off by the `knockopt` binary, exported as `dir/plant.csv`
+/// (`t,sp,pv,op,...`).
+pub fn plant_data(
+    dir: &Path,
+    problem: &str,
+    edits: &[(&str, &str)],
+    append: &str,
+) -> std::path::PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("problems")
+        .join(problem);
+    let mut text = std::fs::read_to_string(src).unwrap();
+    for (a, b) in edits {
+        assert!(text.contains(a), "{a}");
+        text = text.replace(a, b);
+    }
+    text.push_str(append);
+    let p = dir.join("plant.toml");
+    std::fs::write(&p, text).unwrap();
+    let csv = dir.join("plant.csv");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("simulate")
+        .arg(&p)
+        .arg("--off")
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    csv
+}
