@@ -1,12 +1,13 @@
-//! Stiction estimation of one loop of 10,000 samples, both methods (issue 5: under 1 s).
+//! Stiction estimation of one loop of 10,000 samples: the paper's two methods (issue 5:
+//! under 1 s), and with the two-parameter valve fits on top.
 //! `cargo bench --bench estimate`.
 
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use knockopt::estimate::data::LoopData;
-use knockopt::estimate::estimate;
 use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::{estimate, estimate_with};
 use knockopt::problem::{ProblemFile, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
 
@@ -27,15 +28,23 @@ fn data(file: &str, d: f64) -> LoopData {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut g = c.benchmark_group("estimate_10k_samples");
-    g.sample_size(10);
-    for (file, lt, d) in [
+    let cases = [
         ("third-order.toml", LoopType::Temperature, 4.0),
         ("first-order.toml", LoopType::Flow, 4.0),
         ("level-d4.toml", LoopType::Level, 4.0),
-    ] {
+    ];
+    let mut g = c.benchmark_group("estimate_10k_samples");
+    g.sample_size(10);
+    for (file, lt, d) in cases {
         let x = data(file, d);
         assert_eq!(x.pv.len(), 10_000);
+        g.bench_function(file, |b| b.iter(|| estimate_with(&x, lt, 0.5, false)));
+    }
+    g.finish();
+    let mut g = c.benchmark_group("estimate_10k_samples_with_valve_fits");
+    g.sample_size(10);
+    for (file, lt, d) in cases {
+        let x = data(file, d);
         g.bench_function(file, |b| b.iter(|| estimate(&x, lt, 0.5)));
     }
     g.finish();

@@ -1,5 +1,6 @@
 //! Accuracy of the stiction estimate on simulated loops with a known band, on stiction-free
-//! oscillating loops, and on the ISDB loops. `cargo run --release --example estimate_accuracy`.
+//! oscillating loops, the two-parameter valve fits, and the ISDB loops.
+//! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits only).
 
 use std::path::Path;
 
@@ -24,6 +25,83 @@ fn simulate(file: &str, edit: impl FnOnce(&mut ProblemFile)) -> (LoopData, f64) 
     (d, cfg.noise_std)
 }
 
+/// The asymmetric (eq 4) and Kano fits on prepared data (the oscillation gate bypassed:
+/// asymmetric bands make the limit cycle irregular), three noise seeds per case.
+fn valve_fits(cases: &[(&str, LoopType)]) {
+    use knockopt::estimate::hammerstein::{FitData, estimate_with};
+    use knockopt::estimate::oscillation;
+    use knockopt::estimate::valve_fit::fit;
+    let valves = [
+        RawValve::Asymmetric {
+            d_up: 4.0,
+            d_down: 3.6,
+        },
+        RawValve::Asymmetric {
+            d_up: 4.0,
+            d_down: 3.0,
+        },
+        RawValve::Kano { s: 4.0, j: 2.0 },
+        RawValve::Kano { s: 4.0, j: 0.5 },
+        RawValve::OneParameter { d: 4.0 },
+    ];
+    println!(
+        "two-parameter valve fits (right = parameters within 10% and supported; eq 1 data: neither supported)"
+    );
+    for v in valves {
+        let mut right = 0;
+        let mut total = 0;
+        for (file, _) in cases.iter().filter(|c| c.0 != "third-order.toml") {
+            for seed in 0..3u64 {
+                let (data, _) = simulate(file, |p| {
+                    p.valve = v.clone();
+                    let n = p.noise.clone().unwrap_or_default();
+                    p.noise = Some(RawNoise {
+                        std: n.std,
+                        seed: n.seed + 100 + seed,
+                    });
+                });
+                let eo = oscillation::detect(&data.error(), data.ts);
+                let fd = FitData::new(&data.op, &data.pv, Some(eo.period / data.ts));
+                let m = estimate_with(&fd);
+                let Some([a, k]) = fit(&fd, &m) else {
+                    println!("  {file} {v:?} seed {seed}: no fit");
+                    total += 1;
+                    continue;
+                };
+                let ok = match v {
+                    RawValve::Asymmetric { d_up, d_down } => {
+                        a.supported
+                            && (a.params.0 - d_up).abs() <= 0.1 * d_up
+                            && (a.params.1 - d_down).abs() <= 0.1 * d_down
+                    }
+                    RawValve::Kano { s, j } => {
+                        k.supported
+                            && (k.params.0 - s).abs() <= 0.1 * s
+                            && (k.params.1 - j).abs() <= 0.1 * s
+                    }
+                    _ => !a.supported && !k.supported,
+                };
+                right += ok as usize;
+                total += 1;
+                println!(
+                    "  {file} {v:?} seed {seed}: eq 1 d {:.2}; asym {:.2}/{:.2} ratio {:.2} {}; kano {:.2}/{:.2} ratio {:.2} {} -> {}",
+                    m.d,
+                    a.params.0,
+                    a.params.1,
+                    a.mse / a.mse_one_parameter,
+                    a.supported,
+                    k.params.0,
+                    k.params.1,
+                    k.mse / k.mse_one_parameter,
+                    k.supported,
+                    if ok { "right" } else { "wrong" }
+                );
+            }
+        }
+        println!("valve fit {v:?}: {right} of {total} right");
+    }
+}
+
 fn main() {
     let cases = [
         ("first-order.toml", LoopType::Flow),
@@ -31,6 +109,10 @@ fn main() {
         ("foptd-physical.toml", LoopType::Temperature),
         ("level-d4.toml", LoopType::Level),
     ];
+    if std::env::args().any(|a| a == "valve-fits") {
+        valve_fits(&cases);
+        return;
+    }
     let mut ok = 0;
     let mut total = 0;
     println!("case, d, noise x, verdict, d_shape, d_model, combined, within 15%");
@@ -120,6 +202,7 @@ fn main() {
         }
     }
     println!("stiction-free: {fp} false detections of {nf}");
+    valve_fits(&cases);
     // ISDB.
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
     let meta = std::fs::read_to_string(dir.join("metadata.csv")).expect("shared data");

@@ -12,7 +12,10 @@ use std::process::Command;
 
 use common::load_with;
 use knockopt::estimate::data::{LoadOptions, LoopData, load, split_quoted};
+use knockopt::estimate::hammerstein::{self, FitData};
+use knockopt::estimate::oscillation;
 use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::valve_fit::{self, ValveFit};
 use knockopt::estimate::{Verdict, estimate};
 use knockopt::problem::{RawDisturbance, RawNoise, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
@@ -70,6 +73,81 @@ fn known_bands_are_recovered_within_15_percent_on_first_order_foptd_and_level() 
             );
         }
     }
+}
+
+/// The asymmetric (eq 4) and Kano fits on simulated data, at the library level: with
+/// asymmetric bands the limit cycle is irregular (up-jumps of `d_up`, one or two down-jumps
+/// of `d_down`), so `estimate` itself stops at the oscillation gate for these records.
+fn valve_fits(file: &str, valve: RawValve) -> [ValveFit; 2] {
+    let data = simulate(file, valve, 1.0, None);
+    let eo = oscillation::detect(&data.error(), data.ts);
+    let fd = FitData::new(&data.op, &data.pv, Some(eo.period / data.ts));
+    let m = hammerstein::estimate_with(&fd);
+    valve_fit::fit(&fd, &m).expect("an identified model with a band")
+}
+
+#[test]
+fn asymmetric_bands_are_recovered_and_supported() {
+    // The paper's asymmetric experiment: d1 = 4 (up), d2 = 3.6 (down), on the level loop;
+    // and the same bands on the first-order loop.
+    for file in ["level-d4.toml", "first-order.toml"] {
+        let [a, k] = valve_fits(
+            file,
+            RawValve::Asymmetric {
+                d_up: 4.0,
+                d_down: 3.6,
+            },
+        );
+        let (du, dd) = a.params;
+        assert!(
+            (du - 4.0).abs() <= 0.4 && (dd - 3.6).abs() <= 0.36 && du > dd && a.supported,
+            "{file}: {a:?}"
+        );
+        assert!(
+            a.mse <= k.mse,
+            "{file}: asymmetric fits better than Kano: {a:?} {k:?}"
+        );
+    }
+}
+
+#[test]
+fn kano_parameters_are_recovered_and_supported() {
+    for (s, j) in [(4.0, 2.0), (4.0, 0.5)] {
+        let [_, k] = valve_fits("foptd-physical.toml", RawValve::Kano { s, j });
+        let (fs, fj) = k.params;
+        assert!(
+            (fs - s).abs() <= 0.1 * s && (fj - j).abs() <= 0.1 * s && k.supported,
+            "S = {s}, J = {j}: {k:?}"
+        );
+    }
+}
+
+#[test]
+fn two_parameter_models_are_not_supported_on_eq_1_data() {
+    for file in ["first-order.toml", "foptd-physical.toml", "level-d4.toml"] {
+        let fits = valve_fits(file, RawValve::OneParameter { d: 4.0 });
+        for f in &fits {
+            assert!(!f.supported, "{file}: {f:?}");
+        }
+        // Eq 1 is nested in eq 4: the asymmetric fit is never worse.
+        assert!(
+            fits[0].mse <= fits[0].mse_one_parameter,
+            "{file}: {:?}",
+            fits[0]
+        );
+    }
+    // `estimate` runs them when it finds stiction.
+    let e = estimate(
+        &simulate(
+            "first-order.toml",
+            RawValve::OneParameter { d: 4.0 },
+            1.0,
+            None,
+        ),
+        LoopType::Flow,
+        0.5,
+    );
+    assert!(e.stiction() && e.valve_fits.is_some(), "{:?}", e.verdict);
 }
 
 #[test]
@@ -214,6 +292,8 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
         "oscillation (error)",
         "shape-based:",
         "model-based: d = ",
+        "Asymmetric valve fit: d_up = ",
+        "Kano valve fit: S = ",
         "verdict: STICTION",
     ] {
         assert!(s.contains(want), "missing '{want}' in\n{s}");
@@ -222,6 +302,12 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let d = v["d"].as_f64().unwrap();
     assert!((d - 6.0).abs() <= 0.9, "d = {d}");
+    // Eq 1 data: neither two-parameter model is supported over eq 1.
+    let fits = v["valve_fits"].as_array().expect("valve_fits in the JSON");
+    assert_eq!(fits.len(), 2);
+    for f in fits {
+        assert_eq!(f["supported"], serde_json::Value::Bool(false), "{f}");
+    }
     assert!(v["model"]["curve"].as_array().unwrap().len() > 30);
     let svg = std::fs::read_to_string(&plot).unwrap();
     assert!(svg.contains("MSE against the band") && svg.contains("phase plot"));

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use knockopt::estimate::data::{LoadOptions, LoopData, Missing, load};
 use knockopt::estimate::shape::LoopType;
-use knockopt::estimate::{Estimate, Verdict, estimate};
+use knockopt::estimate::{Estimate, Verdict, estimate_with};
 use knockopt::report::figures::{estimate_figure, fmt_num};
 use knockopt::report::{plot, write_json};
 use serde::Serialize;
@@ -45,6 +45,10 @@ pub struct DataArgs {
     /// file size and the length of its first lines; 44 bytes per sample while loading).
     #[arg(long, default_value_t = 4096.0)]
     pub max_memory: f64,
+    /// Skip the asymmetric (eq 4) and Kano valve fits that otherwise follow a stiction
+    /// finding (they take about as long again as the paper's two methods).
+    #[arg(long)]
+    pub no_valve_fits: bool,
 }
 
 impl DataArgs {
@@ -115,7 +119,7 @@ impl DataArgs {
             );
             data = data.slice(n - self.max_samples, n);
         }
-        let est = estimate(&data, self.loop_type, self.cutoff);
+        let est = estimate_with(&data, self.loop_type, self.cutoff, !self.no_valve_fits);
         Ok((data, est))
     }
 }
@@ -268,6 +272,25 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         }
         None => {
             let _ = writeln!(s, "model-based: not run (no regular oscillation)");
+        }
+    }
+    if let Some(fits) = &e.valve_fits {
+        for f in fits {
+            let (n1, n2) = f.names();
+            let _ = writeln!(
+                s,
+                "  {:?} valve fit: {n1} = {}, {n2} = {} (MSE {}, {:.2} of eq 1's) -> {}",
+                f.family,
+                fmt_num(f.params.0),
+                fmt_num(f.params.1),
+                fmt_num(f.mse),
+                f.mse / f.mse_one_parameter,
+                if f.supported {
+                    "supported by the data"
+                } else {
+                    "not supported (not clearly better than eq 1)"
+                }
+            );
         }
     }
     if e.distortion.0.is_finite() {

@@ -315,43 +315,120 @@ pub struct ModelResult {
     pub span: f64,
     /// Variance of the (decimated) PV, the scale of `mse`.
     pub pv_var: f64,
+    /// Initial stem position of the best fit (searched within the band around `op[0]`).
+    pub x0: f64,
+}
+
+/// A record prepared for Hammerstein fits: the OP at the full rate (stems are computed from
+/// it), the PV as block means (the linear part is identified on those), and the delays
+/// searched. Shared by the one-parameter grid and the extended valve fits
+/// ([`super::valve_fit`]).
+#[derive(Debug, Clone)]
+pub struct FitData<'a> {
+    /// OP at the full rate.
+    pub op: &'a [f64],
+    /// PV as block means of `q` samples.
+    pub pv: Vec<f64>,
+    /// Decimation factor.
+    pub q: usize,
+    /// Input delays searched (decimated samples).
+    pub nks: Vec<usize>,
+    /// Variance of the decimated PV.
+    pub pv_var: f64,
+    /// Peak-to-peak range of the OP.
+    pub span: f64,
+}
+
+impl<'a> FitData<'a> {
+    /// Prepare `op`, `pv` (same length, at least a few hundred samples) with the oscillation
+    /// period in samples if known.
+    pub fn new(op: &'a [f64], pv: &[f64], period_samples: Option<f64>) -> Self {
+        let n = op.len();
+        let lo = op.iter().cloned().fold(f64::MAX, f64::min);
+        let hi = op.iter().cloned().fold(f64::MIN, f64::max);
+        // The linear part is identified on block means over about 1/40 of the oscillation
+        // period (the stem itself is computed at the full rate), so that low ARX orders
+        // suffice and the grid stays fast.
+        let q = period_samples
+            .map_or(1, |p| (p / 40.0).floor() as usize)
+            .clamp(1, (n / 400).max(1));
+        let pv = decimate(pv, q);
+        let nq = pv.len();
+        let pv_mean = pv.iter().sum::<f64>() / nq.max(1) as f64;
+        let pv_var = pv.iter().map(|v| (v - pv_mean).powi(2)).sum::<f64>() / nq.max(1) as f64;
+        // Delays up to a tenth of the oscillation period.
+        let maxk = period_samples
+            .map_or(10, |p| ((p / q as f64 / 10.0) as usize).clamp(1, 50))
+            .min(nq / 20);
+        // No delay 0: with the current OP as a regressor the fit would find the controller's
+        // own (inverse) law instead of the process (closed-loop identifiability).
+        let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
+        nks.retain(|&k| k <= maxk.max(1));
+        FitData {
+            op,
+            pv,
+            q,
+            nks,
+            pv_var,
+            span: hi - lo,
+        }
+    }
+
+    /// The stem decimated like the PV; None if it never moves.
+    fn stem_q(&self, stem: &[f64]) -> Option<Vec<f64>> {
+        let x = decimate(stem, self.q);
+        (!x.iter().all(|v| *v == x[0])).then_some(x)
+    }
+
+    /// Simulation MSE of the best admissible ARX (orders by AIC) from the full-rate `stem`;
+    /// infinity if no admissible model exists or the stem never moves.
+    pub fn fit(&self, stem: &[f64]) -> f64 {
+        self.stem_q(stem).map_or(f64::INFINITY, |x| {
+            best_arx(&self.pv, &x, &self.nks)
+                .map_or(f64::INFINITY, |m| simulation_mse(&m, &self.pv, &x))
+        })
+    }
+
+    /// Simulation MSE of the ARX of fixed orders `(na, nb, nk)` from the full-rate `stem`
+    /// (infinity if not admissible).
+    pub fn fit_orders(&self, stem: &[f64], na: usize, nb: usize, nk: usize) -> f64 {
+        self.stem_q(stem)
+            .and_then(|x| {
+                arx(&self.pv, &x, na, nb, nk)
+                    .filter(|m| ar_admissible(&m.a))
+                    .map(|m| simulation_mse(&m, &self.pv, &x))
+            })
+            .unwrap_or(f64::INFINITY)
+    }
+
+    /// The identified linear part for `stem`: best ARX by AIC, replaced by the ARMAX of the
+    /// same orders when that has the lower AIC.
+    pub fn model(&self, stem: &[f64]) -> Option<LinearModel> {
+        let x = self.stem_q(stem)?;
+        best_arx(&self.pv, &x, &self.nks).map(|m| {
+            match armax(&self.pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
+                Some(am) if am.aic < m.aic => am,
+                _ => m,
+            }
+        })
+    }
 }
 
 /// Grid search over `d` in `[0, peak-to-peak(op)]` (31 points, then 21 around the best).
 pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelResult {
-    let n = op.len();
-    let lo = op.iter().cloned().fold(f64::MAX, f64::min);
-    let hi = op.iter().cloned().fold(f64::MIN, f64::max);
-    let span = hi - lo;
-    // The linear part is identified on block means over about 1/40 of the oscillation
-    // period (the stem itself is computed at the full rate), so that low ARX orders suffice
-    // and the grid stays fast.
-    let q = period_samples
-        .map_or(1, |p| (p / 40.0).floor() as usize)
-        .clamp(1, (n / 400).max(1));
-    let pvq = decimate(pv, q);
-    let pv = &pvq[..];
-    let nq = pv.len();
-    let pv_mean = pv.iter().sum::<f64>() / nq.max(1) as f64;
-    let pv_var = pv.iter().map(|v| (v - pv_mean).powi(2)).sum::<f64>() / nq.max(1) as f64;
-    // Delays up to a tenth of the oscillation period.
-    let maxk = period_samples
-        .map_or(10, |p| ((p / q as f64 / 10.0) as usize).clamp(1, 50))
-        .min(nq / 20);
-    // No delay 0: with the current OP as a regressor the fit would find the controller's
-    // own (inverse) law instead of the process (closed-loop identifiability).
-    let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
-    nks.retain(|&k| k <= maxk.max(1));
+    let fd = FitData::new(op, pv, period_samples);
+    estimate_with(&fd)
+}
+
+/// [`estimate`] on prepared data.
+pub fn estimate_with(fd: &FitData) -> ModelResult {
+    let op = fd.op;
+    let span = fd.span;
+    let pv_var = fd.pv_var;
     // For each band the initial stem position is searched too: with eq 1 a wrong start
     // shifts every later jump, for the whole record. 17 positions across the band, then 8
     // more at 1/64 of the band around the best.
-    let fit = |d: f64, x0: f64| -> f64 {
-        let x = decimate(&stem_from(op, d, x0), q);
-        if x.iter().all(|v| *v == x[0]) {
-            return f64::INFINITY;
-        }
-        best_arx(pv, &x, &nks).map_or(f64::INFINITY, |m| simulation_mse(&m, pv, &x))
-    };
+    let fit = |d: f64, x0: f64| -> f64 { fd.fit(&stem_from(op, d, x0)) };
     let score_x0 = |d: f64| -> (f64, f64) {
         if d == 0.0 {
             return (fit(0.0, op[0]), op[0]);
@@ -374,7 +451,6 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
         }
         best
     };
-    let score = |d: f64| -> (f64, Option<LinearModel>) { (score_x0(d).0, None) };
     let mut curve: Vec<(f64, f64)> = Vec::new();
     let coarse: Vec<f64> = (0..31).map(|i| span * 0.95 * i as f64 / 30.0).collect();
     // Grid points are independent: evaluated in parallel, collected in order (the result
@@ -382,7 +458,7 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     curve.extend(
         coarse
             .par_iter()
-            .map(|&d| (d, score(d).0))
+            .map(|&d| (d, score_x0(d).0))
             .collect::<Vec<_>>(),
     );
     let best = |c: &[(f64, f64)]| {
@@ -398,7 +474,7 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
         .collect();
     curve.extend(
         fine.par_iter()
-            .map(|&d| (d, score(d).0))
+            .map(|&d| (d, score_x0(d).0))
             .collect::<Vec<_>>(),
     );
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -408,20 +484,17 @@ pub fn estimate(op: &[f64], pv: &[f64], period_samples: Option<f64>) -> ModelRes
     // predictor (the PV variance): a band may not look good merely because d = 0 cannot be
     // fitted at all.
     let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1).min(pv_var);
-    let x = decimate(&stem_from(op, d, score_x0(d).1), q);
-    let model =
-        best_arx(pv, &x, &nks).map(|m| match armax(pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
-            Some(am) if am.aic < m.aic => am,
-            _ => m,
-        });
+    let x0 = score_x0(d).1;
+    let model = fd.model(&stem_from(op, d, x0));
     ModelResult {
+        x0,
         d,
         stiction: d > 0.0 && mse.is_finite() && mse <= 0.7 * mse_linear,
         curve,
         mse,
         mse_linear,
         model,
-        decimation: q,
+        decimation: fd.q,
         span,
         pv_var,
     }

@@ -6,6 +6,7 @@ pub mod data;
 pub mod hammerstein;
 pub mod oscillation;
 pub mod shape;
+pub mod valve_fit;
 
 use serde::Serialize;
 
@@ -70,6 +71,9 @@ pub struct Estimate {
     /// (distortion below [`DISTORTION_MIN`]): a linear loop driven by an external
     /// oscillation looks like that, and so, unavoidably, does stiction in a slow loop.
     pub sinusoidal: bool,
+    /// The asymmetric (eq 4) and Kano fits, when stiction was found
+    /// ([`valve_fit`]; each says whether the data support it over eq 1).
+    pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
 }
 
 /// Below this harmonic distortion of both OP and PV the oscillation counts as sinusoidal
@@ -78,9 +82,21 @@ pub struct Estimate {
 /// and level loops at least 0.075 (the sticky third-order loop only 0.01-0.02).
 pub const DISTORTION_MIN: f64 = 0.07;
 
-/// Run both methods on `data` and combine them. A finding of stiction is overruled when
-/// OP and PV are both sinusoidal (see [`DISTORTION_MIN`]).
+/// Run both methods on `data` and combine them, and where stiction is found fit the
+/// two-parameter valve models too. A finding of stiction is overruled when OP and PV are
+/// both sinusoidal (see [`DISTORTION_MIN`]).
 pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
+    estimate_with(data, loop_type, cutoff, true)
+}
+
+/// [`estimate`], with the two-parameter valve fits ([`valve_fit`]) only if `valve_fits`
+/// (they take about as long again as the paper's two methods).
+pub fn estimate_with(
+    data: &LoopData,
+    loop_type: LoopType,
+    cutoff: f64,
+    valve_fits: bool,
+) -> Estimate {
     let err = data.error();
     let eo = oscillation::detect(&err, data.ts);
     let oo = oscillation::detect(&data.op, data.ts);
@@ -93,11 +109,13 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
         } else {
             None
         };
-        let m = hammerstein::estimate(&data.op, &data.pv, period);
-        (Some(s), Some(m))
+        let fd = hammerstein::FitData::new(&data.op, &data.pv, period);
+        let m = hammerstein::estimate_with(&fd);
+        (Some(s), Some((m, fd)))
     } else {
         (None, None)
     };
+    let (model, fd) = model.unzip();
     let mut detected_by = Vec::new();
     let mut ds = Vec::new();
     // The shape alone is weak evidence when no stem model explains the PV at all (an
@@ -137,6 +155,11 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     if sinusoidal {
         ds.clear();
     }
+    // The two-parameter valve models, only where stiction was found.
+    let valve_fits = match (&model, &fd) {
+        (Some(m), Some(fd)) if valve_fits && !ds.is_empty() => valve_fit::fit(fd, m),
+        _ => None,
+    };
     let d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
     let verdict = match (oscillating, d) {
@@ -161,6 +184,7 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
         had_setpoint: data.sp.is_some(),
         distortion,
         sinusoidal,
+        valve_fits,
     }
 }
 

@@ -214,6 +214,26 @@ impl Kano {
     }
 }
 
+impl Kano {
+    /// Stopped at the input `us` after moving in direction `dir` (+1 up, -1 down): the stem
+    /// sits at `us - dir (S - J)/2`. For fits to recorded data, where the valve is found
+    /// mid-cycle rather than at rest.
+    pub fn stopped_after(s: f64, j: f64, us: f64, dir: f64, lo: f64, hi: f64) -> Self {
+        let dir = dir.signum();
+        Kano {
+            s,
+            j,
+            x: (us - dir * (s - j) / 2.0).clamp(lo, hi),
+            us,
+            u_prev: us,
+            dir,
+            stopped: true,
+            lo,
+            hi,
+        }
+    }
+}
+
 impl Valve for Kano {
     #[inline]
     fn step(&mut self, u: f64) -> f64 {
