@@ -1,6 +1,7 @@
 //! Accuracy of the stiction estimate on simulated loops with a known band, on stiction-free
 //! oscillating loops, the two-parameter valve fits, and the ISDB loops.
-//! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits only).
+//! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits
+//! only, `-- isdb` for the ISDB loops only).
 
 use std::path::Path;
 
@@ -113,10 +114,18 @@ fn main() {
         valve_fits(&cases);
         return;
     }
+    if !std::env::args().any(|a| a == "isdb") {
+        simulated(&cases);
+    }
+    isdb();
+}
+
+/// Known bands and stiction-free loops.
+fn simulated(cases: &[(&str, LoopType)]) {
     let mut ok = 0;
     let mut total = 0;
     println!("case, d, noise x, verdict, d_shape, d_model, combined, within 15%");
-    for (file, lt) in cases {
+    for &(file, lt) in cases {
         for d in [1.0, 2.0, 4.0, 6.0, 8.0] {
             for nx in [0.5, 1.0, 2.0] {
                 let (data, _) = simulate(file, |p| {
@@ -158,7 +167,7 @@ fn main() {
     // Stiction-free oscillating loops.
     let mut fp = 0;
     let mut nf = 0;
-    for (file, lt) in cases {
+    for &(file, lt) in cases {
         for k in 0..3 {
             let (data, _) = simulate(file, |p| {
                 p.valve = RawValve::Linear;
@@ -202,8 +211,11 @@ fn main() {
         }
     }
     println!("stiction-free: {fp} false detections of {nf}");
-    valve_fits(&cases);
-    // ISDB.
+    valve_fits(cases);
+}
+
+/// The ISDB loops beside the published estimates.
+fn isdb() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
     let meta = std::fs::read_to_string(dir.join("metadata.csv")).expect("shared data");
     let published = std::fs::read_to_string(dir.join("published_stiction_estimates.csv"))
@@ -217,9 +229,9 @@ fn main() {
             .map_or("-".into(), |f| format!("{} ({})", f[6], f[4]))
     };
     let mut table = vec![
-        "| loop | type | ISDB label | ours | d shape | d model | Damarla 2022 Psi (index) |"
+        "| loop | type | ISDB label | ours | d shape | d model (eq 1) | supported valve fit | Damarla 2022 Psi (index) |"
             .to_string(),
-        "|---|---|---|---|---|---|---|".to_string(),
+        "|---|---|---|---|---|---|---|---|".to_string(),
     ];
     let mut right = 0;
     let mut n = 0;
@@ -240,8 +252,16 @@ fn main() {
             knockopt::estimate::Verdict::NoStiction => "no stiction".into(),
             knockopt::estimate::Verdict::NoOscillation => "no oscillation".into(),
         };
+        let fit = e
+            .valve_fits
+            .as_ref()
+            .and_then(|f| f.iter().find(|x| x.supported))
+            .map_or("-".into(), |f| {
+                let (a, b) = f.names();
+                format!("{:?} {a} {:.2}, {b} {:.2}", f.family, f.params.0, f.params.1)
+            });
         table.push(format!(
-            "| {} | {:?} | {} | {}{} | {} | {} | {} |",
+            "| {} | {:?} | {} | {}{} | {} | {} | {} | {} |",
             f[1],
             lt,
             f[13],
@@ -257,6 +277,7 @@ fn main() {
             e.model
                 .as_ref()
                 .map_or("-".into(), |m| format!("{:.2}", m.d)),
+            fit,
             psi(&f[1])
         ));
         n += 1;

@@ -241,8 +241,8 @@ fn isdb_loops_load_and_detection_beats_the_measured_floor() {
         }
     }
     assert_eq!(n, 14, "expected the 14 ISDB loops of metadata.csv");
-    // Measured 8 of 14 (README); issue 5 asks for 12. This floor catches regressions.
-    assert!(right >= 8, "{right} of 14 right; wrong: {wrong:?}");
+    // Issue 5 asks for 12 of 14 (measured 12, README).
+    assert!(right >= 12, "{right} of 14 right; wrong: {wrong:?}");
 }
 
 #[test]

@@ -45,8 +45,9 @@ pub struct DataArgs {
     /// file size and the length of its first lines; 44 bytes per sample while loading).
     #[arg(long, default_value_t = 4096.0)]
     pub max_memory: f64,
-    /// Skip the asymmetric (eq 4) and Kano valve fits that otherwise follow a stiction
-    /// finding (they take about as long again as the paper's two methods).
+    /// Skip the asymmetric (eq 4) and Kano valve fits that otherwise run on every regularly
+    /// oscillating record (a supported fit is a model-based finding where eq 1 finds no
+    /// band); they take about as long again as the paper's two methods.
     #[arg(long)]
     pub no_valve_fits: bool,
 }

@@ -71,8 +71,8 @@ pub struct Estimate {
     /// (distortion below [`DISTORTION_MIN`]): a linear loop driven by an external
     /// oscillation looks like that, and so, unavoidably, does stiction in a slow loop.
     pub sinusoidal: bool,
-    /// The asymmetric (eq 4) and Kano fits, when stiction was found
-    /// ([`valve_fit`]; each says whether the data support it over eq 1).
+    /// The asymmetric (eq 4) and Kano fits on a regularly oscillating record ([`valve_fit`];
+    /// each says whether the data support it over eq 1).
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
 }
 
@@ -82,9 +82,11 @@ pub struct Estimate {
 /// and level loops at least 0.075 (the sticky third-order loop only 0.01-0.02).
 pub const DISTORTION_MIN: f64 = 0.07;
 
-/// Run both methods on `data` and combine them, and where stiction is found fit the
-/// two-parameter valve models too. A finding of stiction is overruled when OP and PV are
-/// both sinusoidal (see [`DISTORTION_MIN`]).
+/// Run both methods on `data` and combine them; on a regularly oscillating record the
+/// two-parameter valve models are fitted too, and where eq 1 finds no band a supported
+/// eq 4 or Kano fit counts as the model-based finding (with its
+/// [`valve_fit::ValveFit::equivalent_band`]). A finding of stiction is overruled when OP
+/// and PV are both sinusoidal (see [`DISTORTION_MIN`]).
 pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     estimate_with(data, loop_type, cutoff, true)
 }
@@ -132,11 +134,27 @@ pub fn estimate_with(
         detected_by.push("shape");
         ds.push(s.d);
     }
+    // The two-parameter valve models on every oscillating record: where eq 1 finds no
+    // band, a supported eq 4 or Kano fit is the model-based finding, with its equivalent
+    // band.
+    let valve_fits = match (&model, &fd) {
+        (Some(m), Some(fd)) if valve_fits => valve_fit::fit(fd, m),
+        _ => None,
+    };
+    let supported_fit = valve_fits
+        .as_ref()
+        .and_then(|f| f.iter().find(|x| x.supported));
     if let Some(m) = &model
         && m.stiction
     {
         detected_by.push("model");
         ds.push(m.d);
+    } else if let Some(f) = supported_fit {
+        detected_by.push(match f.family {
+            valve_fit::ValveFamily::Asymmetric => "model (eq 4 fit)",
+            valve_fit::ValveFamily::Kano => "model (Kano fit)",
+        });
+        ds.push(f.equivalent_band());
     }
     let period = if oo.period.is_finite() {
         oo.period
@@ -155,11 +173,6 @@ pub fn estimate_with(
     if sinusoidal {
         ds.clear();
     }
-    // The two-parameter valve models, only where stiction was found.
-    let valve_fits = match (&model, &fd) {
-        (Some(m), Some(fd)) if valve_fits && !ds.is_empty() => valve_fit::fit(fd, m),
-        _ => None,
-    };
     let d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
     let verdict = match (oscillating, d) {

@@ -12,8 +12,10 @@
 //! most [`SUPPORT_RATIO`] of eq 1's and at most 70% of the no-stiction baseline (the
 //! model-based rule for a band), for the asymmetric model bands that differ by at least
 //! [`ASYMMETRY_MIN`] of the larger one, for Kano a deadband part of at least
-//! [`DEADBAND_MIN`] of `S`, and, when both pass, only the one with the lower MSE. Both fits
-//! run only when a method detects stiction.
+//! [`DEADBAND_MIN`] of `S`, bands at most 0.95 of the OP range (as eq 1's grid), and, when
+//! both pass, only the one with the lower MSE. The fits run on every regularly oscillating
+//! record; a supported fit is a model-based stiction finding where eq 1 has none
+//! ([`super::estimate`]).
 //!
 //! Measured (`cargo run --release --example estimate_accuracy -- valve-fits`, README): the
 //! MSE over the two parameters has narrow valleys (a stem that jumps to the OP is off by a
@@ -73,6 +75,15 @@ pub struct ValveFit {
 }
 
 impl ValveFit {
+    /// The eq 1 band this valve is equivalent to for the knocker heuristic: the mean of
+    /// the two bands (eq 4), or `S`, the OP travel that reverses the stem (Kano).
+    pub fn equivalent_band(&self) -> f64 {
+        match self.family {
+            ValveFamily::Asymmetric => 0.5 * (self.params.0 + self.params.1),
+            ValveFamily::Kano => self.params.0,
+        }
+    }
+
     /// Names of the two parameters.
     pub fn names(&self) -> (&'static str, &'static str) {
         match self.family {
@@ -247,8 +258,11 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
             && mse <= SUPPORT_RATIO * mse1
             && mse <= 0.7 * m.mse_linear
     };
-    let asym_ok = better(amse) && asym_differs;
-    let kano_ok = better(kmse) && s - j >= DEADBAND_MIN * s;
+    // Bands up to 0.95 of the OP range, as eq 1's grid: a valve that needs the whole range
+    // to move is not identified by the record.
+    let inside = |p: f64| p <= 0.95 * w;
+    let asym_ok = better(amse) && asym_differs && inside(du.max(dd));
+    let kano_ok = better(kmse) && s - j >= DEADBAND_MIN * s && inside(s);
     // When both beat eq 1, only the better of the two is supported.
     let (asym_ok, kano_ok) = match (asym_ok, kano_ok) {
         (true, true) => (amse <= kmse, kmse < amse),
