@@ -258,7 +258,10 @@ fn isdb() {
             .and_then(|f| f.iter().find(|x| x.supported))
             .map_or("-".into(), |f| {
                 let (a, b) = f.names();
-                format!("{:?} {a} {:.2}, {b} {:.2}", f.family, f.params.0, f.params.1)
+                format!(
+                    "{:?} {a} {:.2}, {b} {:.2}",
+                    f.family, f.params.0, f.params.1
+                )
             });
         table.push(format!(
             "| {} | {:?} | {} | {}{} | {} | {} | {} | {} |",
