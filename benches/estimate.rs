@@ -1,5 +1,6 @@
 //! Stiction estimation of one loop of 10,000 samples: the paper's two methods (issue 5:
-//! under 1 s), and with the two-parameter valve fits on top.
+//! under 1 s), and with the extended stage (fine eq 1 scan and two-parameter valve fits) on
+//! top, the default.
 //! `cargo bench --bench estimate`.
 
 use std::path::Path;
@@ -41,7 +42,7 @@ fn bench(c: &mut Criterion) {
         g.bench_function(file, |b| b.iter(|| estimate_with(&x, lt, 0.5, false)));
     }
     g.finish();
-    let mut g = c.benchmark_group("estimate_10k_samples_with_valve_fits");
+    let mut g = c.benchmark_group("estimate_10k_samples_extended");
     g.sample_size(10);
     for (file, lt, d) in cases {
         let x = data(file, d);

@@ -151,6 +151,35 @@ fn two_parameter_models_are_not_supported_on_eq_1_data() {
 }
 
 #[test]
+fn the_fine_scan_finds_the_band_of_the_slow_third_order_loop() {
+    // Sinusoidal signals (harmonic distortion 0.01-0.02) and a spike-shaped eq 1 optimum:
+    // the grid alone lands 1.5-2x off and the sinusoidal rule overrules it; the fine scan
+    // finds the spike, which the rule then respects.
+    for d in [2.0, 4.0] {
+        let data = simulate("third-order.toml", RawValve::OneParameter { d }, 2.0, None);
+        let e = estimate(&data, LoopType::Temperature, 0.5);
+        let got = e.d.unwrap_or(f64::NAN);
+        let m = e.model.as_ref().expect("model-based result");
+        assert!(
+            matches!(e.verdict, Verdict::Stiction { .. })
+                && (got - d).abs() <= 0.05 * d
+                && m.sharpened,
+            "d = {d}: {:?}, model {:?}, sharp {:?}",
+            e.verdict,
+            m.d,
+            m.sharp
+        );
+        // Without the extended stage (`--quick`) there is no scan.
+        let q = knockopt::estimate::estimate_with(&data, LoopType::Temperature, 0.5, false);
+        assert!(
+            q.model
+                .as_ref()
+                .is_some_and(|m| m.sharp.is_none() && !m.sharpened)
+        );
+    }
+}
+
+#[test]
 fn sinusoidal_disturbance_and_aggressive_tuning_are_not_stiction() {
     for (file, lt, period) in [
         ("first-order.toml", LoopType::Flow, 0.5),

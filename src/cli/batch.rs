@@ -420,7 +420,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
             cutoff: 0.5,
             max_samples: 200_000,
             max_memory: 4096.0,
-            no_valve_fits: false,
+            quick: false,
         },
         kc: job.kc,
         ti: job.ti,

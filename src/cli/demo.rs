@@ -55,7 +55,7 @@ pub fn run(a: Args) -> Result<(), String> {
             cutoff: 0.5,
             max_samples: 200_000,
             max_memory: 4096.0,
-            no_valve_fits: false,
+            quick: false,
         },
         kc: None,
         ti: None,

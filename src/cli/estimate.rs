@@ -45,11 +45,11 @@ pub struct DataArgs {
     /// file size and the length of its first lines; 44 bytes per sample while loading).
     #[arg(long, default_value_t = 4096.0)]
     pub max_memory: f64,
-    /// Skip the asymmetric (eq 4) and Kano valve fits that otherwise run on every regularly
-    /// oscillating record (a supported fit is a model-based finding where eq 1 finds no
-    /// band); they take about as long again as the paper's two methods.
+    /// The paper's two methods only: skip the fine eq 1 scan and the asymmetric (eq 4) and
+    /// Kano valve fits that otherwise run on every regularly oscillating record (several
+    /// times faster, less accurate; see README).
     #[arg(long)]
-    pub no_valve_fits: bool,
+    pub quick: bool,
 }
 
 impl DataArgs {
@@ -120,7 +120,7 @@ impl DataArgs {
             );
             data = data.slice(n - self.max_samples, n);
         }
-        let est = estimate_with(&data, self.loop_type, self.cutoff, !self.no_valve_fits);
+        let est = estimate_with(&data, self.loop_type, self.cutoff, !self.quick);
         Ok((data, est))
     }
 }
@@ -257,6 +257,22 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                     "no stiction"
                 }
             );
+            if let Some(sb) = &m.sharp {
+                let _ = writeln!(
+                    s,
+                    "  fine scan ({} bands): minimum at d = {} ({:.3} of the scan's median MSE) -> {}",
+                    knockopt::estimate::hammerstein::SHARP_POINTS,
+                    fmt_num(sb.d),
+                    sb.scan_mse / sb.median,
+                    if m.sharpened {
+                        "sharp: the band above"
+                    } else if sb.sharp {
+                        "sharp, but no better than the grid's"
+                    } else {
+                        "not sharp: the grid's band stays"
+                    }
+                );
+            }
             if let Some(lm) = &m.model {
                 let _ = writeln!(
                     s,

@@ -317,6 +317,29 @@ pub struct ModelResult {
     pub pv_var: f64,
     /// Initial stem position of the best fit (searched within the band around `op[0]`).
     pub x0: f64,
+    /// The fine scan ([`sharp_scan`]), when it ran.
+    pub sharp: Option<SharpBand>,
+    /// Whether `d` comes from a sharp fine-scan minimum (which then replaced the grid's).
+    pub sharpened: bool,
+}
+
+impl ModelResult {
+    /// Run [`sharp_scan`] and, when its minimum is sharp and fits better than the grid's,
+    /// take it as the band (stiction re-judged by the same 70% rule).
+    pub fn sharpen(&mut self, fd: &FitData) {
+        let Some(sb) = sharp_scan(fd, self) else {
+            return;
+        };
+        if sb.sharp && sb.mse < self.mse {
+            self.d = sb.d;
+            self.mse = sb.mse;
+            self.x0 = sb.x0;
+            self.model = fd.model(&stem_from(fd.op, sb.d, sb.x0));
+            self.stiction = sb.d > 0.0 && sb.mse <= 0.7 * self.mse_linear;
+            self.sharpened = true;
+        }
+        self.sharp = Some(sb);
+    }
 }
 
 /// A record prepared for Hammerstein fits: the OP at the full rate (stems are computed from
@@ -488,6 +511,8 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
     let model = fd.model(&stem_from(op, d, x0));
     ModelResult {
         x0,
+        sharp: None,
+        sharpened: false,
         d,
         stiction: d > 0.0 && mse.is_finite() && mse <= 0.7 * mse_linear,
         curve,
@@ -498,4 +523,95 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
         span,
         pv_var,
     }
+}
+
+/// Points of the fine eq 1 scan over `(0, 0.95]` of the OP range.
+pub const SHARP_POINTS: usize = 2000;
+
+/// A fine-scan optimum counts as sharp when its MSE is at most this share of the scan's
+/// median.
+pub const SHARP_RATIO: f64 = 0.2;
+
+/// Result of [`sharp_scan`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SharpBand {
+    /// Band at the scan's minimum.
+    pub d: f64,
+    /// Initial stem position there.
+    pub x0: f64,
+    /// MSE there with the linear orders chosen by AIC (comparable with [`ModelResult::mse`]).
+    pub mse: f64,
+    /// MSE there with the eq 1 optimum's orders (the scan's own scale).
+    pub scan_mse: f64,
+    /// Median of the scan's MSE (same orders).
+    pub median: f64,
+    /// Whether the minimum is sharp (`scan_mse <= SHARP_RATIO * median`).
+    pub sharp: bool,
+}
+
+/// The eq 1 fit's optimum can be a narrow spike: eq 1 puts the stem on a lattice of OP
+/// values anchored by the start and `d`, so a band off by a fraction of a percent misplaces
+/// every later jump, and on a slow loop the grid of [`estimate`] lands anywhere. This scan
+/// evaluates [`SHARP_POINTS`] bands over the OP range, each with 17 initial stem positions,
+/// with the linear orders of the grid's optimum (one least-squares solve per point),
+/// refines the 8 best (21 bands within one step, 33 positions each), and reports the
+/// minimum and whether it is sharp against the scan's median. A linear loop driven by an external
+/// oscillation has no such spike: no band makes its PV follow the OP exactly.
+pub fn sharp_scan(fd: &FitData, m: &ModelResult) -> Option<SharpBand> {
+    let lm = m.model.as_ref()?;
+    let (na, nb, nk) = (lm.a.len(), lm.b.len(), lm.nk);
+    let op = fd.op;
+    let u0 = op[0];
+    // `(d, x0, mse)` at the best of `n` initial stem positions across the band.
+    let best_start = |d: f64, n: usize| -> (f64, f64, f64) {
+        let mut best = (f64::INFINITY, u0);
+        for k in 0..n {
+            let x0 = u0 + (-0.999 + 1.998 * k as f64 / (n - 1) as f64) * d;
+            let v = fd.fit_orders(&stem_from(op, d, x0), na, nb, nk);
+            if v < best.0 {
+                best = (v, x0);
+            }
+        }
+        (d, best.1, best.0)
+    };
+    let rows: Vec<(f64, f64, f64)> = (1..=SHARP_POINTS)
+        .into_par_iter()
+        .map(|i| best_start(fd.span * 0.95 * i as f64 / SHARP_POINTS as f64, 17))
+        .collect();
+    let mut finite: Vec<f64> = rows.iter().map(|r| r.2).filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return None;
+    }
+    finite.sort_by(|a, b| a.total_cmp(b));
+    let median = finite[finite.len() / 2];
+    // The 8 best points refined: +-1 step in tenths, 33 initial positions each.
+    let step = fd.span * 0.95 / SHARP_POINTS as f64;
+    let mut order: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].2.is_finite()).collect();
+    order.sort_by(|&a, &b| rows[a].2.total_cmp(&rows[b].2).then(a.cmp(&b)));
+    let cands: Vec<f64> = order
+        .iter()
+        .take(8)
+        .flat_map(|&i| {
+            let c = rows[i].0;
+            (-10..=10).map(move |k| c + step * k as f64 / 10.0)
+        })
+        .filter(|&d| d > 0.0)
+        .collect();
+    let refined: Vec<(f64, f64, f64)> = cands.par_iter().map(|&d| best_start(d, 33)).collect();
+    let (d, x0, scan_mse) =
+        rows.iter()
+            .chain(refined.iter())
+            .copied()
+            .fold(
+                (f64::NAN, u0, f64::INFINITY),
+                |b, r| if r.2 < b.2 { r } else { b },
+            );
+    Some(SharpBand {
+        d,
+        x0,
+        mse: fd.fit(&stem_from(op, d, x0)),
+        scan_mse,
+        median,
+        sharp: scan_mse <= SHARP_RATIO * median,
+    })
 }

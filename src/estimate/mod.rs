@@ -91,13 +91,14 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     estimate_with(data, loop_type, cutoff, true)
 }
 
-/// [`estimate`], with the two-parameter valve fits ([`valve_fit`]) only if `valve_fits`
-/// (they take about as long again as the paper's two methods).
+/// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]) and the two-parameter
+/// valve fits ([`valve_fit`]) run only if `extended` (without them: the paper's two
+/// methods only, several times faster).
 pub fn estimate_with(
     data: &LoopData,
     loop_type: LoopType,
     cutoff: f64,
-    valve_fits: bool,
+    extended: bool,
 ) -> Estimate {
     let err = data.error();
     let eo = oscillation::detect(&err, data.ts);
@@ -112,7 +113,10 @@ pub fn estimate_with(
             None
         };
         let fd = hammerstein::FitData::new(&data.op, &data.pv, period);
-        let m = hammerstein::estimate_with(&fd);
+        let mut m = hammerstein::estimate_with(&fd);
+        if extended {
+            m.sharpen(&fd);
+        }
         (Some(s), Some((m, fd)))
     } else {
         (None, None)
@@ -138,7 +142,7 @@ pub fn estimate_with(
     // band, a supported eq 4 or Kano fit is the model-based finding, with its equivalent
     // band.
     let valve_fits = match (&model, &fd) {
-        (Some(m), Some(fd)) if valve_fits => valve_fit::fit(fd, m),
+        (Some(m), Some(fd)) if extended => valve_fit::fit(fd, m),
         _ => None,
     };
     let supported_fit = valve_fits
@@ -169,7 +173,11 @@ pub fn estimate_with(
     } else {
         (f64::NAN, f64::NAN)
     };
-    let sinusoidal = !ds.is_empty() && distortion.0.max(distortion.1) < DISTORTION_MIN;
+    // A sharp eq 1 optimum is not overruled: an external oscillation through a linear
+    // valve has no band that makes the PV follow the OP exactly.
+    let sharp_model = model.as_ref().is_some_and(|m| m.stiction && m.sharpened);
+    let sinusoidal =
+        !ds.is_empty() && distortion.0.max(distortion.1) < DISTORTION_MIN && !sharp_model;
     if sinusoidal {
         ds.clear();
     }
