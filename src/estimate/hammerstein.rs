@@ -335,7 +335,7 @@ impl ModelResult {
             self.mse = sb.mse;
             self.x0 = sb.x0;
             self.model = fd.model(&stem_from(fd.op, sb.d, sb.x0));
-            self.stiction = sb.d > 0.0 && sb.mse <= 0.7 * self.mse_linear;
+            self.stiction = is_stiction(sb.d, sb.mse, self.mse_linear);
             self.sharpened = true;
         }
         self.sharp = Some(sb);
@@ -424,6 +424,29 @@ impl<'a> FitData<'a> {
             .unwrap_or(f64::INFINITY)
     }
 
+    /// The best of the initial valve `states` by the MSE of `stem(state)`, with the linear
+    /// orders `(na, nb, nk)` ([`Self::fit_orders`]) or, for None, orders chosen by AIC
+    /// ([`Self::fit`]). The first of equal minima; `(infinity, default)` when none fits.
+    pub fn best_start<S: Copy>(
+        &self,
+        states: impl IntoIterator<Item = S>,
+        default: S,
+        orders: Option<(usize, usize, usize)>,
+        stem: impl Fn(S) -> Vec<f64>,
+    ) -> (f64, S) {
+        let mse = |x: &[f64]| match orders {
+            Some((na, nb, nk)) => self.fit_orders(x, na, nb, nk),
+            None => self.fit(x),
+        };
+        states
+            .into_iter()
+            .map(|st| (mse(&stem(st)), st))
+            .fold(
+                (f64::INFINITY, default),
+                |b, c| if c.0 < b.0 { c } else { b },
+            )
+    }
+
     /// The identified linear part for `stem`: best ARX by AIC, replaced by the ARMAX of the
     /// same orders when that has the lower AIC.
     pub fn model(&self, stem: &[f64]) -> Option<LinearModel> {
@@ -435,6 +458,11 @@ impl<'a> FitData<'a> {
             }
         })
     }
+}
+
+/// `n` initial stem positions evenly across `u0 -+ 0.999 d` (inside the band of eq 1).
+pub fn starts(u0: f64, d: f64, n: usize) -> impl Iterator<Item = f64> {
+    (0..n).map(move |k| u0 + (-0.999 + 1.998 * k as f64 / (n - 1) as f64) * d)
 }
 
 /// Grid search over `d` in `[0, peak-to-peak(op)]` (31 points, then 21 around the best).
@@ -451,28 +479,17 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
     // For each band the initial stem position is searched too: with eq 1 a wrong start
     // shifts every later jump, for the whole record. 17 positions across the band, then 8
     // more at 1/64 of the band around the best.
-    let fit = |d: f64, x0: f64| -> f64 { fd.fit(&stem_from(op, d, x0)) };
     let score_x0 = |d: f64| -> (f64, f64) {
+        let stem = |x0: f64| stem_from(op, d, x0);
         if d == 0.0 {
-            return (fit(0.0, op[0]), op[0]);
+            return (fd.fit(&stem(op[0])), op[0]);
         }
-        let mut best = (f64::INFINITY, op[0]);
-        for i in 0..17 {
-            let x0 = op[0] + (-0.999 + 1.998 * i as f64 / 16.0) * d;
-            let v = fit(d, x0);
-            if v < best.0 {
-                best = (v, x0);
-            }
-        }
+        let best = fd.best_start(starts(op[0], d, 17), op[0], None, stem);
         let c = best.1;
-        for i in [-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0] {
-            let x0 = (c + i * d / 64.0).clamp(op[0] - 0.999 * d, op[0] + 0.999 * d);
-            let v = fit(d, x0);
-            if v < best.0 {
-                best = (v, x0);
-            }
-        }
-        best
+        let near = [-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0]
+            .map(|i: f64| (c + i * d / 64.0).clamp(op[0] - 0.999 * d, op[0] + 0.999 * d));
+        let second = fd.best_start(near, c, None, stem);
+        if second.0 < best.0 { second } else { best }
     };
     let mut curve: Vec<(f64, f64)> = Vec::new();
     let coarse: Vec<f64> = (0..31).map(|i| span * 0.95 * i as f64 / 30.0).collect();
@@ -514,7 +531,7 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
         sharp: None,
         sharpened: false,
         d,
-        stiction: d > 0.0 && mse.is_finite() && mse <= 0.7 * mse_linear,
+        stiction: is_stiction(d, mse, mse_linear),
         curve,
         mse,
         mse_linear,
@@ -523,6 +540,16 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
         span,
         pv_var,
     }
+}
+
+/// The model-based rule for a band: positive, and its MSE at most this share of the
+/// no-stiction baseline.
+pub const STICTION_RATIO: f64 = 0.7;
+
+/// Whether a fit with band `d` and simulation MSE `mse` is a stiction finding against the
+/// no-stiction baseline `mse_linear` ([`STICTION_RATIO`]).
+pub fn is_stiction(d: f64, mse: f64, mse_linear: f64) -> bool {
+    d > 0.0 && mse.is_finite() && mse <= STICTION_RATIO * mse_linear
 }
 
 /// Points of the fine eq 1 scan over `(0, 0.95]` of the OP range.
@@ -564,30 +591,24 @@ pub fn sharp_scan(fd: &FitData, m: &ModelResult) -> Option<SharpBand> {
     let u0 = op[0];
     // `(d, x0, mse)` at the best of `n` initial stem positions across the band.
     let best_start = |d: f64, n: usize| -> (f64, f64, f64) {
-        let mut best = (f64::INFINITY, u0);
-        for k in 0..n {
-            let x0 = u0 + (-0.999 + 1.998 * k as f64 / (n - 1) as f64) * d;
-            let v = fd.fit_orders(&stem_from(op, d, x0), na, nb, nk);
-            if v < best.0 {
-                best = (v, x0);
-            }
-        }
-        (d, best.1, best.0)
+        let (mse, x0) = fd.best_start(starts(u0, d, n), u0, Some((na, nb, nk)), |x0| {
+            stem_from(op, d, x0)
+        });
+        (d, x0, mse)
     };
     let rows: Vec<(f64, f64, f64)> = (1..=SHARP_POINTS)
         .into_par_iter()
         .map(|i| best_start(fd.span * 0.95 * i as f64 / SHARP_POINTS as f64, 17))
         .collect();
-    let mut finite: Vec<f64> = rows.iter().map(|r| r.2).filter(|v| v.is_finite()).collect();
-    if finite.is_empty() {
+    // Finite points by MSE (ties in grid order): the median, and the 8 best to refine.
+    let mut order: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].2.is_finite()).collect();
+    if order.is_empty() {
         return None;
     }
-    finite.sort_by(|a, b| a.total_cmp(b));
-    let median = finite[finite.len() / 2];
+    order.sort_by(|&a, &b| rows[a].2.total_cmp(&rows[b].2).then(a.cmp(&b)));
+    let median = rows[order[order.len() / 2]].2;
     // The 8 best points refined: +-1 step in tenths, 33 initial positions each.
     let step = fd.span * 0.95 / SHARP_POINTS as f64;
-    let mut order: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].2.is_finite()).collect();
-    order.sort_by(|&a, &b| rows[a].2.total_cmp(&rows[b].2).then(a.cmp(&b)));
     let cands: Vec<f64> = order
         .iter()
         .take(8)

@@ -25,7 +25,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::hammerstein::{FitData, ModelResult};
+use super::hammerstein::{FitData, ModelResult, STICTION_RATIO};
 use crate::sim::valve::{Asymmetric, Kano, Valve};
 
 /// A two-parameter fit counts as supported when its MSE is at most this share of eq 1's.
@@ -166,7 +166,7 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
     let (na, nb, nk) = (lm.a.len(), lm.b.len(), lm.nk);
     let op = fd.op;
     let (d, u0) = (m.d, op[0]);
-    let score = |stem: Vec<f64>| fd.fit_orders(&stem, na, nb, nk);
+    let orders = Some((na, nb, nk));
     let mse1 = m.mse;
     // Initial states: 9 positions across `[u0 - lo, u0 + hi]` (the first OP value).
     let across = |lo: f64, hi: f64| {
@@ -176,9 +176,9 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
     // optimum, then the best state scored with the orders chosen by AIC (as eq 1 is).
     // Eq 4: the stem starts anywhere within its band around u0.
     let asym = |du: f64, dd: f64, full: bool| {
-        let (v, x0) = across(du, dd)
-            .map(|x0| (score(stem_asymmetric(op, du, dd, x0)), x0))
-            .fold((f64::INFINITY, u0), |b, c| if c.0 < b.0 { c } else { b });
+        let (v, x0) = fd.best_start(across(du, dd), u0, orders, |x0| {
+            stem_asymmetric(op, du, dd, x0)
+        });
         if full {
             (fd.fit(&stem_asymmetric(op, du, dd, x0)), x0)
         } else {
@@ -187,14 +187,12 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
     };
     // Kano: stopped at an input within S of u0, after an upward or a downward move.
     let kano = |s: f64, j: f64, full: bool| {
-        let (v, st) = [1.0, -1.0]
+        let states = [1.0, -1.0]
             .into_iter()
-            .flat_map(|dir| across(s, s).map(move |us| (us, dir)))
-            .map(|st| (score(stem_kano(op, s, j, st.0, st.1)), st))
-            .fold(
-                (f64::INFINITY, (u0, 1.0)),
-                |b, c| if c.0 < b.0 { c } else { b },
-            );
+            .flat_map(|dir| across(s, s).map(move |us| (us, dir)));
+        let (v, st) = fd.best_start(states, (u0, 1.0), orders, |st: (f64, f64)| {
+            stem_kano(op, s, j, st.0, st.1)
+        });
         if full {
             (fd.fit(&stem_kano(op, s, j, st.0, st.1)), st)
         } else {
@@ -202,7 +200,7 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
         }
     };
     let w = fd.span;
-    // Eq 4: both bands over [0.05, 0.95] of the OP range (19 x 19), then +-0.02 of the
+    // Eq 4: both bands over [0.025, 0.95] of the OP range (38 x 38), then +-0.02 of the
     // range in steps of 0.005 around the best; eq 1's own optimum (d, d) is a candidate,
     // so the fit is never worse than eq 1.
     let coarse: Vec<(f64, f64)> = (1..39)
@@ -256,7 +254,7 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
         mse.is_finite()
             && mse1.is_finite()
             && mse <= SUPPORT_RATIO * mse1
-            && mse <= 0.7 * m.mse_linear
+            && mse <= STICTION_RATIO * m.mse_linear
     };
     // Bands up to 0.95 of the OP range, as eq 1's grid: a valve that needs the whole range
     // to move is not identified by the record.
