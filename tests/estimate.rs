@@ -255,7 +255,7 @@ mod parser_properties {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(300))]
+        #![proptest_config(ProptestConfig { cases: 300, rng_seed: proptest::test_runner::RngSeed::Fixed(3), ..ProptestConfig::default() })]
 
         /// Arbitrary text never panics the data loader; a success has finite, non-constant
         /// signals of equal length and a positive sampling time.

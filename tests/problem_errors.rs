@@ -62,6 +62,29 @@ fn invalid_fields(text: &str) -> (Vec<String>, String) {
     }
 }
 
+/// A sampling time absurdly long against the process used to hang nalgebra's matrix
+/// exponential (its scaling count overflowed); now it is an error naming `process.den`.
+#[test]
+fn absurd_sampling_time_is_an_error_not_a_hang() {
+    for h in [1e13, 1e50, 1e300] {
+        let text = edit("timing", "h", &format!("h = {h:e}"));
+        let (fields, msg) = invalid_fields(&text);
+        assert!(
+            fields.iter().any(|f| f == "process.den"),
+            "h = {h}: {fields:?}\n{msg}"
+        );
+        assert!(msg.contains("1-norm"), "{msg}");
+    }
+    // The bound leaves slow sampling alone: h = 1e4 s against an 80 s lag is accepted.
+    let text = edit("timing", "h", "h = 1e4")
+        .replace("duration = 100.0", "duration = 2e6")
+        .replace("knocker_on = 50.0", "knocker_on = 1e6")
+        .replace("settle = 5.0", "settle = 0.0")
+        .replace("tau = 1.0", "tau = 1e4")
+        .replace("hk = 2.5", "hk = 5e4");
+    parse_str(&text).unwrap();
+}
+
 #[test]
 fn base_problem_is_valid() {
     let cfg = parse_str(BASE).unwrap();
@@ -236,7 +259,7 @@ fn missing_file_is_an_io_error_naming_the_file() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(ProptestConfig { cases: 200, rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
 
     /// Any band value is either accepted (finite, in [0, 100]) or rejected on valve.d.
     #[test]
@@ -274,7 +297,7 @@ proptest! {
     /// config with non-finite values.
     #[test]
     fn any_float_in_any_numeric_field_is_handled(idx in 0usize..12, v in prop_oneof![
-        any::<f64>(), Just(0.0), Just(-1.0), Just(1e300)
+        any::<f64>(), Just(0.0), Just(-1.0), Just(1e50), Just(1e300)
     ]) {
         let keys = [("timing","h"),("timing","duration"),("timing","knocker_on"),("timing","settle"),
             ("controller","kc"),("controller","ti"),("valve","d"),("knocker","a"),("knocker","tau"),

@@ -10,7 +10,7 @@ use knockopt::sim::{Exogenous, Trace, rollout};
 use proptest::prelude::*;
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(1), ..ProptestConfig::default() })]
 
     /// Eq 1: the stem never moves while the input stays within the band of it, and after a
     /// move it sits exactly on the input.

@@ -45,8 +45,16 @@ fn trim_leading_zeros(v: &[f64]) -> &[f64] {
     &v[first..]
 }
 
-/// `exp([[A, B], [0, 0]] t)`: returns `(e^{At}, int_0^t e^{As} ds B)`.
-fn zoh(a: &DMatrix<f64>, b: &[f64], t: f64) -> (DMatrix<f64>, Vec<f64>) {
+/// Largest 1-norm of `[[A, B], [0, 0]] t` the ZOH accepts. nalgebra's Padé exponential
+/// raises the norm to the 8th and 10th power to choose its scaling; past about 1e30 that
+/// overflows to infinity and the squaring count saturates (the call never returns). 1e12
+/// is a sampling time a million million times the process's fastest time scale, which no
+/// control loop has.
+pub const ZOH_NORM_MAX: f64 = 1e12;
+
+/// `exp([[A, B], [0, 0]] t)`: returns `(e^{At}, int_0^t e^{As} ds B)`, or the 1-norm of the
+/// scaled block matrix when it is not finite or exceeds [`ZOH_NORM_MAX`].
+fn zoh(a: &DMatrix<f64>, b: &[f64], t: f64) -> Result<(DMatrix<f64>, Vec<f64>), f64> {
     let n = a.nrows();
     let mut m = DMatrix::<f64>::zeros(n + 1, n + 1);
     for i in 0..n {
@@ -55,10 +63,16 @@ fn zoh(a: &DMatrix<f64>, b: &[f64], t: f64) -> (DMatrix<f64>, Vec<f64>) {
         }
         m[(i, n)] = b[i] * t;
     }
+    let norm = (0..=n)
+        .map(|j| m.column(j).iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    if !norm.is_finite() || norm > ZOH_NORM_MAX {
+        return Err(norm);
+    }
     let e = m.exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gam = (0..n).map(|i| e[(i, n)]).collect();
-    (phi, gam)
+    Ok((phi, gam))
 }
 
 impl Lti {
@@ -145,13 +159,21 @@ impl Lti {
         if theta < 1e-9 * h {
             theta = 0.0;
         }
+        let too_slow = |norm: f64| {
+            (
+                "den",
+                format!(
+                    "sampling time h = {h} against this process gives a ZOH matrix of 1-norm {norm:e}; at most {ZOH_NORM_MAX:e} (h at most about 1e12 times the process's fastest time scale)"
+                ),
+            )
+        };
         let (phi, gamma_b, gamma_a) = if theta == 0.0 {
-            let (phi, g) = zoh(&a, &b, h);
+            let (phi, g) = zoh(&a, &b, h).map_err(too_slow)?;
             (phi, g, vec![0.0; n])
         } else {
-            let (phi, _) = zoh(&a, &b, h);
-            let (phi_late, gb) = zoh(&a, &b, h - theta);
-            let (_, g_theta) = zoh(&a, &b, theta);
+            let (phi, _) = zoh(&a, &b, h).map_err(too_slow)?;
+            let (phi_late, gb) = zoh(&a, &b, h - theta).map_err(too_slow)?;
+            let (_, g_theta) = zoh(&a, &b, theta).map_err(too_slow)?;
             let ga = (&phi_late * nalgebra::DVector::from_vec(g_theta))
                 .iter()
                 .copied()
