@@ -1,6 +1,6 @@
-//! Stiction estimation of one loop of 10,000 samples: the paper's two methods (issue 5:
-//! under 1 s), and with the extended stage (fine eq 1 scan and two-parameter valve fits) on
-//! top, the default.
+//! Stiction estimation of one loop of 10,000 samples (issue 5: under 1 s): the paper's two
+//! methods (`--quick`), and with the extended stage (fine eq 1 scan and two-parameter valve
+//! fits) on top, the default.
 //! `cargo bench --bench estimate`.
 
 use std::path::Path;

@@ -1,12 +1,13 @@
 //! Accuracy of the stiction estimate on simulated loops with a known band, on stiction-free
 //! oscillating loops, the two-parameter valve fits, and the ISDB loops.
 //! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits
-//! only, `-- isdb` for the ISDB loops only).
+//! only, `-- isdb` for the ISDB loops only, `-- quick` for the paper's two methods only,
+//! as `knockopt estimate --quick`).
 
 use std::path::Path;
 
+use knockopt::estimate::Estimate;
 use knockopt::estimate::data::{LoadOptions, LoopData, load, split_quoted};
-use knockopt::estimate::estimate;
 use knockopt::estimate::shape::LoopType;
 use knockopt::problem::{ProblemFile, RawDisturbance, RawNoise, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
@@ -101,6 +102,12 @@ fn valve_fits(cases: &[(&str, LoopType)]) {
         }
         println!("valve fit {v:?}: {right} of {total} right");
     }
+}
+
+/// The estimate as `knockopt estimate` makes it (`-- quick`: without the extended stage).
+fn estimate(data: &LoopData, lt: LoopType, cutoff: f64) -> Estimate {
+    let quick = std::env::args().any(|a| a == "quick");
+    knockopt::estimate::estimate_with(data, lt, cutoff, !quick)
 }
 
 fn main() {

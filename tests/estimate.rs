@@ -316,3 +316,207 @@ fn non_ascii_column_names_and_a_streamed_file_with_crlf_load() {
         "{e}"
     );
 }
+
+/// A test record: an OP random walk with slow swings (so that stems stick and slip) and a
+/// PV with lagged dependence on it.
+fn random_record(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut u = 50.0;
+    let op: Vec<f64> = (0..n)
+        .map(|k| {
+            u += 0.3 * (rng.random::<f64>() - 0.5);
+            u + 6.0 * (k as f64 / 97.0).sin()
+        })
+        .collect();
+    let mut y = vec![20.0; n];
+    for k in 3..n {
+        y[k] = 1.3 * y[k - 1] - 0.4 * y[k - 2]
+            + 0.05 * op[k - 2]
+            + 0.02 * op[k - 3]
+            + 0.3
+            + 0.05 * (rng.random::<f64>() - 0.5);
+    }
+    (op, y)
+}
+
+/// The moment-table ARX equals least squares on the explicit regression matrix (nalgebra's
+/// SVD) over the same samples, for every order of the grid.
+#[test]
+fn moment_table_arx_equals_direct_least_squares() {
+    use knockopt::estimate::moments::{PvMoments, XMoments};
+    use nalgebra::{DMatrix, DVector};
+    // Centred, as the fits use them (the table's ridge of 1e-12 of the largest diagonal
+    // element is then negligible).
+    let (x, y) = random_record(900, 5);
+    let centre = |v: Vec<f64>| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        v.into_iter().map(|e| e - m).collect::<Vec<f64>>()
+    };
+    let (x, y) = (centre(x), centre(y));
+    let nks = [1, 2, 3, 5];
+    let t = PvMoments::new(&y, &nks).unwrap();
+    let mut xm = XMoments::default();
+    t.cross(&y, &x, None, &mut xm);
+    let n = y.len();
+    let k0 = t.k0;
+    assert_eq!(k0, 7, "common start max(3, 5 + 1) + 1");
+    for na in 1..=3 {
+        for nb in 1..=2 {
+            for &nk in &nks {
+                let p = na + nb + 1;
+                let rows = n - k0;
+                let mut a = DMatrix::<f64>::zeros(rows, p);
+                let mut b = DVector::<f64>::zeros(rows);
+                for (r, k) in (k0..n).enumerate() {
+                    for i in 0..na {
+                        a[(r, i)] = -y[k - 1 - i];
+                    }
+                    for j in 0..nb {
+                        a[(r, na + j)] = x[k - nk - j];
+                    }
+                    a[(r, p - 1)] = 1.0;
+                    b[r] = y[k];
+                }
+                let th = a.clone().svd(true, true).solve(&b, 1e-14).unwrap();
+                let res = &b - &a * &th;
+                let s2 = res.dot(&res) / rows as f64;
+                let m = t.solve(&xm, na, nb, nk).unwrap();
+                let got: Vec<f64> = m.a[..na]
+                    .iter()
+                    .chain(&m.b[..nb])
+                    .chain([m.c].iter())
+                    .copied()
+                    .collect();
+                for (g, w) in got.iter().zip(th.iter()) {
+                    assert!(
+                        (g - w).abs() <= 1e-6 * (1.0 + w.abs()),
+                        "({na},{nb},{nk}): {got:?} vs {:?}",
+                        th.as_slice()
+                    );
+                }
+                assert!(
+                    (m.sigma2 - s2).abs() <= 1e-6 * s2,
+                    "({na},{nb},{nk}): sigma2 {} vs {s2}",
+                    m.sigma2
+                );
+            }
+        }
+    }
+}
+
+/// The block-skipping decimated stem equals block means of the model's stem stepped
+/// sample by sample, for eq 1, eq 4 and Kano, at several decimation factors.
+#[test]
+fn decimated_stems_equal_block_means_of_the_full_rate_stem() {
+    use knockopt::estimate::hammerstein::{FitData, StemModel, decimate};
+    let (op, pv) = random_record(4000, 6);
+    for period in [None, Some(160.0), Some(280.0), Some(1000.0)] {
+        let fd = FitData::new(&op, &pv, period);
+        let mut buf = fd.scratch();
+        let u0 = op[0];
+        let models = [
+            StemModel::eq1(0.0, u0),
+            StemModel::eq1(2.5, u0 + 1.0),
+            StemModel::Bands {
+                up: 3.0,
+                down: 1.2,
+                x0: u0 - 0.5,
+            },
+            StemModel::Kano {
+                s: 3.0,
+                j: 1.0,
+                us: u0 + 0.4,
+                dir: 1.0,
+            },
+            StemModel::Kano {
+                s: 2.0,
+                j: 0.2,
+                us: u0 - 0.4,
+                dir: -1.0,
+            },
+        ];
+        let mut skipped_blocks = false;
+        for m in models {
+            let moved = fd.stem_into(m, &mut buf);
+            let want = decimate(&m.stem(&op), fd.q);
+            assert_eq!(buf.len(), want.len());
+            // The fast stem is centred by a constant: compare differences from block 0.
+            for (k, (g, w)) in buf.iter().zip(&want).enumerate() {
+                let (dg, dw) = (g - buf[0], w - want[0]);
+                assert!(
+                    (dg - dw).abs() < 1e-9,
+                    "{m:?}, q {}: block {k}: {dg} vs {dw}",
+                    fd.q
+                );
+            }
+            assert_eq!(moved, want.iter().any(|v| *v != want[0]));
+            skipped_blocks |=
+                fd.q > 1 && want.windows(2).filter(|w| w[0] == w[1]).count() > want.len() / 10;
+        }
+        assert!(
+            fd.q == 1 || skipped_blocks,
+            "q {}: no held blocks tested",
+            fd.q
+        );
+    }
+}
+
+/// The centred simulation of a moment-table model equals the record-unit simulation of
+/// the same model with the intercept converted (`k0 = c + mean_y (1 + sum a) - mean_x sum b`).
+#[test]
+fn centred_simulation_equals_simulation_in_record_units() {
+    use knockopt::estimate::hammerstein::{LinearModel, simulation_mse};
+    use knockopt::estimate::moments::{Arx, sim_mse};
+    let (x, y) = random_record(1500, 7);
+    let (my, mx) = (
+        y.iter().sum::<f64>() / y.len() as f64,
+        x.iter().sum::<f64>() / x.len() as f64,
+    );
+    let yc: Vec<f64> = y.iter().map(|v| v - my).collect();
+    let xc: Vec<f64> = x.iter().map(|v| v - mx).collect();
+    for (na, nb, nk, a, b) in [
+        (1, 1, 1, [-0.9, 0.0, 0.0], [0.1, 0.0]),
+        (2, 2, 2, [-1.3, 0.4, 0.0], [0.05, 0.02]),
+        (3, 1, 3, [-1.2, 0.3, 0.05], [0.07, 0.0]),
+    ] {
+        let m = Arx {
+            na,
+            nb,
+            nk,
+            a,
+            b,
+            c: 0.01,
+            sigma2: 1.0,
+            aic: 0.0,
+        };
+        let lm = LinearModel {
+            kind: "arx",
+            a: a[..na].to_vec(),
+            b: b[..nb].to_vec(),
+            nk,
+            c: vec![],
+            k0: 0.01 + my * (1.0 + a.iter().sum::<f64>()) - mx * b.iter().sum::<f64>(),
+            sigma2: 1.0,
+            aic: 0.0,
+            gain: 0.0,
+        };
+        let got = sim_mse(&m, &yc, &xc, 1e9);
+        let want = simulation_mse(&lm, &y, &x);
+        assert!(
+            (got - want).abs() <= 1e-9 * want,
+            "({na},{nb},{nk}): {got} vs {want}"
+        );
+    }
+    // A runaway model is infinite, not NaN.
+    let m = Arx {
+        na: 1,
+        nb: 1,
+        nk: 1,
+        a: [-1.5, 0.0, 0.0],
+        b: [1.0, 0.0],
+        c: 0.0,
+        sigma2: 1.0,
+        aic: 0.0,
+    };
+    assert!(sim_mse(&m, &yc, &xc, 1e6).is_infinite());
+}

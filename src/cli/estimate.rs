@@ -46,7 +46,7 @@ pub struct DataArgs {
     #[arg(long, default_value_t = 4096.0)]
     pub max_memory: f64,
     /// The paper's two methods only: skip the fine eq 1 scan and the asymmetric (eq 4) and
-    /// Kano valve fits that otherwise run on every regularly oscillating record (several
+    /// Kano valve fits that otherwise run on every regularly oscillating record (about ten
     /// times faster, less accurate; see README).
     #[arg(long)]
     pub quick: bool,

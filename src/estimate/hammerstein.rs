@@ -7,6 +7,9 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::moments::{self, PvMoments, XMoments};
+use crate::sim::valve::{Asymmetric, Kano, Valve};
+
 /// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`, starting at `op[0]`.
 pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
     stem_from(op, d, op[0])
@@ -94,37 +97,49 @@ fn lstsq(
     Some((th, sse / (n - k0) as f64))
 }
 
-/// ARX fit of orders (na, nb, nk).
+/// Centred copies of `y` and `x` with their means.
+fn centred(y: &[f64], x: &[f64]) -> (Vec<f64>, f64, Vec<f64>, f64) {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (my, mx) = (mean(y), mean(x));
+    (
+        y.iter().map(|v| v - my).collect(),
+        my,
+        x.iter().map(|v| v - mx).collect(),
+        mx,
+    )
+}
+
+/// A moment-table ARX in the units of the centred data's originals.
+fn to_linear(a: &moments::Arx, y_mean: f64, x_mean: f64) -> LinearModel {
+    let av = a.a[..a.na].to_vec();
+    let bv = a.b[..a.nb].to_vec();
+    let sa: f64 = av.iter().sum();
+    let sb: f64 = bv.iter().sum();
+    LinearModel {
+        kind: "arx",
+        gain: sb / (1.0 + sa),
+        k0: a.c + y_mean * (1.0 + sa) - x_mean * sb,
+        a: av,
+        b: bv,
+        nk: a.nk,
+        c: vec![],
+        sigma2: a.sigma2,
+        aic: a.aic,
+    }
+}
+
+/// ARX fit of orders (na, nb, nk) by least squares (`na <= 3`, `1 <= nb <= 2`), on the
+/// samples from `max(3, nk + 1) + 1` on (the range of the moment table, [`moments`]).
 pub fn arx(y: &[f64], x: &[f64], na: usize, nb: usize, nk: usize) -> Option<LinearModel> {
     let n = y.len();
-    let k0 = lag_start(na, nb, nk, 0);
-    if n < k0 + 10 * (na + nb + 1) {
+    if x.len() != n || n < lag_start(na, nb, nk, 0) + 10 * (na + nb + 1) {
         return None;
     }
-    let p = na + nb + 1;
-    let (th, s2) = lstsq(n, k0, p, y, |k, r| {
-        for i in 0..na {
-            r[i] = -y[k - 1 - i];
-        }
-        for j in 0..nb {
-            r[na + j] = x[k - nk - j];
-        }
-        r[p - 1] = 1.0;
-    })?;
-    let a: Vec<f64> = th.iter().take(na).copied().collect();
-    let b: Vec<f64> = th.iter().skip(na).take(nb).copied().collect();
-    let den = 1.0 + a.iter().sum::<f64>();
-    Some(LinearModel {
-        kind: "arx",
-        gain: b.iter().sum::<f64>() / den,
-        a,
-        b,
-        nk,
-        c: vec![],
-        k0: th[p - 1],
-        sigma2: s2,
-        aic: (n - k0) as f64 * s2.max(1e-300).ln() + 2.0 * p as f64,
-    })
+    let (yc, my, xc, mx) = centred(y, x);
+    let t = PvMoments::with_range(&yc, &[nk], lag_start(na, nb, nk, 0))?;
+    let mut xm = XMoments::default();
+    t.cross(&yc, &xc, None, &mut xm);
+    t.solve(&xm, na, nb, nk).map(|a| to_linear(&a, my, mx))
 }
 
 /// ARMAX fit by pseudo-linear regression (extended least squares, 10 passes) starting from
@@ -241,9 +256,28 @@ pub fn decimate(v: &[f64], q: usize) -> Vec<f64> {
 /// Roots of the AR polynomial `z^n + a_1 z^(n-1) + ... + a_n` (eigenvalues of its companion
 /// matrix).
 fn ar_poles(a: &[f64]) -> Vec<nalgebra::Complex<f64>> {
+    use nalgebra::Complex;
     let n = a.len();
-    if n == 0 {
-        return Vec::new();
+    match n {
+        0 => return Vec::new(),
+        1 => return vec![Complex::new(-a[0], 0.0)],
+        2 => {
+            // z^2 + a1 z + a2: the quadratic formula.
+            let (p, q) = (-a[0] / 2.0, a[1]);
+            let disc = p * p - q;
+            return if disc >= 0.0 {
+                let r = disc.sqrt();
+                vec![Complex::new(p + r, 0.0), Complex::new(p - r, 0.0)]
+            } else {
+                let w = (-disc).sqrt();
+                vec![Complex::new(p, w), Complex::new(p, -w)]
+            };
+        }
+        3 => {
+            let c = nalgebra::Matrix3::new(-a[0], -a[1], -a[2], 1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+            return c.complex_eigenvalues().iter().copied().collect();
+        }
+        _ => {}
     }
     let mut c = DMatrix::<f64>::zeros(n, n);
     for j in 0..n {
@@ -275,14 +309,23 @@ pub fn ar_admissible(a: &[f64]) -> bool {
 }
 
 /// Best admissible ([`ar_admissible`]) ARX by AIC over the order grid for input `x`;
-/// delays `nks`.
+/// delays `nks` (ascending, at most 9). All orders are fitted on one common sample range
+/// (from `max(3, max nk + 1) + 1`), so their AICs compare like for like.
 pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
-    let mut best: Option<LinearModel> = None;
+    if x.len() != y.len() {
+        return None;
+    }
+    let (yc, my, xc, mx) = centred(y, x);
+    let t = PvMoments::new(&yc, nks)?;
+    let mut xm = XMoments::default();
+    t.cross(&yc, &xc, None, &mut xm);
+    let mut best: Option<moments::Arx> = None;
     for &na in &NA {
         for &nb in &NB {
             for &nk in nks {
-                if let Some(m) = arx(y, x, na, nb, nk)
-                    && ar_admissible(&m.a)
+                if let Some(m) = t.solve(&xm, na, nb, nk)
+                    && t.count >= 10 * (na + nb + 1)
+                    && ar_admissible(&m.a[..na])
                     && best.as_ref().is_none_or(|b| m.aic < b.aic)
                 {
                     best = Some(m);
@@ -290,7 +333,7 @@ pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
             }
         }
     }
-    best
+    best.map(|a| to_linear(&a, my, mx))
 }
 
 /// Result of the model-based grid search.
@@ -334,7 +377,7 @@ impl ModelResult {
             self.d = sb.d;
             self.mse = sb.mse;
             self.x0 = sb.x0;
-            self.model = fd.model(&stem_from(fd.op, sb.d, sb.x0));
+            self.model = fd.model(StemModel::eq1(sb.d, sb.x0));
             self.stiction = is_stiction(sb.d, sb.mse, self.mse_linear);
             self.sharpened = true;
         }
@@ -342,10 +385,60 @@ impl ModelResult {
     }
 }
 
+/// How a fit turns the OP into a stem: the asymmetric model (eq 4; eq 1 when the bands
+/// are equal) from the stem position `x0`, or Kano's model stopped at the input `us` after
+/// a move in direction `dir` ([`Kano::stopped_after`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StemModel {
+    /// Eq 4: the stem holds while `-down <= u - x <= up`, else jumps to `u`.
+    Bands {
+        /// Band for upward moves (% of span).
+        up: f64,
+        /// Band for downward moves (% of span).
+        down: f64,
+        /// Initial stem position.
+        x0: f64,
+    },
+    /// Kano's S/J model.
+    Kano {
+        /// Deadband plus stickband S.
+        s: f64,
+        /// Slip jump J.
+        j: f64,
+        /// Input at which the valve stopped.
+        us: f64,
+        /// Direction of the move before it stopped (+1 or -1).
+        dir: f64,
+    },
+}
+
+impl StemModel {
+    /// Eq 1 with band `d` from `x0`.
+    pub fn eq1(d: f64, x0: f64) -> Self {
+        StemModel::Bands { up: d, down: d, x0 }
+    }
+
+    /// The stem at the full rate (for reports and plots; the fits use
+    /// [`FitData::stem_into`]).
+    pub fn stem(&self, op: &[f64]) -> Vec<f64> {
+        match *self {
+            StemModel::Bands { up, down, x0 } => {
+                let mut v = Asymmetric::new(up, down, x0);
+                op.iter().map(|&u| v.step(u)).collect()
+            }
+            StemModel::Kano { s, j, us, dir } => {
+                let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
+                op.iter().map(|&u| v.step(u)).collect()
+            }
+        }
+    }
+}
+
 /// A record prepared for Hammerstein fits: the OP at the full rate (stems are computed from
 /// it), the PV as block means (the linear part is identified on those), and the delays
 /// searched. Shared by the one-parameter grid and the extended valve fits
-/// ([`super::valve_fit`]).
+/// ([`super::valve_fit`]). The fits run on the moment table of [`moments`]: the PV part is
+/// computed here once, the stem part once per stem for all orders.
 #[derive(Debug, Clone)]
 pub struct FitData<'a> {
     /// OP at the full rate.
@@ -360,6 +453,18 @@ pub struct FitData<'a> {
     pub pv_var: f64,
     /// Peak-to-peak range of the OP.
     pub span: f64,
+    /// PV minus its mean.
+    y: Vec<f64>,
+    pv_mean: f64,
+    /// Stems are centred by the OP mean.
+    x_mean: f64,
+    /// Per block of `q` OP samples, its minimum and maximum (a stem that holds through a
+    /// block is not stepped sample by sample).
+    bmin: Vec<f64>,
+    bmax: Vec<f64>,
+    table: Option<PvMoments>,
+    /// Divergence bound of the simulated (centred) PV.
+    bound: f64,
 }
 
 impl<'a> FitData<'a> {
@@ -387,6 +492,18 @@ impl<'a> FitData<'a> {
         // own (inverse) law instead of the process (closed-loop identifiability).
         let mut nks: Vec<usize> = vec![1, 2, 3, 5, 8, 12, 20, 30, 50];
         nks.retain(|&k| k <= maxk.max(1));
+        let y: Vec<f64> = pv.iter().map(|v| v - pv_mean).collect();
+        let x_mean = op.iter().sum::<f64>() / n.max(1) as f64;
+        let blocks = op[..nq * q].chunks_exact(q.max(1));
+        let bmin = blocks
+            .clone()
+            .map(|c| c.iter().copied().fold(f64::INFINITY, f64::min))
+            .collect();
+        let bmax = blocks
+            .map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+            .collect();
+        let table = PvMoments::new(&y, &nks);
+        let bound = 1e6 * (1.0 + y.iter().fold(0.0f64, |s, v| s.max(v.abs())));
         FitData {
             op,
             pv,
@@ -394,34 +511,127 @@ impl<'a> FitData<'a> {
             nks,
             pv_var,
             span: hi - lo,
+            y,
+            pv_mean,
+            x_mean,
+            bmin,
+            bmax,
+            table,
+            bound,
         }
     }
 
-    /// The stem decimated like the PV; None if it never moves.
-    fn stem_q(&self, stem: &[f64]) -> Option<Vec<f64>> {
-        let x = decimate(stem, self.q);
-        (!x.iter().all(|v| *v == x[0])).then_some(x)
+    /// A scratch buffer for [`Self::stem_into`] (one decimated stem).
+    pub fn scratch(&self) -> Vec<f64> {
+        vec![0.0; self.pv.len()]
     }
 
-    /// Simulation MSE of the best admissible ARX (orders by AIC) from the full-rate `stem`;
-    /// infinity if no admissible model exists or the stem never moves.
-    pub fn fit(&self, stem: &[f64]) -> f64 {
-        self.stem_q(stem).map_or(f64::INFINITY, |x| {
-            best_arx(&self.pv, &x, &self.nks)
-                .map_or(f64::INFINITY, |m| simulation_mse(&m, &self.pv, &x))
+    /// The stem of `m` as block means like the PV, minus the OP mean, into `out` (length
+    /// of the decimated PV); false if it never moves. Equal to decimating
+    /// [`StemModel::stem`]: a block through which the valve holds (checked on the block's
+    /// OP minimum and maximum, with the models' own comparisons) is not stepped.
+    pub fn stem_into(&self, m: StemModel, out: &mut [f64]) -> bool {
+        let q = self.q;
+        let c = self.x_mean;
+        let blocks = self
+            .op
+            .chunks_exact(q)
+            .zip(self.bmin.iter().zip(&self.bmax));
+        match m {
+            StemModel::Bands { up, down, x0 } => {
+                let mut x = x0;
+                for (o, (ops, (&lo, &hi))) in out.iter_mut().zip(blocks) {
+                    if hi - x <= up && x - lo <= down {
+                        *o = x - c;
+                        continue;
+                    }
+                    let mut s = 0.0;
+                    for &u in ops {
+                        if !((u - x) <= up && (x - u) <= down) {
+                            x = u;
+                        }
+                        s += x;
+                    }
+                    *o = s / q as f64 - c;
+                }
+            }
+            StemModel::Kano { s, j, us, dir } => {
+                let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
+                for (o, (ops, (&lo, &hi))) in out.iter_mut().zip(blocks) {
+                    if v.holds_within(lo, hi) {
+                        v.hold_through(ops[q - 1]);
+                        *o = v.position() - c;
+                        continue;
+                    }
+                    let mut sum = 0.0;
+                    for &u in ops {
+                        sum += v.step(u);
+                    }
+                    *o = sum / q as f64 - c;
+                }
+            }
+        }
+        out.iter().any(|v| *v != out[0])
+    }
+
+    /// The best admissible ARX of the order grid by AIC for the centred stem `x` (the
+    /// first of equal AICs in grid order).
+    fn best_of_grid(&self, x: &[f64], xm: &mut XMoments) -> Option<moments::Arx> {
+        let t = self.table.as_ref()?;
+        t.cross(&self.y, x, None, xm);
+        let mut fits: Vec<moments::Arx> = Vec::with_capacity(NA.len() * NB.len() * self.nks.len());
+        for &na in &NA {
+            for &nb in &NB {
+                for &nk in &self.nks {
+                    if let Some(m) = t.solve(xm, na, nb, nk)
+                        && t.count >= 10 * (na + nb + 1)
+                    {
+                        fits.push(m);
+                    }
+                }
+            }
+        }
+        // Stable sort: equal AICs keep grid order.
+        fits.sort_by(|a, b| a.aic.total_cmp(&b.aic));
+        fits.into_iter().find(|m| ar_admissible(&m.a[..m.na]))
+    }
+
+    /// Simulation MSE of the best admissible ARX (orders by AIC) for stem model `m`;
+    /// infinity if no admissible model exists or the stem never moves. `buf` from
+    /// [`Self::scratch`].
+    pub fn fit(&self, m: StemModel, buf: &mut [f64]) -> f64 {
+        if !self.stem_into(m, buf) {
+            return f64::INFINITY;
+        }
+        let mut xm = XMoments::default();
+        self.best_of_grid(buf, &mut xm).map_or(f64::INFINITY, |a| {
+            moments::sim_mse(&a, &self.y, buf, self.bound)
         })
     }
 
-    /// Simulation MSE of the ARX of fixed orders `(na, nb, nk)` from the full-rate `stem`
-    /// (infinity if not admissible).
-    pub fn fit_orders(&self, stem: &[f64], na: usize, nb: usize, nk: usize) -> f64 {
-        self.stem_q(stem)
-            .and_then(|x| {
-                arx(&self.pv, &x, na, nb, nk)
-                    .filter(|m| ar_admissible(&m.a))
-                    .map(|m| simulation_mse(&m, &self.pv, &x))
+    /// Simulation MSE of the ARX of fixed orders `(na, nb, nk)` for stem model `m`
+    /// (infinity if not admissible or the stem never moves).
+    pub fn fit_orders(
+        &self,
+        m: StemModel,
+        na: usize,
+        nb: usize,
+        nk: usize,
+        buf: &mut [f64],
+    ) -> f64 {
+        let Some(t) = self.table.as_ref() else {
+            return f64::INFINITY;
+        };
+        if !self.stem_into(m, buf) {
+            return f64::INFINITY;
+        }
+        let mut xm = XMoments::default();
+        t.cross(&self.y, buf, Some(&[nk]), &mut xm);
+        t.solve(&xm, na, nb, nk)
+            .filter(|a| t.count >= 10 * (na + nb + 1) && ar_admissible(&a.a[..na]))
+            .map_or(f64::INFINITY, |a| {
+                moments::sim_mse(&a, &self.y, buf, self.bound)
             })
-            .unwrap_or(f64::INFINITY)
     }
 
     /// The best of the initial valve `states` by the MSE of `stem(state)`, with the linear
@@ -432,31 +642,41 @@ impl<'a> FitData<'a> {
         states: impl IntoIterator<Item = S>,
         default: S,
         orders: Option<(usize, usize, usize)>,
-        stem: impl Fn(S) -> Vec<f64>,
+        stem: impl Fn(S) -> StemModel,
     ) -> (f64, S) {
-        let mse = |x: &[f64]| match orders {
-            Some((na, nb, nk)) => self.fit_orders(x, na, nb, nk),
-            None => self.fit(x),
-        };
+        let mut buf = self.scratch();
         states
             .into_iter()
-            .map(|st| (mse(&stem(st)), st))
+            .map(|st| {
+                let m = stem(st);
+                let mse = match orders {
+                    Some((na, nb, nk)) => self.fit_orders(m, na, nb, nk, &mut buf),
+                    None => self.fit(m, &mut buf),
+                };
+                (mse, st)
+            })
             .fold(
                 (f64::INFINITY, default),
                 |b, c| if c.0 < b.0 { c } else { b },
             )
     }
 
-    /// The identified linear part for `stem`: best ARX by AIC, replaced by the ARMAX of the
-    /// same orders when that has the lower AIC.
-    pub fn model(&self, stem: &[f64]) -> Option<LinearModel> {
-        let x = self.stem_q(stem)?;
-        best_arx(&self.pv, &x, &self.nks).map(|m| {
-            match armax(&self.pv, &x, m.a.len(), m.b.len(), m.nk, 1) {
-                Some(am) if am.aic < m.aic => am,
-                _ => m,
-            }
-        })
+    /// The identified linear part for stem model `m`: best ARX by AIC, replaced by the
+    /// ARMAX of the same orders when that has the lower AIC.
+    pub fn model(&self, m: StemModel) -> Option<LinearModel> {
+        let mut x = self.scratch();
+        if !self.stem_into(m, &mut x) {
+            return None;
+        }
+        let best = self.best_of_grid(&x, &mut XMoments::default())?;
+        let lm = to_linear(&best, self.pv_mean, self.x_mean);
+        x.iter_mut().for_each(|v| *v += self.x_mean);
+        Some(
+            match armax(&self.pv, &x, lm.a.len(), lm.b.len(), lm.nk, 1) {
+                Some(am) if am.aic < lm.aic => am,
+                _ => lm,
+            },
+        )
     }
 }
 
@@ -480,9 +700,9 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
     // shifts every later jump, for the whole record. 17 positions across the band, then 8
     // more at 1/64 of the band around the best.
     let score_x0 = |d: f64| -> (f64, f64) {
-        let stem = |x0: f64| stem_from(op, d, x0);
+        let stem = |x0: f64| StemModel::eq1(d, x0);
         if d == 0.0 {
-            return (fd.fit(&stem(op[0])), op[0]);
+            return (fd.fit(stem(op[0]), &mut fd.scratch()), op[0]);
         }
         let best = fd.best_start(starts(op[0], d, 17), op[0], None, stem);
         let c = best.1;
@@ -525,7 +745,7 @@ pub fn estimate_with(fd: &FitData) -> ModelResult {
     // fitted at all.
     let mse_linear = curve.first().map_or(f64::INFINITY, |c| c.1).min(pv_var);
     let x0 = score_x0(d).1;
-    let model = fd.model(&stem_from(op, d, x0));
+    let model = fd.model(StemModel::eq1(d, x0));
     ModelResult {
         x0,
         sharp: None,
@@ -592,7 +812,7 @@ pub fn sharp_scan(fd: &FitData, m: &ModelResult) -> Option<SharpBand> {
     // `(d, x0, mse)` at the best of `n` initial stem positions across the band.
     let best_start = |d: f64, n: usize| -> (f64, f64, f64) {
         let (mse, x0) = fd.best_start(starts(u0, d, n), u0, Some((na, nb, nk)), |x0| {
-            stem_from(op, d, x0)
+            StemModel::eq1(d, x0)
         });
         (d, x0, mse)
     };
@@ -630,7 +850,7 @@ pub fn sharp_scan(fd: &FitData, m: &ModelResult) -> Option<SharpBand> {
     Some(SharpBand {
         d,
         x0,
-        mse: fd.fit(&stem_from(op, d, x0)),
+        mse: fd.fit(StemModel::eq1(d, x0), &mut fd.scratch()),
         scan_mse,
         median,
         sharp: scan_mse <= SHARP_RATIO * median,

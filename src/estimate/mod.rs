@@ -4,6 +4,7 @@
 
 pub mod data;
 pub mod hammerstein;
+pub mod moments;
 pub mod oscillation;
 pub mod shape;
 pub mod valve_fit;
@@ -76,6 +77,12 @@ pub struct Estimate {
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
 }
 
+/// Share of the PV variance a sharp eq 1 fit must explain to stand against the sinusoidal
+/// rule. Chosen after seeing sine-disturbed level loops whose sharp fits explained 89-90%
+/// (sharp minima that are not stiction), while the sharp fits of sticky loops in the
+/// accuracy study explain at least 97% (`cargo run --release --example estimate_accuracy`).
+pub const SHARP_EXPLAINED: f64 = 0.95;
+
 /// Below this harmonic distortion of both OP and PV the oscillation counts as sinusoidal
 /// and no stiction is reported. Chosen from `examples/estimate_accuracy`: the stiction-free
 /// loops with a sinusoidal disturbance reach at most 0.062, the sticky first-order, FOPTD
@@ -93,7 +100,7 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
 
 /// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]) and the two-parameter
 /// valve fits ([`valve_fit`]) run only if `extended` (without them: the paper's two
-/// methods only, several times faster).
+/// methods only, about ten times faster).
 pub fn estimate_with(
     data: &LoopData,
     loop_type: LoopType,
@@ -173,9 +180,12 @@ pub fn estimate_with(
     } else {
         (f64::NAN, f64::NAN)
     };
-    // A sharp eq 1 optimum is not overruled: an external oscillation through a linear
-    // valve has no band that makes the PV follow the OP exactly.
-    let sharp_model = model.as_ref().is_some_and(|m| m.stiction && m.sharpened);
+    // A sharp eq 1 optimum that explains the PV (at least SHARP_EXPLAINED of its variance)
+    // is not overruled: an external oscillation through a linear valve has no band that
+    // makes the PV follow the OP exactly.
+    let sharp_model = model
+        .as_ref()
+        .is_some_and(|m| m.stiction && m.sharpened && m.mse <= (1.0 - SHARP_EXPLAINED) * m.pv_var);
     let sinusoidal =
         !ds.is_empty() && distortion.0.max(distortion.1) < DISTORTION_MIN && !sharp_model;
     if sinusoidal {

@@ -25,8 +25,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::hammerstein::{FitData, ModelResult, STICTION_RATIO};
-use crate::sim::valve::{Asymmetric, Kano, Valve};
+use super::hammerstein::{FitData, ModelResult, STICTION_RATIO, StemModel};
 
 /// A two-parameter fit counts as supported when its MSE is at most this share of eq 1's.
 pub const SUPPORT_RATIO: f64 = 0.8;
@@ -91,19 +90,6 @@ impl ValveFit {
             ValveFamily::Kano => ("S", "J"),
         }
     }
-}
-
-/// Stem of the asymmetric model (eq 4) from `x0`.
-pub fn stem_asymmetric(op: &[f64], d_up: f64, d_down: f64, x0: f64) -> Vec<f64> {
-    let mut v = Asymmetric::new(d_up, d_down, x0);
-    op.iter().map(|&u| v.step(u)).collect()
-}
-
-/// Stem of Kano's model, stopped at the input `us` after a move in direction `dir`
-/// ([`Kano::stopped_after`]), no stroke limits.
-pub fn stem_kano(op: &[f64], s: f64, j: f64, us: f64, dir: f64) -> Vec<f64> {
-    let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
-    op.iter().map(|&u| v.step(u)).collect()
 }
 
 /// Best of a grid: `(p1, p2, state, mse)` minimising the MSE (first on ties, in grid order;
@@ -176,11 +162,14 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
     // optimum, then the best state scored with the orders chosen by AIC (as eq 1 is).
     // Eq 4: the stem starts anywhere within its band around u0.
     let asym = |du: f64, dd: f64, full: bool| {
-        let (v, x0) = fd.best_start(across(du, dd), u0, orders, |x0| {
-            stem_asymmetric(op, du, dd, x0)
-        });
+        let stem = |x0: f64| StemModel::Bands {
+            up: du,
+            down: dd,
+            x0,
+        };
+        let (v, x0) = fd.best_start(across(du, dd), u0, orders, stem);
         if full {
-            (fd.fit(&stem_asymmetric(op, du, dd, x0)), x0)
+            (fd.fit(stem(x0), &mut fd.scratch()), x0)
         } else {
             (v, x0)
         }
@@ -190,11 +179,15 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
         let states = [1.0, -1.0]
             .into_iter()
             .flat_map(|dir| across(s, s).map(move |us| (us, dir)));
-        let (v, st) = fd.best_start(states, (u0, 1.0), orders, |st: (f64, f64)| {
-            stem_kano(op, s, j, st.0, st.1)
-        });
+        let stem = |st: (f64, f64)| StemModel::Kano {
+            s,
+            j,
+            us: st.0,
+            dir: st.1,
+        };
+        let (v, st) = fd.best_start(states, (u0, 1.0), orders, stem);
         if full {
-            (fd.fit(&stem_kano(op, s, j, st.0, st.1)), st)
+            (fd.fit(stem(st), &mut fd.scratch()), st)
         } else {
             (v, st)
         }

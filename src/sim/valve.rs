@@ -234,6 +234,33 @@ impl Kano {
     }
 }
 
+impl Kano {
+    /// Whether the valve, stopped, stays stopped for every input in `[lo, hi]` (the
+    /// comparisons of [`Valve::step`] at the interval's ends).
+    #[inline]
+    pub fn holds_within(&self, lo: f64, hi: f64) -> bool {
+        if !self.stopped {
+            return false;
+        }
+        let (up, down) = if self.dir == 0.0 {
+            (self.s, self.s)
+        } else if self.dir > 0.0 {
+            (self.j, self.s)
+        } else {
+            (self.s, self.j)
+        };
+        hi - self.us <= up && self.us - lo <= down
+    }
+
+    /// The state after inputs that [`Self::holds_within`] says leave the valve stopped,
+    /// the last of them `u_last`: only the remembered previous input changes.
+    #[inline]
+    pub fn hold_through(&mut self, u_last: f64) {
+        self.x = self.x.clamp(self.lo, self.hi);
+        self.u_prev = u_last;
+    }
+}
+
 impl Valve for Kano {
     #[inline]
     fn step(&mut self, u: f64) -> f64 {
