@@ -114,25 +114,32 @@ fn best_of<S: Copy + Send>(
 }
 
 /// The `k` best points of a grid by `score` (ascending, ties in grid order), each rescored
-/// by `rescore`; the best after rescoring.
+/// by `rescore`; the `r` best after rescoring (ascending, ties in grid order).
 fn best_rescored<S: Copy + Send>(
     points: &[(f64, f64)],
     k: usize,
+    r: usize,
     score: impl Fn(f64, f64) -> (f64, S) + Sync,
     rescore: impl Fn(f64, f64) -> (f64, S) + Sync,
-) -> Option<(f64, f64, S, f64)> {
-    let mut all: Vec<(usize, f64)> = points
-        .par_iter()
-        .map(|&(a, b)| score(a, b).0)
-        .collect::<Vec<_>>()
-        .into_iter()
-        .enumerate()
-        .filter(|c| c.1.is_finite())
-        .collect();
-    all.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-    let top: Vec<(f64, f64)> = all.iter().take(k).map(|c| points[c.0]).collect();
-    best_of(&top, rescore)
+) -> Vec<(f64, f64)> {
+    let top_by = |pts: &[(f64, f64)], n: usize, f: &(dyn Fn(f64, f64) -> f64 + Sync)| {
+        let mut all: Vec<(usize, f64)> = pts
+            .par_iter()
+            .map(|&(a, b)| f(a, b))
+            .collect::<Vec<_>>()
+            .into_iter()
+            .enumerate()
+            .filter(|c| c.1.is_finite())
+            .collect();
+        all.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        all.iter().take(n).map(|c| pts[c.0]).collect::<Vec<_>>()
+    };
+    let top = top_by(points, k, &|a, b| score(a, b).0);
+    top_by(&top, r, &|a, b| rescore(a, b).0)
 }
+
+/// Candidates refined on a fine grid: the best of the coarse grid after rescoring.
+pub const REFINE: usize = 4;
 
 /// Points `(c1 + i s1, c2 + k s2)` for `i, k` in `-4..=4`.
 fn around(c1: f64, s1: f64, c2: f64, s2: f64) -> Vec<(f64, f64)> {
@@ -205,37 +212,41 @@ pub fn fit(fd: &FitData, m: &ModelResult) -> Option<[ValveFit; 2]> {
         _ => eq1,
     };
     // The coarse grid is scored with the eq 1 optimum's linear orders; its best TOP
-    // points are rescored with orders chosen by AIC.
-    let (a0, b0, _, _) = pick(best_rescored(
+    // points are rescored with orders chosen by AIC, and the fine grid is laid around
+    // the REFINE best of those and around eq 1's optimum.
+    let seeds = best_rescored(
         &coarse,
         TOP,
+        REFINE,
         |a, b| asym(a, b, false),
         |a, b| asym(a, b, true),
-    ));
-    let fine: Vec<(f64, f64)> = around(a0, 0.005 * w, b0, 0.005 * w)
-        .into_iter()
+    );
+    let fine: Vec<(f64, f64)> = seeds
+        .iter()
+        .chain([(d, d)].iter())
+        .flat_map(|&(a0, b0)| around(a0, 0.005 * w, b0, 0.005 * w))
         .filter(|&(a, b)| a > 0.0 && b > 0.0)
         .collect();
     let (du, dd, ax0, amse) = pick(best_of(&fine, |a, b| asym(a, b, true)));
     // Kano: S over [0.05, 1] of the OP range (20), J in [0, 1] S (11); then +-0.02 of the
-    // range and +-0.1 S around the best.
+    // range and +-0.1 S around the REFINE best.
     let coarse: Vec<(f64, f64)> = (1..21)
         .flat_map(|i| (0..11).map(move |k| (0.05 * i as f64 * w, 0.1 * k as f64)))
         .map(|(s, jf)| (s, jf * s))
         .collect();
-    let kano_fit = best_rescored(
+    let seeds = best_rescored(
         &coarse,
         TOP,
+        REFINE,
         |s, j| kano(s, j, false),
         |s, j| kano(s, j, true),
-    )
-    .and_then(|(s0, j0, _, _)| {
-        let fine: Vec<(f64, f64)> = around(s0, 0.005 * w, j0, 0.025 * s0)
-            .into_iter()
-            .filter(|&(s, j)| s > 0.0 && (0.0..=s).contains(&j))
-            .collect();
-        best_of(&fine, |s, j| kano(s, j, true))
-    });
+    );
+    let fine: Vec<(f64, f64)> = seeds
+        .iter()
+        .flat_map(|&(s0, j0)| around(s0, 0.005 * w, j0, 0.025 * s0))
+        .filter(|&(s, j)| s > 0.0 && (0.0..=s).contains(&j))
+        .collect();
+    let kano_fit = best_of(&fine, |s, j| kano(s, j, true));
     let (s, j, (us, dir), kmse) = kano_fit.unwrap_or((d, d, (u0, 1.0), f64::INFINITY));
     let asym_differs = (du - dd).abs() >= ASYMMETRY_MIN * du.max(dd);
     // An eq 4 fit with (nearly) equal bands is a refined eq 1 fit: it is the reference
