@@ -355,3 +355,32 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("level.csv"), "{e}");
 }
+
+/// The estimate (grid, fine scan, valve fits, all parallel) is bit-identical with one
+/// thread and with several: serialised with every float's shortest round-trip digits.
+#[test]
+fn estimate_is_identical_with_one_thread_and_with_three() {
+    let data = simulate(
+        "first-order.toml",
+        RawValve::OneParameter { d: 6.0 },
+        1.0,
+        None,
+    );
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| estimate(&data, LoopType::Flow, 0.5))
+    };
+    let (one, three) = (run(1), run(3));
+    assert!(
+        one.stiction() && one.valve_fits.is_some(),
+        "{:?}",
+        one.verdict
+    );
+    assert_eq!(
+        serde_json::to_string(&one).unwrap(),
+        serde_json::to_string(&three).unwrap()
+    );
+}
