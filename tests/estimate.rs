@@ -500,12 +500,16 @@ fn centred_simulation_equals_simulation_in_record_units() {
             aic: 0.0,
             gain: 0.0,
         };
-        let got = sim_mse(&m, &yc, &xc, 1e9);
+        let got = sim_mse(&m, &yc, &xc, 1e9, f64::INFINITY);
         let want = simulation_mse(&lm, &y, &x);
         assert!(
             (got - want).abs() <= 1e-9 * want,
             "({na},{nb},{nk}): {got} vs {want}"
         );
+        // A limit at or above the MSE changes nothing; below it, the simulation stops.
+        assert_eq!(sim_mse(&m, &yc, &xc, 1e9, got), got);
+        assert_eq!(sim_mse(&m, &yc, &xc, 1e9, 2.0 * got), got);
+        assert!(sim_mse(&m, &yc, &xc, 1e9, 0.999 * got).is_infinite());
     }
     // A runaway model is infinite, not NaN.
     let m = Arx {
@@ -518,5 +522,5 @@ fn centred_simulation_equals_simulation_in_record_units() {
         sigma2: 1.0,
         aic: 0.0,
     };
-    assert!(sim_mse(&m, &yc, &xc, 1e6).is_infinite());
+    assert!(sim_mse(&m, &yc, &xc, 1e6, f64::INFINITY).is_infinite());
 }

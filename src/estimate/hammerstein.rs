@@ -434,6 +434,9 @@ impl StemModel {
     }
 }
 
+/// Blocks per group in [`FitData::stem_into`]'s first hold test.
+const SUPER: usize = 8;
+
 /// A record prepared for Hammerstein fits: the OP at the full rate (stems are computed from
 /// it), the PV as block means (the linear part is identified on those), and the delays
 /// searched. Shared by the one-parameter grid and the extended valve fits
@@ -462,6 +465,9 @@ pub struct FitData<'a> {
     /// block is not stepped sample by sample).
     bmin: Vec<f64>,
     bmax: Vec<f64>,
+    /// The same over groups of [`SUPER`] blocks.
+    smin: Vec<f64>,
+    smax: Vec<f64>,
     table: Option<PvMoments>,
     /// Divergence bound of the simulated (centred) PV.
     bound: f64,
@@ -502,6 +508,13 @@ impl<'a> FitData<'a> {
         let bmax = blocks
             .map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max))
             .collect();
+        let group = |v: &Vec<f64>, f: fn(f64, f64) -> f64, init: f64| -> Vec<f64> {
+            v.chunks_exact(SUPER)
+                .map(|c| c.iter().copied().fold(init, f))
+                .collect()
+        };
+        let smin = group(&bmin, f64::min, f64::INFINITY);
+        let smax = group(&bmax, f64::max, f64::NEG_INFINITY);
         let table = PvMoments::new(&y, &nks);
         let bound = 1e6 * (1.0 + y.iter().fold(0.0f64, |s, v| s.max(v.abs())));
         FitData {
@@ -516,6 +529,8 @@ impl<'a> FitData<'a> {
             x_mean,
             bmin,
             bmax,
+            smin,
+            smax,
             table,
             bound,
         }
@@ -533,41 +548,61 @@ impl<'a> FitData<'a> {
     pub fn stem_into(&self, m: StemModel, out: &mut [f64]) -> bool {
         let q = self.q;
         let c = self.x_mean;
-        let blocks = self
-            .op
-            .chunks_exact(q)
-            .zip(self.bmin.iter().zip(&self.bmax));
+        let nb = out.len().min(self.bmin.len());
+        // Blocks of SUPER blocks are tried whole first (the valve holds through most of a
+        // limit cycle), then block by block, then sample by sample.
+        let mut b = 0;
         match m {
             StemModel::Bands { up, down, x0 } => {
                 let mut x = x0;
-                for (o, (ops, (&lo, &hi))) in out.iter_mut().zip(blocks) {
-                    if hi - x <= up && x - lo <= down {
-                        *o = x - c;
-                        continue;
-                    }
-                    let mut s = 0.0;
-                    for &u in ops {
-                        if !((u - x) <= up && (x - u) <= down) {
-                            x = u;
+                let holds = |x: f64, lo: f64, hi: f64| hi - x <= up && x - lo <= down;
+                while b < nb {
+                    if b % SUPER == 0 && b + SUPER <= nb {
+                        let k = b / SUPER;
+                        if holds(x, self.smin[k], self.smax[k]) {
+                            out[b..b + SUPER].fill(x - c);
+                            b += SUPER;
+                            continue;
                         }
-                        s += x;
                     }
-                    *o = s / q as f64 - c;
+                    if holds(x, self.bmin[b], self.bmax[b]) {
+                        out[b] = x - c;
+                    } else {
+                        let mut s = 0.0;
+                        for &u in &self.op[b * q..(b + 1) * q] {
+                            if !((u - x) <= up && (x - u) <= down) {
+                                x = u;
+                            }
+                            s += x;
+                        }
+                        out[b] = s / q as f64 - c;
+                    }
+                    b += 1;
                 }
             }
             StemModel::Kano { s, j, us, dir } => {
                 let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
-                for (o, (ops, (&lo, &hi))) in out.iter_mut().zip(blocks) {
-                    if v.holds_within(lo, hi) {
-                        v.hold_through(ops[q - 1]);
-                        *o = v.position() - c;
-                        continue;
+                while b < nb {
+                    if b % SUPER == 0 && b + SUPER <= nb {
+                        let k = b / SUPER;
+                        if v.holds_within(self.smin[k], self.smax[k]) {
+                            v.hold_through(self.op[(b + SUPER) * q - 1]);
+                            out[b..b + SUPER].fill(v.position() - c);
+                            b += SUPER;
+                            continue;
+                        }
                     }
-                    let mut sum = 0.0;
-                    for &u in ops {
-                        sum += v.step(u);
+                    if v.holds_within(self.bmin[b], self.bmax[b]) {
+                        v.hold_through(self.op[(b + 1) * q - 1]);
+                        out[b] = v.position() - c;
+                    } else {
+                        let mut sum = 0.0;
+                        for &u in &self.op[b * q..(b + 1) * q] {
+                            sum += v.step(u);
+                        }
+                        out[b] = sum / q as f64 - c;
                     }
-                    *o = sum / q as f64 - c;
+                    b += 1;
                 }
             }
         }
@@ -600,13 +635,7 @@ impl<'a> FitData<'a> {
     /// infinity if no admissible model exists or the stem never moves. `buf` from
     /// [`Self::scratch`].
     pub fn fit(&self, m: StemModel, buf: &mut [f64]) -> f64 {
-        if !self.stem_into(m, buf) {
-            return f64::INFINITY;
-        }
-        let mut xm = XMoments::default();
-        self.best_of_grid(buf, &mut xm).map_or(f64::INFINITY, |a| {
-            moments::sim_mse(&a, &self.y, buf, self.bound)
-        })
+        self.fit_below(m, None, buf, f64::INFINITY)
     }
 
     /// Simulation MSE of the ARX of fixed orders `(na, nb, nk)` for stem model `m`
@@ -619,6 +648,19 @@ impl<'a> FitData<'a> {
         nk: usize,
         buf: &mut [f64],
     ) -> f64 {
+        self.fit_below(m, Some((na, nb, nk)), buf, f64::INFINITY)
+    }
+
+    /// [`Self::fit`] (orders None) or [`Self::fit_orders`], but infinity as soon as the
+    /// simulation's running squared error shows the MSE exceeds `limit` (the exact MSE
+    /// when it does not).
+    fn fit_below(
+        &self,
+        m: StemModel,
+        orders: Option<(usize, usize, usize)>,
+        buf: &mut [f64],
+        limit: f64,
+    ) -> f64 {
         let Some(t) = self.table.as_ref() else {
             return f64::INFINITY;
         };
@@ -626,17 +668,23 @@ impl<'a> FitData<'a> {
             return f64::INFINITY;
         }
         let mut xm = XMoments::default();
-        t.cross(&self.y, buf, Some(&[nk]), &mut xm);
-        t.solve(&xm, na, nb, nk)
-            .filter(|a| t.count >= 10 * (na + nb + 1) && ar_admissible(&a.a[..na]))
-            .map_or(f64::INFINITY, |a| {
-                moments::sim_mse(&a, &self.y, buf, self.bound)
-            })
+        let model = match orders {
+            None => self.best_of_grid(buf, &mut xm),
+            Some((na, nb, nk)) => {
+                t.cross(&self.y, buf, Some(&[nk]), &mut xm);
+                t.solve(&xm, na, nb, nk)
+                    .filter(|a| t.count >= 10 * (na + nb + 1) && ar_admissible(&a.a[..na]))
+            }
+        };
+        model.map_or(f64::INFINITY, |a| {
+            moments::sim_mse(&a, &self.y, buf, self.bound, limit)
+        })
     }
 
     /// The best of the initial valve `states` by the MSE of `stem(state)`, with the linear
     /// orders `(na, nb, nk)` ([`Self::fit_orders`]) or, for None, orders chosen by AIC
     /// ([`Self::fit`]). The first of equal minima; `(infinity, default)` when none fits.
+    /// A state's simulation stops once it is certain to be worse than the best so far.
     pub fn best_start<S: Copy>(
         &self,
         states: impl IntoIterator<Item = S>,
@@ -645,20 +693,14 @@ impl<'a> FitData<'a> {
         stem: impl Fn(S) -> StemModel,
     ) -> (f64, S) {
         let mut buf = self.scratch();
-        states
-            .into_iter()
-            .map(|st| {
-                let m = stem(st);
-                let mse = match orders {
-                    Some((na, nb, nk)) => self.fit_orders(m, na, nb, nk, &mut buf),
-                    None => self.fit(m, &mut buf),
-                };
-                (mse, st)
-            })
-            .fold(
-                (f64::INFINITY, default),
-                |b, c| if c.0 < b.0 { c } else { b },
-            )
+        let mut best = (f64::INFINITY, default);
+        for st in states {
+            let mse = self.fit_below(stem(st), orders, &mut buf, best.0);
+            if mse < best.0 {
+                best = (mse, st);
+            }
+        }
+        best
     }
 
     /// The identified linear part for stem model `m`: best ARX by AIC, replaced by the

@@ -317,8 +317,10 @@ pub fn sim_start(na: usize, nb: usize, nk: usize) -> usize {
 
 /// Mean square error of the model's simulated output (centred coordinates: `y`, `x` as in
 /// the fit), started on the measured output before [`sim_start`]; infinity if the
-/// simulated output reaches `bound` in magnitude (or is NaN).
-pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64) -> f64 {
+/// simulated output reaches `bound` in magnitude (or is NaN), or as soon as the running
+/// squared error shows that the MSE exceeds `limit` (pass infinity for the exact MSE
+/// always; below the limit it is exact).
+pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64, limit: f64) -> f64 {
     let n = y.len();
     let start = sim_start(m.na, m.nb, m.nk);
     if start >= n {
@@ -332,6 +334,9 @@ pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64) -> f64 {
     for (i, hv) in h.iter_mut().enumerate() {
         *hv = if start > i { y[start - 1 - i] } else { 0.0 };
     }
+    // The limit on the sum, with a margin of 1e-12 so that rounding in `limit * count`
+    // cannot stop a simulation whose MSE ends at or below `limit`.
+    let sse_limit = limit * (n - start) as f64 * (1.0 + 1e-12);
     let xa = &x[start - m.nk..n - m.nk];
     let xb = &x[start - m.nk - 1..n - m.nk - 1];
     for ((&yk, &u0), &u1) in y[start..].iter().zip(xa).zip(xb) {
@@ -342,6 +347,9 @@ pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64) -> f64 {
         }
         h = [v, h[0], h[1]];
         sse += (yk - v) * (yk - v);
+        if sse > sse_limit {
+            return f64::INFINITY;
+        }
     }
     sse / (n - start) as f64
 }
