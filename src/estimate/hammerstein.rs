@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::moments::{self, PvMoments, XMoments};
-use crate::sim::valve::{Asymmetric, Kano, Valve};
+use crate::sim::valve::{Asymmetric, Holds, Kano, Valve};
 
 /// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`, starting at `op[0]`.
 pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
@@ -317,23 +317,36 @@ pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
     }
     let (yc, my, xc, mx) = centred(y, x);
     let t = PvMoments::new(&yc, nks)?;
-    let mut xm = XMoments::default();
-    t.cross(&yc, &xc, None, &mut xm);
-    let mut best: Option<moments::Arx> = None;
+    best_by_aic(&t, &yc, &xc, nks, &mut XMoments::default()).map(|a| to_linear(&a, my, mx))
+}
+
+/// The admissible ARX of least AIC over the order grid (`NA` x `NB` x `nks`) from the
+/// moment table `t` of the centred PV `y` and stem `x` (the first of equal AICs in grid
+/// order); orders need 10 samples per parameter.
+fn best_by_aic(
+    t: &PvMoments,
+    y: &[f64],
+    x: &[f64],
+    nks: &[usize],
+    xm: &mut XMoments,
+) -> Option<moments::Arx> {
+    t.cross(y, x, None, xm);
+    let mut fits: Vec<moments::Arx> = Vec::with_capacity(NA.len() * NB.len() * nks.len());
     for &na in &NA {
         for &nb in &NB {
             for &nk in nks {
-                if let Some(m) = t.solve(&xm, na, nb, nk)
+                if let Some(m) = t.solve(xm, na, nb, nk)
                     && t.count >= 10 * (na + nb + 1)
-                    && ar_admissible(&m.a[..na])
-                    && best.as_ref().is_none_or(|b| m.aic < b.aic)
                 {
-                    best = Some(m);
+                    fits.push(m);
                 }
             }
         }
     }
-    best.map(|a| to_linear(&a, my, mx))
+    // Stable sort: equal AICs keep grid order; the admissibility test (an eigenvalue
+    // problem for AR(3)) runs only until the first admissible model.
+    fits.sort_by(|a, b| a.aic.total_cmp(&b.aic));
+    fits.into_iter().find(|m| ar_admissible(&m.a[..m.na]))
 }
 
 /// Result of the model-based grid search.
@@ -421,15 +434,15 @@ impl StemModel {
     /// The stem at the full rate (for reports and plots; the fits use
     /// [`FitData::stem_into`]).
     pub fn stem(&self, op: &[f64]) -> Vec<f64> {
+        fn run(mut v: impl Valve, op: &[f64]) -> Vec<f64> {
+            op.iter().map(|&u| v.step(u)).collect()
+        }
         match *self {
-            StemModel::Bands { up, down, x0 } => {
-                let mut v = Asymmetric::new(up, down, x0);
-                op.iter().map(|&u| v.step(u)).collect()
-            }
-            StemModel::Kano { s, j, us, dir } => {
-                let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
-                op.iter().map(|&u| v.step(u)).collect()
-            }
+            StemModel::Bands { up, down, x0 } => run(Asymmetric::new(up, down, x0), op),
+            StemModel::Kano { s, j, us, dir } => run(
+                Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY),
+                op,
+            ),
         }
     }
 }
@@ -546,65 +559,44 @@ impl<'a> FitData<'a> {
     /// [`StemModel::stem`]: a block through which the valve holds (checked on the block's
     /// OP minimum and maximum, with the models' own comparisons) is not stepped.
     pub fn stem_into(&self, m: StemModel, out: &mut [f64]) -> bool {
+        match m {
+            StemModel::Bands { up, down, x0 } => self.stem_of(Asymmetric::new(up, down, x0), out),
+            StemModel::Kano { s, j, us, dir } => self.stem_of(
+                Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY),
+                out,
+            ),
+        }
+    }
+
+    /// [`Self::stem_into`] for a valve in its initial state.
+    fn stem_of(&self, mut v: impl Holds, out: &mut [f64]) -> bool {
         let q = self.q;
         let c = self.x_mean;
         let nb = out.len().min(self.bmin.len());
-        // Blocks of SUPER blocks are tried whole first (the valve holds through most of a
+        // Groups of SUPER blocks are tried whole first (the valve holds through most of a
         // limit cycle), then block by block, then sample by sample.
         let mut b = 0;
-        match m {
-            StemModel::Bands { up, down, x0 } => {
-                let mut x = x0;
-                let holds = |x: f64, lo: f64, hi: f64| hi - x <= up && x - lo <= down;
-                while b < nb {
-                    if b % SUPER == 0 && b + SUPER <= nb {
-                        let k = b / SUPER;
-                        if holds(x, self.smin[k], self.smax[k]) {
-                            out[b..b + SUPER].fill(x - c);
-                            b += SUPER;
-                            continue;
-                        }
-                    }
-                    if holds(x, self.bmin[b], self.bmax[b]) {
-                        out[b] = x - c;
-                    } else {
-                        let mut s = 0.0;
-                        for &u in &self.op[b * q..(b + 1) * q] {
-                            if !((u - x) <= up && (x - u) <= down) {
-                                x = u;
-                            }
-                            s += x;
-                        }
-                        out[b] = s / q as f64 - c;
-                    }
-                    b += 1;
+        while b < nb {
+            if b % SUPER == 0 && b + SUPER <= nb {
+                let k = b / SUPER;
+                if v.holds_within(self.smin[k], self.smax[k]) {
+                    v.hold_through(self.op[(b + SUPER) * q - 1]);
+                    out[b..b + SUPER].fill(v.position() - c);
+                    b += SUPER;
+                    continue;
                 }
             }
-            StemModel::Kano { s, j, us, dir } => {
-                let mut v = Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY);
-                while b < nb {
-                    if b % SUPER == 0 && b + SUPER <= nb {
-                        let k = b / SUPER;
-                        if v.holds_within(self.smin[k], self.smax[k]) {
-                            v.hold_through(self.op[(b + SUPER) * q - 1]);
-                            out[b..b + SUPER].fill(v.position() - c);
-                            b += SUPER;
-                            continue;
-                        }
-                    }
-                    if v.holds_within(self.bmin[b], self.bmax[b]) {
-                        v.hold_through(self.op[(b + 1) * q - 1]);
-                        out[b] = v.position() - c;
-                    } else {
-                        let mut sum = 0.0;
-                        for &u in &self.op[b * q..(b + 1) * q] {
-                            sum += v.step(u);
-                        }
-                        out[b] = sum / q as f64 - c;
-                    }
-                    b += 1;
+            if v.holds_within(self.bmin[b], self.bmax[b]) {
+                v.hold_through(self.op[(b + 1) * q - 1]);
+                out[b] = v.position() - c;
+            } else {
+                let mut sum = 0.0;
+                for &u in &self.op[b * q..(b + 1) * q] {
+                    sum += v.step(u);
                 }
+                out[b] = sum / q as f64 - c;
             }
+            b += 1;
         }
         out.iter().any(|v| *v != out[0])
     }
@@ -612,23 +604,7 @@ impl<'a> FitData<'a> {
     /// The best admissible ARX of the order grid by AIC for the centred stem `x` (the
     /// first of equal AICs in grid order).
     fn best_of_grid(&self, x: &[f64], xm: &mut XMoments) -> Option<moments::Arx> {
-        let t = self.table.as_ref()?;
-        t.cross(&self.y, x, None, xm);
-        let mut fits: Vec<moments::Arx> = Vec::with_capacity(NA.len() * NB.len() * self.nks.len());
-        for &na in &NA {
-            for &nb in &NB {
-                for &nk in &self.nks {
-                    if let Some(m) = t.solve(xm, na, nb, nk)
-                        && t.count >= 10 * (na + nb + 1)
-                    {
-                        fits.push(m);
-                    }
-                }
-            }
-        }
-        // Stable sort: equal AICs keep grid order.
-        fits.sort_by(|a, b| a.aic.total_cmp(&b.aic));
-        fits.into_iter().find(|m| ar_admissible(&m.a[..m.na]))
+        best_by_aic(self.table.as_ref()?, &self.y, x, &self.nks, xm)
     }
 
     /// Simulation MSE of the best admissible ARX (orders by AIC) for stem model `m`;

@@ -122,20 +122,22 @@ fn best_rescored<S: Copy + Send>(
     score: impl Fn(f64, f64) -> (f64, S) + Sync,
     rescore: impl Fn(f64, f64) -> (f64, S) + Sync,
 ) -> Vec<(f64, f64)> {
-    let top_by = |pts: &[(f64, f64)], n: usize, f: &(dyn Fn(f64, f64) -> f64 + Sync)| {
-        let mut all: Vec<(usize, f64)> = pts
-            .par_iter()
-            .map(|&(a, b)| f(a, b))
-            .collect::<Vec<_>>()
-            .into_iter()
-            .enumerate()
-            .filter(|c| c.1.is_finite())
-            .collect();
-        all.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-        all.iter().take(n).map(|c| pts[c.0]).collect::<Vec<_>>()
-    };
-    let top = top_by(points, k, &|a, b| score(a, b).0);
-    top_by(&top, r, &|a, b| rescore(a, b).0)
+    let top = top_by(points, k, |a, b| score(a, b).0);
+    top_by(&top, r, |a, b| rescore(a, b).0)
+}
+
+/// The `n` best of `pts` by `f` (ascending, ties in grid order, infinite values left out).
+fn top_by(pts: &[(f64, f64)], n: usize, f: impl Fn(f64, f64) -> f64 + Sync) -> Vec<(f64, f64)> {
+    let mut all: Vec<(usize, f64)> = pts
+        .par_iter()
+        .map(|&(a, b)| f(a, b))
+        .collect::<Vec<_>>()
+        .into_iter()
+        .enumerate()
+        .filter(|c| c.1.is_finite())
+        .collect();
+    all.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+    all.iter().take(n).map(|c| pts[c.0]).collect()
 }
 
 /// Candidates refined on a fine grid: the best of the coarse grid after rescoring.

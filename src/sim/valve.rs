@@ -234,11 +234,30 @@ impl Kano {
     }
 }
 
-impl Kano {
-    /// Whether the valve, stopped, stays stopped for every input in `[lo, hi]` (the
-    /// comparisons of [`Valve::step`] at the interval's ends).
+/// Valves whose holding through a range of inputs can be decided from the range's ends
+/// (for stems of recorded OP computed block by block, `estimate::hammerstein`).
+pub trait Holds: Valve {
+    /// Whether the stem stays where it is for every input in `[lo, hi]` (the comparisons
+    /// of [`Valve::step`] at the interval's ends, so exactly as stepping would decide).
+    fn holds_within(&self, lo: f64, hi: f64) -> bool;
+    /// The state after inputs that [`Self::holds_within`] says leave the stem in place,
+    /// the last of them `u_last`.
+    fn hold_through(&mut self, u_last: f64);
+}
+
+impl Holds for Asymmetric {
+    #[inline(always)]
+    fn holds_within(&self, lo: f64, hi: f64) -> bool {
+        hi - self.x <= self.d_up && self.x - lo <= self.d_down
+    }
+    #[inline(always)]
+    fn hold_through(&mut self, _u_last: f64) {}
+}
+
+impl Holds for Kano {
+    /// Only a stopped valve holds.
     #[inline]
-    pub fn holds_within(&self, lo: f64, hi: f64) -> bool {
+    fn holds_within(&self, lo: f64, hi: f64) -> bool {
         if !self.stopped {
             return false;
         }
@@ -252,10 +271,9 @@ impl Kano {
         hi - self.us <= up && self.us - lo <= down
     }
 
-    /// The state after inputs that [`Self::holds_within`] says leave the valve stopped,
-    /// the last of them `u_last`: only the remembered previous input changes.
+    /// Only the remembered previous input changes.
     #[inline]
-    pub fn hold_through(&mut self, u_last: f64) {
+    fn hold_through(&mut self, u_last: f64) {
         self.x = self.x.clamp(self.lo, self.hi);
         self.u_prev = u_last;
     }
