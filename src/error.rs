@@ -109,3 +109,25 @@ pub enum OutputError {
         message: String,
     },
 }
+
+/// An optimisation run that could not start or finish.
+#[derive(Debug, thiserror::Error)]
+pub enum OptimizeError {
+    /// Optimiser settings out of range (each with its `optimize.*` field).
+    #[error("invalid optimiser settings:\n{}", format_issues(.0))]
+    Invalid(Vec<FieldIssue>),
+    /// A run option out of range.
+    #[error("{field}: {message}")]
+    Option {
+        /// The option (`time_limit`, `costs.variability_per_hour`, ...).
+        field: &'static str,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// The knocker-off loop of a scenario could not be simulated.
+    #[error("knocker-off loop: {0}")]
+    Sim(#[from] SimError),
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}

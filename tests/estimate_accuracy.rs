@@ -247,7 +247,11 @@ fn real_loops() -> PathBuf {
     dir
 }
 
+/// Needs `../shared/data/real-loops` beside the checkout: ignored by README's test command
+/// (which must pass on a fresh machine with only the repository) and run by `.ci/run` with
+/// `cargo test --release --test estimate_accuracy -- --ignored`.
 #[test]
+#[ignore = "needs ../shared/data/real-loops; run by .ci/run with --ignored"]
 fn isdb_loops_load_and_detection_beats_the_measured_floor() {
     let dir = real_loops();
     let meta = std::fs::read_to_string(dir.join("metadata.csv")).unwrap();

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use knockopt::batch::{DataJob, HEADER, Row, is_manifest, parse_manifest, row_from_json};
-use knockopt::optimize::search::{Costs, Pick, hourly_cost};
+use knockopt::optimize::search::Costs;
 use knockopt::problem::{LoopConfig, ProcessConfig, load};
 use knockopt::report::plot::{Scatter, ScatterPanel, save};
 use knockopt::report::{write_atomic, write_json};
@@ -292,45 +292,46 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     row.process = process_kind(&cfg);
     row.valve = cfg.valve.describe();
     row.d = Some(cfg.knocker.d_estimate);
-    let mut oa = super::optimize::Args::for_problem(
-        file.to_path_buf(),
-        dir.to_path_buf(),
-        a.budget,
-        a.cost.clone(),
-    );
-    oa.time_limit = a.time_limit;
-    let (oc, ev, r, p, _secs) =
-        match isolated(id, "optimising", || super::optimize::solve(&oa, &cfg)) {
-            Ok(x) => x,
-            Err(status) => {
-                row.status = status;
-                return row;
-            }
-        };
-    row.off_reversals_per_hour = Some(r.baseline_reversals_per_hour);
-    if let Some(i) = r.heuristic {
-        row.heuristic_ise_ratio = Some(r.evaluations[i].ise_ratio);
-        row.heuristic_reversals_per_hour = Some(r.evaluations[i].reversals_per_hour);
-    }
-    // With no quality value given, recommend the knee; else the cost-weighted pick.
-    let rec = if costs.variability_per_hour.is_some() {
-        match p {
-            Pick::Knocker(i) => Some(i),
-            Pick::Off => None,
-        }
-    } else {
-        r.knee
+    let settings = knockopt::optimize::run::OptimizeSettings {
+        overrides: knockopt::optimize::RawOptimize {
+            budget: a.budget,
+            ..Default::default()
+        },
+        costs: *costs,
+        time_limit: a.time_limit,
+        source: file.display().to_string(),
+        ..Default::default()
     };
-    if let Some(i) = rec {
-        let e = &r.evaluations[i];
-        row.a = Some(e.setting.a);
-        row.tau = Some(e.setting.tau);
-        row.hk = Some(e.setting.hk);
-        row.ise_ratio = Some(e.ise_ratio);
-        row.reversals_per_hour = Some(e.reversals_per_hour);
-        row.cost_per_hour = Some(hourly_cost(e, costs));
+    let run = match isolated(id, "optimising", || {
+        knockopt::optimize::run::run(&cfg, &settings)
+            .map_err(|e| super::optimize::flag_error(file, e))
+    }) {
+        Ok(x) => x,
+        Err(status) => {
+            row.status = status;
+            return row;
+        }
+    };
+    let v = &run.validation;
+    row.off_reversals_per_hour = Some(v.baseline_reversals_per_hour);
+    if let Some(i) = v.heuristic {
+        let f = run.reported(i);
+        row.heuristic_ise_ratio = Some(f.ise_ratio.mean);
+        row.heuristic_reversals_per_hour = Some(f.reversals_per_hour.mean);
     }
-    let front: Vec<_> = r.front.iter().map(|&i| &r.evaluations[i]).collect();
+    // One rule (the library's): the cost-weighted pick when a quality value is given,
+    // else the knee; validated figures.
+    if let Some(k) = run.recommended() {
+        let c = &v.candidates[k];
+        row.a = Some(c.setting.a);
+        row.tau = Some(c.setting.tau);
+        row.hk = Some(c.setting.hk);
+        let f = run.reported(k);
+        row.ise_ratio = Some(f.ise_ratio.mean);
+        row.reversals_per_hour = Some(f.reversals_per_hour.mean);
+        row.cost_per_hour = Some(run.hourly_cost(k));
+    }
+    let oc = &run.optimizer;
     #[derive(serde::Serialize)]
     struct Out<'a> {
         complete: bool,
@@ -339,36 +340,18 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         row: &'a Row,
         optimizer: &'a knockopt::optimize::OptimizeConfig,
         scenarios: usize,
-        front: Vec<&'a knockopt::optimize::objective::Evaluation>,
+        validation_scenarios: usize,
+        front: Vec<&'a knockopt::optimize::validate::Candidate>,
         hypervolume: f64,
+        validation_hypervolume: f64,
     }
+    let front: Vec<_> = v.front.iter().map(|&k| &v.candidates[k]).collect();
     row.status = "ok".into();
     let res = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
         .and_then(|_| {
-            write_atomic(
-                &dir.join("front.csv"),
-                front
-                    .iter()
-                    .map(|e| {
-                        format!(
-                            "{},{},{},{},{},{}\n",
-                            e.setting.a,
-                            e.setting.tau,
-                            e.setting.hk,
-                            e.ise_ratio,
-                            e.reversals_per_hour,
-                            e.energy
-                        )
-                    })
-                    .fold(
-                        "a,tau_samples,hk_samples,ise_ratio,reversals_per_hour,energy\n"
-                            .to_string(),
-                        |s, l| s + &l,
-                    )
-                    .as_bytes(),
-            )
-            .map_err(|e| e.to_string())
+            write_atomic(&dir.join("front.csv"), run.front_csv().as_bytes())
+                .map_err(|e| e.to_string())
         })
         .and_then(|_| {
             // result.json last: its presence marks the loop complete.
@@ -379,10 +362,12 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
                     problem_hash: input_hash(file, None).unwrap_or_default(),
                     software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
                     row: &row,
-                    optimizer: &oc,
-                    scenarios: ev.scenarios.len(),
+                    optimizer: oc,
+                    scenarios: run.training.len(),
+                    validation_scenarios: v.scenarios.len(),
                     front,
-                    hypervolume: r.hypervolume,
+                    hypervolume: run.search.hypervolume,
+                    validation_hypervolume: v.hypervolume,
                 },
             )
             .map_err(|e| e.to_string())
@@ -461,11 +446,11 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
         row.hk = Some(p.hk_samples);
         row.ise_ratio = Some(p.ise_ratio);
         row.reversals_per_hour = Some(p.reversals_per_hour);
-        let c = super::optimize::costs(&cost).ok();
-        row.cost_per_hour = c.map(|c| {
+        let c = super::optimize::costs(&cost);
+        row.cost_per_hour = Some(
             c.per_1000_reversals * p.reversals_per_hour / 1000.0
-                + c.variability_per_hour.unwrap_or(0.0) * p.ise_ratio
-        });
+                + c.variability_per_hour.unwrap_or(0.0) * p.ise_ratio,
+        );
     }
     row.status = "ok".into();
     #[derive(serde::Serialize)]
@@ -698,7 +683,17 @@ fn write_summary(
 
 /// Run `batch`.
 pub fn run(a: Args) -> Result<(), String> {
-    let costs = super::optimize::costs(&a.cost)?;
+    let costs = super::optimize::costs(&a.cost);
+    knockopt::optimize::run::check_costs(&costs)
+        .map_err(|e| super::optimize::flag_error(std::path::Path::new("batch"), e))?;
+    if let Some(t) = a.time_limit
+        && (!t.is_finite() || t <= 0.0 || t > knockopt::optimize::run::MAX_TIME_LIMIT)
+    {
+        return Err(format!(
+            "--time-limit: must be a number of seconds in (0, {}], got {t}",
+            knockopt::optimize::run::MAX_TIME_LIMIT
+        ));
+    }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let mut files: Vec<Job> = Vec::new();
     for i in &a.inputs {

@@ -1,18 +1,11 @@
 //! `knockopt optimize FILE`.
 
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::path::PathBuf;
 
-use knockopt::optimize::objective::{Evaluation, Evaluator, Status};
-use knockopt::optimize::search::{
-    Costs, Pick, SearchOptions, SearchResult, hourly_cost, optimize, pick,
-};
-use knockopt::optimize::{OptimizeConfig, RawOptimize};
-use knockopt::problem::{LoopConfig, load};
-use knockopt::report::figures::front_figure;
-use knockopt::report::plot::save;
-use knockopt::report::{write_atomic, write_json};
-use serde::Serialize;
+use knockopt::optimize::RawOptimize;
+use knockopt::optimize::run::{OptimizeRun, OptimizeSettings, run_with_progress};
+use knockopt::optimize::search::Costs;
+use knockopt::problem::load;
 
 /// Arguments (each overrides the problem file's `[optimize]` section).
 #[derive(Debug, Clone, clap::Args)]
@@ -25,9 +18,18 @@ pub struct Args {
     /// Seed of the optimiser.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Noise seeds of the scenarios: `A..B`, `A..=B` or a list.
+    /// Noise seeds of the training scenarios (the search sees only these): `A..B`, `A..=B`
+    /// or a list. Default: 4 seeds from the problem's seed on.
     #[arg(long)]
     pub seeds: Option<String>,
+    /// Noise seeds of the validation scenarios (disjoint from the training seeds); default
+    /// the 16 seeds above the largest training seed.
+    #[arg(long)]
+    pub validation_seeds: Option<String>,
+    /// Knocker-off limit-cycle periods the scored window must hold (the run is lengthened
+    /// to reach them; 0 keeps the problem's duration). Default 30.
+    #[arg(long)]
+    pub min_periods: Option<f64>,
     /// Band scale factors of the scenarios, e.g. `0.8,1,1.2`.
     #[arg(long)]
     pub band_scale: Option<String>,
@@ -90,34 +92,6 @@ pub struct CostArgs {
     pub reversal_budget: Option<f64>,
 }
 
-impl Args {
-    /// Options for `file` with the file's own `[optimize]` section, the given budget and
-    /// costs, writing to `out` (used by `tune` and `batch`).
-    pub fn for_problem(file: PathBuf, out: PathBuf, budget: Option<usize>, cost: CostArgs) -> Self {
-        Args {
-            file,
-            budget,
-            seed: None,
-            seeds: None,
-            band_scale: None,
-            asymmetric: false,
-            scenarios: None,
-            a_min: None,
-            a_max: None,
-            tau_max: None,
-            hk_max: None,
-            max_energy: None,
-            max_reversals_per_hour: None,
-            reference: None,
-            cost,
-            time_limit: None,
-            out,
-            format: super::sweep::PlotFormat::Svg,
-            full: false,
-        }
-    }
-}
-
 fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
     s.split(',')
         .map(|t| {
@@ -130,17 +104,27 @@ fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
         .collect()
 }
 
-/// The file's `[optimize]` with the command line's overrides, checked.
-pub fn config(a: &Args, cfg: &LoopConfig) -> Result<OptimizeConfig, String> {
-    let mut raw: RawOptimize = cfg.optimize.clone().unwrap_or_default();
-    if let Some(v) = a.budget {
-        raw.budget = Some(v);
-    }
-    if let Some(v) = a.seed {
-        raw.seed = Some(v);
-    }
+/// The command line's overrides of the problem's `[optimize]` section.
+fn overrides(a: &Args) -> Result<RawOptimize, String> {
+    let mut raw = RawOptimize {
+        budget: a.budget,
+        seed: a.seed,
+        a_min: a.a_min,
+        a_max: a.a_max,
+        max_energy: a.max_energy,
+        max_reversals_per_hour: a.max_reversals_per_hour,
+        tau_max: a.tau_max,
+        hk_max: a.hk_max,
+        min_periods: a.min_periods,
+        ..RawOptimize::default()
+    };
     if let Some(s) = &a.seeds {
         raw.seeds = Some(super::sweep::parse_seeds(s)?);
+    }
+    if let Some(s) = &a.validation_seeds {
+        raw.validation_seeds = Some(
+            super::sweep::parse_seeds(s).map_err(|e| e.replace("--seeds", "--validation-seeds"))?,
+        );
     }
     if let Some(s) = &a.band_scale {
         raw.band_scale = Some(parse_list(s, "--band-scale")?);
@@ -162,22 +146,6 @@ pub fn config(a: &Args, cfg: &LoopConfig) -> Result<OptimizeConfig, String> {
             }
         }
     }
-    for (dst, src) in [
-        (&mut raw.a_min, a.a_min),
-        (&mut raw.a_max, a.a_max),
-        (&mut raw.max_energy, a.max_energy),
-        (&mut raw.max_reversals_per_hour, a.max_reversals_per_hour),
-    ] {
-        if src.is_some() {
-            *dst = src;
-        }
-    }
-    if a.tau_max.is_some() {
-        raw.tau_max = a.tau_max;
-    }
-    if a.hk_max.is_some() {
-        raw.hk_max = a.hk_max;
-    }
     if let Some(r) = &a.reference {
         let v = parse_list(r, "--reference")?;
         if v.len() != 3 {
@@ -187,404 +155,56 @@ pub fn config(a: &Args, cfg: &LoopConfig) -> Result<OptimizeConfig, String> {
         }
         raw.reference = Some([v[0], v[1], v[2]]);
     }
-    OptimizeConfig::check(&raw, cfg).map_err(|issues| {
-        let lines: Vec<String> = issues.iter().map(|i| i.to_string()).collect();
-        format!(
-            "{}: invalid optimiser settings:\n{}",
-            a.file.display(),
-            lines.join("\n")
-        )
-    })
+    Ok(raw)
 }
 
-/// The cost options, checked.
-pub fn costs(a: &CostArgs) -> Result<Costs, String> {
-    if !a.cost_per_1000_reversals.is_finite() || a.cost_per_1000_reversals < 0.0 {
-        return Err(format!(
-            "--cost-per-1000-reversals must be a finite number >= 0, got {}",
-            a.cost_per_1000_reversals
-        ));
-    }
-    if let Some(v) = a.variability_cost
-        && (!v.is_finite() || v < 0.0)
-    {
-        return Err(format!(
-            "--variability-cost must be a finite number >= 0, got {v}"
-        ));
-    }
-    if let Some(v) = a.reversal_budget
-        && (!v.is_finite() || v < 0.0)
-    {
-        return Err(format!(
-            "--reversal-budget must be a finite rate >= 0, got {v}"
-        ));
-    }
-    Ok(Costs {
+/// The cost options as the library's costs (checked by the run).
+pub fn costs(a: &CostArgs) -> Costs {
+    Costs {
         per_1000_reversals: a.cost_per_1000_reversals,
         variability_per_hour: a.variability_cost,
         max_reversals_per_hour: a.reversal_budget,
-    })
+    }
 }
 
-/// Marks of the notable evaluations: index -> labels.
-fn marks(r: &SearchResult, p: &Pick) -> Vec<(usize, String)> {
-    let mut m = Vec::new();
-    if let Some(i) = r.heuristic {
-        m.push((i, "paper heuristic".to_string()));
+/// A library error as the command line shows it: option names as flags.
+pub fn flag_error(source: &std::path::Path, e: knockopt::error::OptimizeError) -> String {
+    use knockopt::error::OptimizeError as E;
+    match e {
+        E::Option { field, message } => format!("--{}: {message}", field.replace('_', "-")),
+        E::Invalid(issues) => format!(
+            "{}: invalid optimiser settings (the problem's [optimize] section or the matching --flag):\n{}",
+            source.display(),
+            issues
+                .iter()
+                .map(|i| i.to_string())
+                .collect::<Vec<_>>()
+                .join("\n")
+        ),
+        e => format!("{}: {e}", source.display()),
     }
-    if let Some(i) = r.hagglund {
-        m.push((i, "Hägglund defaults".to_string()));
-    }
-    if let Some(i) = r.knee {
-        m.push((i, "knee".to_string()));
-    }
-    if let Pick::Knocker(i) = p {
-        m.push((*i, "cost-weighted pick".to_string()));
-    }
-    m
-}
-
-fn csv(evs: &[&Evaluation], h: f64) -> String {
-    let mut s = String::from(
-        "index,a,tau_samples,hk_samples,tau,hk,ise_ratio,ise_reduction,reversals_per_hour,travel_per_hour,energy,saturated_fraction,status\n",
-    );
-    for e in evs {
-        let st = match &e.status {
-            Status::Ok => "ok".to_string(),
-            Status::Diverged(m) => format!("diverged: {}", m.replace(',', ";")),
-            Status::Saturated => "saturated".into(),
-            Status::OverWearLimit => "over wear limit".into(),
-        };
-        let num = |x: f64| {
-            if x == f64::MAX {
-                String::new()
-            } else {
-                x.to_string()
-            }
-        };
-        s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            e.index,
-            e.setting.a,
-            e.setting.tau,
-            e.setting.hk,
-            e.setting.tau as f64 * h,
-            e.setting.hk as f64 * h,
-            num(e.ise_ratio),
-            num(1.0 / e.ise_ratio),
-            num(e.reversals_per_hour),
-            num(e.travel_per_hour),
-            e.energy,
-            e.saturated_fraction,
-            st
-        );
-    }
-    s
-}
-
-#[derive(Serialize)]
-struct Output<'a> {
-    software: String,
-    problem: String,
-    loop_name: &'a str,
-    time_unit: &'a str,
-    h: f64,
-    optimizer: &'a OptimizeConfig,
-    scenarios: Vec<ScenarioOut>,
-    costs: Costs,
-    result: &'a SearchResult,
-    pick: &'a Pick,
-    seconds: f64,
-}
-
-#[derive(Serialize)]
-struct ScenarioOut {
-    label: String,
-    seed: u64,
-    band_scale: f64,
-    asymmetric: bool,
-    knocker_off_ise: f64,
-    knocker_off_reversals_per_hour: f64,
-}
-
-/// Run the optimisation for a loop and return (config, result, pick, seconds).
-pub fn solve(
-    a: &Args,
-    cfg: &LoopConfig,
-) -> Result<(OptimizeConfig, Evaluator, SearchResult, Pick, f64), String> {
-    let oc = config(a, cfg)?;
-    let c = costs(&a.cost)?;
-    if let Some(t) = a.time_limit
-        && (!t.is_finite() || t <= 0.0)
-    {
-        return Err(format!(
-            "--time-limit must be a finite number of seconds > 0, got {t}"
-        ));
-    }
-    let t0 = std::time::Instant::now();
-    let ev = Evaluator::new(cfg, &oc).map_err(|e| format!("knocker-off loop: {e}"))?;
-    let pb = super::sweep::progress_bar(oc.budget as u64, "evaluations");
-    let r = optimize(
-        &ev,
-        &SearchOptions {
-            time_limit: a.time_limit.map(Duration::from_secs_f64),
-            progress: &|n| pb.set_position(n as u64),
-        },
-    );
-    pb.finish_and_clear();
-    let p = pick(&r, &c);
-    Ok((oc, ev, r, p, t0.elapsed().as_secs_f64()))
 }
 
 /// Run.
 pub fn run(a: Args) -> Result<(), String> {
     let cfg = load(&a.file).map_err(|e| e.to_string())?;
-    let (oc, ev, r, p, secs) = solve(&a, &cfg)?;
-    let c = costs(&a.cost)?;
-    print!(
-        "{}",
-        report(&a.file, &cfg, &oc, &ev, &r, &p, &c, secs, a.full)
-    );
-    write_all(
-        &a.out,
-        &a.file,
-        &cfg,
-        &oc,
-        &ev,
-        &r,
-        &p,
-        &c,
-        secs,
-        a.format.into(),
-        true,
-    )?;
-    Ok(())
-}
-
-/// The printed report.
-#[allow(clippy::too_many_arguments)]
-pub fn report(
-    file: &Path,
-    cfg: &LoopConfig,
-    oc: &OptimizeConfig,
-    ev: &Evaluator,
-    r: &SearchResult,
-    p: &Pick,
-    c: &Costs,
-    secs: f64,
-    full: bool,
-) -> String {
-    let u = cfg.timing.time_unit.name();
-    let h = cfg.timing.h;
-    let mut s = format!(
-        "optimize {} ({}): {} evaluations on {} scenario(s) in {:.2} s{}\n",
-        cfg.name,
-        file.display(),
-        r.evaluations.len(),
-        ev.scenarios.len(),
-        secs,
-        if r.timed_out {
-            " (stopped by --time-limit)"
-        } else {
-            ""
-        }
-    );
-    s += &format!(
-        "box: a in [{:.4}, {:.4}] %, tau in [{}, {}], hk in [{}, {}] samples (h = {h} {u}){}{}\n",
-        oc.a_min,
-        oc.a_max,
-        oc.tau_min,
-        oc.tau_max,
-        oc.hk_min,
-        oc.hk_max,
-        oc.max_energy
-            .map_or(String::new(), |e| format!(", a·tau <= {e}")),
-        oc.max_reversals_per_hour
-            .map_or(String::new(), |e| format!(", reversals <= {e}/h"))
-    );
-    s += &format!(
-        "front: {} settings, hypervolume {:.6e} against reference (ISE ratio {}, {} reversals/h, energy {})\n",
-        r.front.len(),
-        r.hypervolume,
-        r.reference[0],
-        r.reference[1],
-        r.reference[2]
-    );
-    let infeasible = r
-        .evaluations
-        .iter()
-        .filter(|e| e.status != Status::Ok)
-        .count();
-    if infeasible > 0 {
-        s += &format!(
-            "{infeasible} evaluation(s) infeasible (diverged, saturated or over the wear limit): see evaluations.csv\n"
-        );
-    }
-    let ms = marks(r, p);
-    s += &format!(
-        "\n{:<5} {:>10} {:>10} {:>12} {:>12} {:>10} {:>9} {:>8} {:>8}  {}\n",
-        "",
-        "ISE ratio",
-        "reduction",
-        "reversals/h",
-        "travel %/h",
-        "a·tau",
-        "a %",
-        "tau",
-        "hk",
-        "marks"
-    );
-    let row = |e: &Evaluation, tag: &str| {
-        let labels: Vec<&str> = ms
-            .iter()
-            .filter(|(i, _)| *i == e.index)
-            .map(|(_, l)| l.as_str())
-            .collect();
-        format!(
-            "{:<5} {:>10.4} {:>10.2} {:>12.1} {:>12.1} {:>10.4} {:>9.4} {:>8} {:>8}  {}\n",
-            tag,
-            e.ise_ratio,
-            1.0 / e.ise_ratio,
-            e.reversals_per_hour,
-            e.travel_per_hour,
-            e.energy,
-            e.setting.a,
-            format!("{}{u}", fmt(e.setting.tau as f64 * h)),
-            format!("{}{u}", fmt(e.setting.hk as f64 * h)),
-            labels.join(", ")
-        )
+    let s = OptimizeSettings {
+        overrides: overrides(&a)?,
+        costs: costs(&a.cost),
+        time_limit: a.time_limit,
+        source: a.file.display().to_string(),
+        ..OptimizeSettings::default()
     };
-    let limit = if full { usize::MAX } else { 25 };
-    let n = r.front.len();
-    let shown: Vec<usize> = if n <= limit {
-        r.front.clone()
-    } else {
-        // An even spread along the front, always including the marked members.
-        let mut v: Vec<usize> = (0..limit)
-            .map(|k| r.front[k * (n - 1) / (limit - 1)])
-            .collect();
-        for (i, _) in &ms {
-            if r.front.contains(i) && !v.contains(i) {
-                v.push(*i);
-            }
-        }
-        v.sort_by(|a, b| {
-            r.evaluations[*a]
-                .ise_ratio
-                .total_cmp(&r.evaluations[*b].ise_ratio)
-        });
-        v
-    };
-    for i in &shown {
-        s += &row(&r.evaluations[*i], "front");
-    }
-    if shown.len() < n {
-        s += &format!(
-            "... {} of {} front members shown (--full for all)\n",
-            shown.len(),
-            n
-        );
-    }
-    for (i, l) in &ms {
-        if !r.front.contains(i) {
-            s += &row(&r.evaluations[*i], "dom.");
-            s += &format!("      ^ {l} is dominated by the front\n");
-        }
-    }
-    s += &format!(
-        "{:<5} {:>10.4} {:>10.2} {:>12.1} {:>12} {:>10} {:>9} {:>8} {:>8}  knocker off\n",
-        "off", 1.0, 1.0, r.baseline_reversals_per_hour, "-", 0, "-", "-", "-"
-    );
-    s += "\n";
-    match p {
-        Pick::Knocker(i) => {
-            let e = &r.evaluations[*i];
-            s += &format!(
-                "cost-weighted pick: a = {:.4}%, tau = {} samples ({} {u}), hk = {} samples ({} {u}): ISE reduction {:.2}, {:.0} reversals/h",
-                e.setting.a,
-                e.setting.tau,
-                fmt(e.setting.tau as f64 * h),
-                e.setting.hk,
-                fmt(e.setting.hk as f64 * h),
-                1.0 / e.ise_ratio,
-                e.reversals_per_hour
-            );
-            if c.max_reversals_per_hour.is_none() {
-                s += &format!(", cost {:.4}/h", hourly_cost(e, c));
-            }
-            s += "\n";
-        }
-        Pick::Off => {
-            s += "cost-weighted pick: no knocker (every front setting costs more than it saves under the given costs)\n"
-        }
-    }
-    if c.variability_per_hour.is_none() && c.max_reversals_per_hour.is_none() {
-        s += "  (no --variability-cost or --reversal-budget given: the pick minimises wear cost alone; give the value of quality to trade)\n";
-    }
-    s
-}
-
-fn fmt(x: f64) -> String {
-    knockopt::report::figures::fmt_num(x)
-}
-
-/// Write every output of an optimisation into `dir` (`verbose`: say so on stdout).
-#[allow(clippy::too_many_arguments)]
-pub fn write_all(
-    dir: &Path,
-    file: &Path,
-    cfg: &LoopConfig,
-    oc: &OptimizeConfig,
-    ev: &Evaluator,
-    r: &SearchResult,
-    p: &Pick,
-    c: &Costs,
-    secs: f64,
-    fmt: knockopt::report::plot::Format,
-    verbose: bool,
-) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create: {e}", dir.display()))?;
-    let h = cfg.timing.h;
-    let front: Vec<&Evaluation> = r.front.iter().map(|&i| &r.evaluations[i]).collect();
-    let all: Vec<&Evaluation> = r.evaluations.iter().collect();
-    let w = |name: &str, text: String| {
-        write_atomic(&dir.join(name), text.as_bytes()).map_err(|e| e.to_string())
-    };
-    w("front.csv", csv(&front, h))?;
-    w("evaluations.csv", csv(&all, h))?;
-    let out = Output {
-        software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
-        problem: file.display().to_string(),
-        loop_name: &cfg.name,
-        time_unit: cfg.timing.time_unit.name(),
-        h,
-        optimizer: oc,
-        scenarios: ev
-            .scenarios
-            .iter()
-            .map(|s| ScenarioOut {
-                label: s.label.clone(),
-                seed: s.seed,
-                band_scale: s.band_scale,
-                asymmetric: s.asymmetric,
-                knocker_off_ise: s.baseline.ise,
-                knocker_off_reversals_per_hour: s.baseline.reversals_per_hour,
-            })
-            .collect(),
-        costs: *c,
-        result: r,
-        pick: p,
-        seconds: secs,
-    };
-    write_json(&dir.join("result.json"), &out).map_err(|e| e.to_string())?;
-    let ext = fmt.ext();
-    let fig = front_figure(r, &cfg.name, cfg.timing.time_unit.name(), &marks(r, p));
-    save(&fig, &dir.join(format!("front.{ext}"))).map_err(|e| e.to_string())?;
-    if verbose {
-        println!(
-            "wrote front.csv, evaluations.csv, result.json, front.{ext} in {}",
-            dir.display()
-        );
-    }
+    let budget = s.check(&cfg).map_err(|e| flag_error(&a.file, e))?.budget;
+    let pb = super::sweep::progress_bar(budget as u64, "evaluations");
+    let r = run_with_progress(&cfg, &s, &|n| pb.set_position(n as u64));
+    pb.finish_and_clear();
+    let mut r: OptimizeRun = r.map_err(|e| flag_error(&a.file, e))?;
+    r.full = a.full;
+    print!("{r}");
+    let names = r
+        .write_dir(&a.out, a.format.into())
+        .map_err(|e| e.to_string())?;
+    println!("wrote {} in {}", names.join(", "), a.out.display());
     Ok(())
 }

@@ -74,23 +74,31 @@ impl From<PlotFormat> for Format {
 
 /// Parse a seed list.
 pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    const MAX: u64 = 10_000;
     let bad = |t: &str| format!("--seeds: '{t}' is not a whole number >= 0");
     let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad(t));
+    let too_many = |n: u128| format!("--seeds '{s}' selects {n} seeds, at most {MAX}");
+    // Ranges are counted before anything is allocated.
+    let range = |a: u64, end_excl: u128| -> Result<Vec<u64>, String> {
+        let n = end_excl.saturating_sub(a as u128);
+        if n > MAX as u128 {
+            return Err(too_many(n));
+        }
+        Ok((0..n as u64).map(|i| a + i).collect())
+    };
     let v: Vec<u64> = if let Some((a, b)) = s.split_once("..=") {
-        (num(a)?..=num(b)?).collect()
+        range(num(a)?, num(b)? as u128 + 1)?
     } else if let Some((a, b)) = s.split_once("..") {
-        (num(a)?..num(b)?).collect()
+        range(num(a)?, num(b)? as u128)?
     } else {
+        let parts = s.split(',').count() as u128;
+        if parts > MAX as u128 {
+            return Err(too_many(parts));
+        }
         s.split(',').map(num).collect::<Result<_, _>>()?
     };
     if v.is_empty() {
         return Err(format!("--seeds '{s}' selects no seed"));
-    }
-    if v.len() > 10_000 {
-        return Err(format!(
-            "--seeds '{s}' selects {} seeds, at most 10000",
-            v.len()
-        ));
     }
     Ok(v)
 }

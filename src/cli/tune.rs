@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use knockopt::optimize::objective::Evaluation;
-use knockopt::optimize::search::Pick;
+use knockopt::optimize::run::{OptimizeSettings, run as run_optimizer};
+use knockopt::optimize::validate::Candidate;
 use knockopt::problem::Action;
 use knockopt::report::figures::{estimate_figure, fmt_num};
 use knockopt::report::{plot, write_atomic, write_json};
@@ -63,20 +63,33 @@ pub struct Setting {
     pub tau_samples: u32,
     /// Period (samples).
     pub hk_samples: u32,
-    /// Predicted `ISE_knocker / ISE_PI` (mean over the scenarios; < 1 is better).
+    /// Predicted `ISE_knocker / ISE_PI`: pooled over the hold-out scenarios (< 1 is better).
     pub ise_ratio: f64,
-    /// Predicted stem reversals per hour.
+    /// 10th-90th percentile of the per-scenario ISE ratios (hold-out scenarios).
+    pub ise_ratio_p10_p90: [f64; 2],
+    /// Predicted stem reversals per hour (mean over the hold-out scenarios).
     pub reversals_per_hour: f64,
+    /// 10th-90th percentile of the reversal rate over the hold-out scenarios.
+    pub reversals_per_hour_p10_p90: [f64; 2],
+    /// The ISE ratio on the training scenarios (what the search saw).
+    pub training_ise_ratio: f64,
+    /// Whether it is on the validated front.
+    pub confirmed: bool,
 }
 
-fn setting(role: &'static str, e: &Evaluation) -> Setting {
+fn setting(role: &'static str, c: &Candidate) -> Setting {
+    let v = c.holdout.as_ref().unwrap_or(&c.validation);
     Setting {
         role,
-        a: e.setting.a,
-        tau_samples: e.setting.tau,
-        hk_samples: e.setting.hk,
-        ise_ratio: e.ise_ratio,
-        reversals_per_hour: e.reversals_per_hour,
+        a: c.setting.a,
+        tau_samples: c.setting.tau,
+        hk_samples: c.setting.hk,
+        ise_ratio: v.ise_ratio.mean,
+        ise_ratio_p10_p90: [v.ise_ratio.p10, v.ise_ratio.p90],
+        reversals_per_hour: v.reversals_per_hour.mean,
+        reversals_per_hour_p10_p90: [v.reversals_per_hour.p10, v.reversals_per_hour.p90],
+        training_ise_ratio: c.training.ise_ratio,
+        confirmed: c.confirmed,
     }
 }
 
@@ -240,17 +253,14 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         .problem
         .check(&problem_path)
         .map_err(|e| format!("the problem built from the data is not valid: {e}"))?;
-    let mut oa = super::optimize::Args::for_problem(
-        problem_path.clone(),
-        dir.clone(),
-        Some(a.budget),
-        a.cost.clone(),
-    );
-    oa.format = a.format;
-    let (oc, ev, r, p, secs) = super::optimize::solve(&oa, &cfg)?;
-    let c = super::optimize::costs(&a.cost)?;
-    let opt_report =
-        super::optimize::report(&problem_path, &cfg, &oc, &ev, &r, &p, &c, secs, false);
+    let settings_run = OptimizeSettings {
+        costs: super::optimize::costs(&a.cost),
+        source: problem_path.display().to_string(),
+        ..OptimizeSettings::default()
+    };
+    let r = run_optimizer(&cfg, &settings_run)
+        .map_err(|e| super::optimize::flag_error(&problem_path, e))?;
+    let opt_report = r.to_string();
     if verbose {
         println!("assumptions:");
         for x in &tp.assumptions {
@@ -258,40 +268,33 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         }
         print!("{opt_report}");
     }
-    super::optimize::write_all(
-        dir,
-        &problem_path,
-        &cfg,
-        &oc,
-        &ev,
-        &r,
-        &p,
-        &c,
-        secs,
-        a.format.into(),
-        verbose,
-    )?;
+    let names = r
+        .write_dir(dir, a.format.into())
+        .map_err(|e| e.to_string())?;
+    if verbose {
+        println!("wrote {} in {}", names.join(", "), dir.display());
+    }
+    let v = &r.validation;
     let mut settings = Vec::new();
-    if let Some(i) = r.heuristic {
-        settings.push(setting("heuristic", &r.evaluations[i]));
+    if let Some(i) = v.heuristic {
+        settings.push(setting("heuristic", &v.candidates[i]));
     }
-    if let Some(i) = r.knee {
-        settings.push(setting("knee", &r.evaluations[i]));
+    if let Some(i) = v.knee {
+        settings.push(setting("knee", &v.candidates[i]));
     }
-    let pick = match p {
-        Pick::Knocker(i) => {
-            let s = setting("pick", &r.evaluations[i]);
-            settings.push(s.clone());
-            Some(s)
-        }
-        Pick::Off => None,
-    };
-    let off = ev
-        .scenarios
-        .iter()
-        .map(|s| s.baseline.reversals_per_hour)
-        .sum::<f64>()
-        / ev.scenarios.len().max(1) as f64;
+    if let Some(i) = r.pick {
+        settings.push(setting("pick", &v.candidates[i]));
+    }
+    // The recommendation: the cost-weighted pick when a quality value (or a reversal
+    // budget) is given, else the knee (one rule for problem and data loops).
+    let pick = r.recommended().map(|k| {
+        let role = match r.rule {
+            knockopt::optimize::run::Rule::CostWeightedPick => "pick",
+            knockopt::optimize::run::Rule::Knee => "knee",
+        };
+        setting(role, &v.candidates[k])
+    });
+    let off = v.baseline_reversals_per_hour;
     write_json(
         &dir.join("tune.json"),
         &mk_out(
@@ -349,26 +352,32 @@ fn report_md(
 ) -> String {
     let mut s = format!("# {name}: knocker tuning from plant data\n\n");
     s.push_str("## Recommendation\n\n");
-    s.push_str("| setting | a (%) | tau (samples) | hk (samples) | predicted ISE_knocker/ISE_PI | predicted reversals/h |\n|---|---|---|---|---|---|\n");
+    s.push_str("| setting | a (%) | tau (samples) | hk (samples) | hold-out ISE_knocker/ISE_PI [p10-p90] | hold-out reversals/h [p10-p90] | training ISE ratio | confirmed |\n|---|---|---|---|---|---|---|---|\n");
     for x in settings {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} [{}-{}] | {} [{}-{}] | {} | {} |\n",
             x.role,
             fmt_num(x.a),
             x.tau_samples,
             x.hk_samples,
             fmt_num(x.ise_ratio),
-            fmt_num(x.reversals_per_hour)
+            fmt_num(x.ise_ratio_p10_p90[0]),
+            fmt_num(x.ise_ratio_p10_p90[1]),
+            fmt_num(x.reversals_per_hour),
+            fmt_num(x.reversals_per_hour_p10_p90[0]),
+            fmt_num(x.reversals_per_hour_p10_p90[1]),
+            fmt_num(x.training_ise_ratio),
+            if x.confirmed { "yes" } else { "not confirmed" }
         ));
     }
     s.push_str(&format!(
-        "| knocker off | - | - | - | 1 | {} |\n\n",
+        "| knocker off | - | - | - | 1 | {} | 1 | - |\n\n",
         fmt_num(off)
     ));
     if pick_off {
         s.push_str("At the given costs no setting on the front is cheaper than leaving the knocker off.\n\n");
     }
-    s.push_str("Predictions are simulated on the model below, averaged over the scenarios; they are only as good as the model.\n\n");
+    s.push_str("Predictions are simulated on the model below: searched on the training noise seeds, knee and pick chosen on validation seeds the search never saw, and every figure in this table re-simulated on hold-out seeds that neither saw (ISE ratio pooled over the seeds, mean reversal rate, 10th-90th percentiles of the per-seed figures). They are only as good as the model.\n\n");
     s.push_str("## Assumptions\n\n");
     for x in &tp.assumptions {
         s.push_str(&format!("- {x}\n"));

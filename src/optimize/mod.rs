@@ -7,8 +7,11 @@
 
 pub mod objective;
 pub mod pareto;
+pub mod run;
 pub mod search;
 pub mod subproblem;
+pub mod validate;
+pub mod window;
 
 use serde::{Deserialize, Serialize};
 
@@ -35,8 +38,24 @@ pub struct RawOptimize {
     pub max_energy: Option<f64>,
     /// Largest acceptable stem reversal rate (per hour); default none.
     pub max_reversals_per_hour: Option<f64>,
-    /// Noise seeds of the scenarios; default the problem's seed.
+    /// Noise seeds of the training scenarios (the search sees only these); default 4 seeds
+    /// from the problem's seed on (`seed, seed + 1, seed + 2, seed + 3`).
     pub seeds: Option<Vec<u64>>,
+    /// Noise seeds of the validation scenarios, disjoint from the training seeds (never seen
+    /// by the search; every reported figure comes from them); default the 16 smallest seeds
+    /// above the largest training seed.
+    pub validation_seeds: Option<Vec<u64>>,
+    /// Noise seeds of the hold-out scenarios, disjoint from both: the settings chosen on
+    /// validation figures (knee, pick) and the baselines are re-simulated on them, so their
+    /// reported figures carry no selection bias; default the 32 seeds above the largest
+    /// validation seed.
+    pub holdout_seeds: Option<Vec<u64>>,
+    /// Smallest number of knocker-off limit-cycle periods the scored window must hold; the
+    /// run is lengthened (after the problem's scored window) to reach it. Default 30; 0
+    /// keeps the problem's duration (with a warning when it holds fewer than 30).
+    pub min_periods: Option<f64>,
+    /// Largest scored window in samples when lengthening (default 200,000).
+    pub max_window_samples: Option<usize>,
     /// Band scale factors of the scenarios (e.g. `[0.8, 1.0, 1.2]`); default `[1.0]`.
     pub band_scale: Option<Vec<f64>>,
     /// Add the asymmetric variant (eq 4, `d_down = 0.9 d`) of an eq 1 valve.
@@ -50,6 +69,43 @@ pub struct RawOptimize {
     /// Share of scored samples at an output limit above which a setting is infeasible
     /// (default 0.05).
     pub max_saturation: Option<f64>,
+}
+
+/// Default number of validation seeds.
+pub const DEFAULT_VALIDATION_SEEDS: usize = 16;
+/// Default number of hold-out seeds.
+pub const DEFAULT_HOLDOUT_SEEDS: usize = 32;
+/// Default number of training seeds.
+pub const DEFAULT_TRAINING_SEEDS: u64 = 4;
+/// Default number of knocker-off limit-cycle periods a scored window must hold.
+pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
+/// Default cap on a lengthened scored window (samples).
+pub const DEFAULT_MAX_WINDOW_SAMPLES: usize = 200_000;
+
+/// The default training seeds: `seed, seed + 1, ...` (4 of them, wrapping at `u64::MAX`).
+pub fn default_training_seeds(seed: u64) -> Vec<u64> {
+    (0..DEFAULT_TRAINING_SEEDS)
+        .map(|i| seed.wrapping_add(i))
+        .collect()
+}
+
+/// The default validation (or hold-out) seeds: the `n` smallest seeds above the largest of
+/// `training` (wrapping), none of them in `training`.
+pub fn default_validation_seeds(training: &[u64], n: usize) -> Vec<u64> {
+    let mut s = training.iter().copied().max().unwrap_or(0);
+    let mut v = Vec::with_capacity(n);
+    while v.len() < n {
+        s = s.wrapping_add(1);
+        if !training.contains(&s) && !v.contains(&s) {
+            v.push(s);
+        }
+    }
+    v
+}
+
+fn first_repeat(v: &[u64]) -> Option<u64> {
+    let mut seen = std::collections::BTreeSet::new();
+    v.iter().copied().find(|s| !seen.insert(*s))
 }
 
 /// Validated optimiser configuration.
@@ -71,8 +127,16 @@ pub struct OptimizeConfig {
     pub max_energy: Option<f64>,
     /// Reversal-rate limit.
     pub max_reversals_per_hour: Option<f64>,
-    /// Scenario seeds.
+    /// Training scenario seeds.
     pub seeds: Vec<u64>,
+    /// Validation scenario seeds (disjoint from `seeds`).
+    pub validation_seeds: Vec<u64>,
+    /// Hold-out scenario seeds (disjoint from both).
+    pub holdout_seeds: Vec<u64>,
+    /// Knocker-off limit-cycle periods the scored window must hold (0: the problem's window).
+    pub min_periods: f64,
+    /// Largest scored window (samples) when lengthening.
+    pub max_window_samples: usize,
     /// Scenario band scales.
     pub band_scale: Vec<f64>,
     /// Asymmetric scenario.
@@ -186,11 +250,77 @@ impl OptimizeConfig {
                 format!("must be a finite rate > 0, got {r}"),
             );
         }
-        let seeds = raw.seeds.clone().unwrap_or_else(|| vec![cfg.seed]);
+        let seeds = raw
+            .seeds
+            .clone()
+            .unwrap_or_else(|| default_training_seeds(cfg.seed));
         if seeds.is_empty() || seeds.len() > 1000 {
             bad(
                 "seeds",
                 format!("give 1 to 1000 seeds, got {}", seeds.len()),
+            );
+        }
+        if let Some(s) = first_repeat(&seeds) {
+            bad("seeds", format!("seed {s} is listed twice"));
+        }
+        let validation_seeds = raw
+            .validation_seeds
+            .clone()
+            .unwrap_or_else(|| default_validation_seeds(&seeds, DEFAULT_VALIDATION_SEEDS));
+        if validation_seeds.is_empty() || validation_seeds.len() > 1000 {
+            bad(
+                "validation_seeds",
+                format!(
+                    "give 1 to 1000 validation seeds, got {}",
+                    validation_seeds.len()
+                ),
+            );
+        }
+        if let Some(s) = first_repeat(&validation_seeds) {
+            bad("validation_seeds", format!("seed {s} is listed twice"));
+        }
+        if let Some(s) = validation_seeds.iter().find(|s| seeds.contains(s)) {
+            bad(
+                "validation_seeds",
+                format!(
+                    "seed {s} is also a training seed: validation seeds must be disjoint from the training seeds (optimize.seeds = {seeds:?})"
+                ),
+            );
+        }
+        let both: Vec<u64> = seeds.iter().chain(&validation_seeds).copied().collect();
+        let holdout_seeds = raw
+            .holdout_seeds
+            .clone()
+            .unwrap_or_else(|| default_validation_seeds(&both, DEFAULT_HOLDOUT_SEEDS));
+        if holdout_seeds.is_empty() || holdout_seeds.len() > 1000 {
+            bad(
+                "holdout_seeds",
+                format!("give 1 to 1000 hold-out seeds, got {}", holdout_seeds.len()),
+            );
+        }
+        if let Some(s) = first_repeat(&holdout_seeds) {
+            bad("holdout_seeds", format!("seed {s} is listed twice"));
+        }
+        if let Some(s) = holdout_seeds.iter().find(|s| both.contains(s)) {
+            bad(
+                "holdout_seeds",
+                format!(
+                    "seed {s} is also a training or validation seed: hold-out seeds must be disjoint from both"
+                ),
+            );
+        }
+        let min_periods = raw.min_periods.unwrap_or(DEFAULT_MIN_PERIODS);
+        if !min_periods.is_finite() || !(0.0..=10_000.0).contains(&min_periods) {
+            bad(
+                "min_periods",
+                format!("must be a number of periods in [0, 10000], got {min_periods}"),
+            );
+        }
+        let max_window_samples = raw.max_window_samples.unwrap_or(DEFAULT_MAX_WINDOW_SAMPLES);
+        if !(100..=10_000_000).contains(&max_window_samples) {
+            bad(
+                "max_window_samples",
+                format!("must be 100 to 10,000,000 samples, got {max_window_samples}"),
             );
         }
         let band_scale = raw.band_scale.clone().unwrap_or_else(|| vec![1.0]);
@@ -258,6 +388,10 @@ impl OptimizeConfig {
             max_energy: raw.max_energy,
             max_reversals_per_hour: raw.max_reversals_per_hour,
             seeds,
+            validation_seeds,
+            holdout_seeds,
+            min_periods,
+            max_window_samples,
             band_scale,
             asymmetric,
             budget,

@@ -51,7 +51,10 @@ pub enum Status {
 pub struct Evaluation {
     /// The setting.
     pub setting: KnockerSetting,
-    /// Geometric mean over scenarios of `ISE_knocker / ISE_PI`.
+    /// Pooled ISE ratio over the scenarios: `sum ISE_knocker / sum ISE_PI` (the ratio of
+    /// the mean ISEs: the expected variability relative to the knocker-off loop, which the
+    /// hourly cost is linear in; a geometric mean of per-scenario ratios is dominated by the
+    /// rare scenarios where the knocker parks the stem and the ratio falls a hundredfold).
     pub ise_ratio: f64,
     /// Mean stem reversals per hour.
     pub reversals_per_hour: f64,
@@ -93,6 +96,16 @@ impl Evaluator {
     /// Build the scenarios of `oc` for `cfg` (seeds x band scales, plus the asymmetric
     /// variant) and simulate each up to switch-on, with its knocker-off baseline.
     pub fn new(cfg: &LoopConfig, oc: &OptimizeConfig) -> Result<Evaluator, SimError> {
+        Self::for_seeds(cfg, oc, &oc.seeds)
+    }
+
+    /// The same scenario variants as [`Evaluator::new`] with other noise `seeds` (the
+    /// validation scenarios).
+    pub fn for_seeds(
+        cfg: &LoopConfig,
+        oc: &OptimizeConfig,
+        seeds: &[u64],
+    ) -> Result<Evaluator, SimError> {
         let mut variants = Vec::new();
         for &k in &oc.band_scale {
             let mut c = cfg.clone();
@@ -108,7 +121,7 @@ impl Evaluator {
         }
         let jobs: Vec<(u64, f64, bool, LoopConfig)> = variants
             .iter()
-            .flat_map(|(k, asym, c)| oc.seeds.iter().map(move |&s| (s, *k, *asym, c.clone())))
+            .flat_map(|(k, asym, c)| seeds.iter().map(move |&s| (s, *k, *asym, c.clone())))
             .collect();
         let scenarios: Result<Vec<Scenario>, SimError> = jobs
             .into_par_iter()
@@ -150,33 +163,40 @@ impl Evaluator {
             / self.scenarios.len() as f64
     }
 
+    /// Score `s` on scenario `i` alone.
+    pub fn run_one(&self, i: usize, s: KnockerSetting) -> Result<Metrics, String> {
+        let sc = &self.scenarios[i];
+        sc.prepared
+            .run(Some(s))
+            .map(|st| Metrics::from_stats(&st, &sc.cfg, Some(s)))
+            .map_err(|e| format!("{}: {e}", sc.label))
+    }
+
     /// Score `s` on every scenario (in parallel), combine, and classify.
     pub fn evaluate(&self, s: KnockerSetting, index: usize) -> Evaluation {
-        let per: Vec<Result<Metrics, String>> = self
-            .scenarios
-            .par_iter()
-            .map(|sc| {
-                sc.prepared
-                    .run(Some(s))
-                    .map(|st| Metrics::from_stats(&st, &sc.cfg, Some(s)))
-                    .map_err(|e| format!("{}: {e}", sc.label))
-            })
+        let per: Vec<Result<Metrics, String>> = (0..self.scenarios.len())
+            .into_par_iter()
+            .map(|i| self.run_one(i, s))
             .collect();
+        self.combine(s, index, &per)
+    }
+
+    /// Combine per-scenario results (in scenario order) into one classified evaluation.
+    pub fn combine(
+        &self,
+        s: KnockerSetting,
+        index: usize,
+        per: &[Result<Metrics, String>],
+    ) -> Evaluation {
         let energy = s.energy(self.oc.h);
-        let mut logs = 0.0;
+        let (mut ise_k, mut ise_b) = (0.0, 0.0);
         let (mut rev, mut travel, mut sat) = (0.0, 0.0, 0.0);
         let mut status = Status::Ok;
         for (r, sc) in per.iter().zip(&self.scenarios) {
             match r {
                 Ok(m) => {
-                    let ratio = if sc.baseline.ise > 0.0 {
-                        m.ise / sc.baseline.ise
-                    } else if m.ise == 0.0 {
-                        1.0
-                    } else {
-                        f64::INFINITY
-                    };
-                    logs += ratio.ln();
+                    ise_k += m.ise;
+                    ise_b += sc.baseline.ise;
                     rev += m.reversals_per_hour;
                     travel += m.travel_per_hour;
                     sat += m.saturated_fraction;
@@ -191,7 +211,13 @@ impl Evaluator {
         let n = self.scenarios.len() as f64;
         let mut ev = Evaluation {
             setting: s,
-            ise_ratio: (logs / n).exp(),
+            ise_ratio: if ise_b > 0.0 {
+                ise_k / ise_b
+            } else if ise_k == 0.0 {
+                1.0
+            } else {
+                f64::INFINITY
+            },
             reversals_per_hour: rev / n,
             travel_per_hour: travel / n,
             energy,

@@ -1,0 +1,866 @@
+//! One optimisation run as a library call: window sizing, the search on the training
+//! scenarios, validation on scenarios the search never saw, knee and pick on validation
+//! figures, and the report ([`std::fmt::Display`]) and output files ([`OptimizeRun::write_dir`]).
+//!
+//! ```no_run
+//! use knockopt::optimize::run::{OptimizeSettings, run};
+//!
+//! let cfg = knockopt::load("problems/level-d4.toml").unwrap();
+//! let r = run(&cfg, &OptimizeSettings::default()).unwrap();
+//! println!("{r}");
+//! if let Some(k) = r.recommended() {
+//!     let c = &r.validation.candidates[k];
+//!     println!("recommended a = {} %: validated ISE ratio {}", c.setting.a, c.validation.ise_ratio.mean);
+//! }
+//! ```
+
+use std::fmt;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::error::{OptimizeError, OutputError};
+use crate::optimize::objective::{Evaluation, Evaluator, Status};
+use crate::optimize::search::{Costs, SearchOptions, SearchResult, optimize};
+use crate::optimize::validate::{self, Candidate, ScenarioSummary, Validation};
+use crate::optimize::window::{WindowReport, size_window};
+use crate::optimize::{OptimizeConfig, RawOptimize};
+use crate::problem::LoopConfig;
+use crate::report::figures::{fmt_num, front_figure};
+use crate::report::plot::{Format, save};
+use crate::report::{write_atomic, write_json};
+
+/// Longest `time_limit` accepted (seconds; about 11.6 days).
+pub const MAX_TIME_LIMIT: f64 = 1e6;
+
+/// Settings of a run; every `Some` field of `overrides` replaces the problem's `[optimize]`
+/// value.
+#[derive(Debug, Clone)]
+pub struct OptimizeSettings {
+    /// Overrides of the problem's `[optimize]` section.
+    pub overrides: RawOptimize,
+    /// The user's costs (for the cost-weighted pick).
+    pub costs: Costs,
+    /// Stop starting new search batches after this many seconds (results then depend on the
+    /// machine's speed); at most [`MAX_TIME_LIMIT`].
+    pub time_limit: Option<f64>,
+    /// Non-dominated layers of the training evaluations validated (default 2).
+    pub layers: usize,
+    /// Name of the problem's source in reports (a path).
+    pub source: String,
+}
+
+impl Default for OptimizeSettings {
+    fn default() -> Self {
+        OptimizeSettings {
+            overrides: RawOptimize::default(),
+            costs: Costs {
+                per_1000_reversals: 0.0,
+                variability_per_hour: None,
+                max_reversals_per_hour: None,
+            },
+            time_limit: None,
+            layers: validate::DEFAULT_LAYERS,
+            source: "<memory>".into(),
+        }
+    }
+}
+
+macro_rules! overlay {
+    ($dst:ident, $src:ident, $($f:ident),*) => {
+        $( if $src.$f.is_some() { $dst.$f = $src.$f.clone(); } )*
+    };
+}
+
+impl OptimizeSettings {
+    /// The problem's `[optimize]` with the overrides applied.
+    pub fn merged(&self, cfg: &LoopConfig) -> RawOptimize {
+        let mut raw = cfg.optimize.clone().unwrap_or_default();
+        let o = &self.overrides;
+        overlay!(
+            raw,
+            o,
+            a_min,
+            a_max,
+            tau_min,
+            tau_max,
+            hk_min,
+            hk_max,
+            max_energy,
+            max_reversals_per_hour,
+            seeds,
+            validation_seeds,
+            holdout_seeds,
+            min_periods,
+            max_window_samples,
+            band_scale,
+            asymmetric,
+            budget,
+            seed,
+            reference,
+            max_saturation
+        );
+        raw
+    }
+
+    /// Check the settings against `cfg`: the optimiser configuration, the costs and the
+    /// time limit.
+    pub fn check(&self, cfg: &LoopConfig) -> Result<OptimizeConfig, OptimizeError> {
+        let oc = OptimizeConfig::check(&self.merged(cfg), cfg).map_err(OptimizeError::Invalid)?;
+        check_costs(&self.costs)?;
+        if let Some(t) = self.time_limit
+            && (!t.is_finite() || t <= 0.0 || t > MAX_TIME_LIMIT)
+        {
+            return Err(OptimizeError::Option {
+                field: "time_limit",
+                message: format!("must be a number of seconds in (0, {MAX_TIME_LIMIT}], got {t}"),
+            });
+        }
+        if !(1..=20).contains(&self.layers) {
+            return Err(OptimizeError::Option {
+                field: "layers",
+                message: format!("must be 1 to 20 layers, got {}", self.layers),
+            });
+        }
+        Ok(oc)
+    }
+}
+
+/// Check the costs: finite and `>= 0`.
+pub fn check_costs(c: &Costs) -> Result<(), OptimizeError> {
+    let bad = |field, x: f64| OptimizeError::Option {
+        field,
+        message: format!("must be a finite number >= 0, got {x}"),
+    };
+    if !c.per_1000_reversals.is_finite() || c.per_1000_reversals < 0.0 {
+        return Err(bad("cost_per_1000_reversals", c.per_1000_reversals));
+    }
+    if let Some(v) = c.variability_per_hour
+        && (!v.is_finite() || v < 0.0)
+    {
+        return Err(bad("variability_cost", v));
+    }
+    if let Some(v) = c.max_reversals_per_hour
+        && (!v.is_finite() || v < 0.0)
+    {
+        return Err(bad("reversal_budget", v));
+    }
+    Ok(())
+}
+
+/// Rollouts spent, by purpose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Accounting {
+    /// Settings the search evaluated (its budget).
+    pub search_evaluations: usize,
+    /// Their rollouts (evaluations x training scenarios).
+    pub search_rollouts: usize,
+    /// Knocker-off rollouts: window sizing, training and validation baselines.
+    pub baseline_rollouts: usize,
+    /// Settings validated.
+    pub validated_settings: usize,
+    /// Validation rollouts (settings x validation scenarios).
+    pub validation_rollouts: usize,
+    /// Hold-out rollouts (marked settings x hold-out scenarios).
+    pub holdout_rollouts: usize,
+}
+
+/// What the recommendation of a run rests on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rule {
+    /// The cost-weighted pick (a quality value or a reversal budget was given).
+    CostWeightedPick,
+    /// The knee of the validated front (no quality value given).
+    Knee,
+}
+
+/// A finished run.
+#[derive(Debug, Clone, Serialize)]
+pub struct OptimizeRun {
+    /// Software and version.
+    pub software: String,
+    /// The problem's source.
+    pub problem: String,
+    /// Loop name.
+    pub loop_name: String,
+    /// Time unit.
+    pub time_unit: String,
+    /// Sampling time.
+    pub h: f64,
+    /// The checked optimiser configuration (seeds, box, budget).
+    pub optimizer: OptimizeConfig,
+    /// The costs.
+    pub costs: Costs,
+    /// The scored window.
+    pub window: WindowReport,
+    /// Training scenarios with their knocker-off figures.
+    pub training: Vec<ScenarioSummary>,
+    /// The search on the training scenarios.
+    pub search: SearchResult,
+    /// The validation.
+    pub validation: Validation,
+    /// Cost-weighted pick (position in `validation.candidates`; None: knocker off).
+    pub pick: Option<usize>,
+    /// The rule behind [`OptimizeRun::recommended`].
+    pub rule: Rule,
+    /// Rollouts by purpose.
+    pub accounting: Accounting,
+    /// Warnings.
+    pub warnings: Vec<String>,
+    /// Wall time (seconds).
+    pub seconds: f64,
+    /// Print every validated front member (else at most 25 rows).
+    #[serde(skip)]
+    pub full: bool,
+}
+
+/// Run the optimisation of `cfg` (see the module doc).
+pub fn run(cfg: &LoopConfig, s: &OptimizeSettings) -> Result<OptimizeRun, OptimizeError> {
+    run_with_progress(cfg, s, &|_| {})
+}
+
+/// [`run`] with a progress callback (search evaluations done so far).
+pub fn run_with_progress(
+    cfg: &LoopConfig,
+    s: &OptimizeSettings,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<OptimizeRun, OptimizeError> {
+    let t0 = Instant::now();
+    let oc = s.check(cfg)?;
+    let (cfg_w, window) = size_window(cfg, &oc)?;
+    let ev = Evaluator::new(&cfg_w, &oc)?;
+    let val = Evaluator::for_seeds(&cfg_w, &oc, &oc.validation_seeds)?;
+    let r = optimize(
+        &ev,
+        &SearchOptions {
+            time_limit: s.time_limit.map(Duration::from_secs_f64),
+            progress,
+        },
+    );
+    let reference = oc.reference_point(cfg.timing.time_unit.seconds());
+    let mut v = validate::validate(&r, &val, s.layers, reference);
+    v.seeds = oc.validation_seeds.clone();
+    let pick = validate::pick(&v, &s.costs);
+    // The settings chosen on validation figures (and the baselines) on the hold-out seeds.
+    let hold = Evaluator::for_seeds(&cfg_w, &oc, &oc.holdout_seeds)?;
+    let mut marked: Vec<usize> = [v.knee, pick, v.heuristic, v.hagglund]
+        .into_iter()
+        .flatten()
+        .collect();
+    marked.sort_unstable();
+    marked.dedup();
+    let hs: Vec<_> = marked.iter().map(|&k| v.candidates[k].setting).collect();
+    for (k, f) in marked.iter().zip(validate::evaluate_all(&hold, &hs)) {
+        v.candidates[*k].holdout = Some(f);
+    }
+    v.holdout_seeds = oc.holdout_seeds.clone();
+    v.holdout_baseline_reversals_per_hour = hold.baseline_reversals_per_hour();
+    let rule = if s.costs.variability_per_hour.is_some() || s.costs.max_reversals_per_hour.is_some()
+    {
+        Rule::CostWeightedPick
+    } else {
+        Rule::Knee
+    };
+    let mut warnings = window.warnings.clone();
+    let training = ScenarioSummary::of(&ev);
+    let thin = training
+        .iter()
+        .chain(&v.scenarios)
+        .map(|x| x.periods)
+        .fold(f64::INFINITY, f64::min);
+    if thin < crate::optimize::window::THIN_PERIODS / 2.0 && window.warnings.is_empty() {
+        warnings.push(format!(
+            "a scenario's scored window holds only {thin} knocker-off periods: its reversal rates rest on few events"
+        ));
+    }
+    if r.timed_out {
+        warnings.push(
+            "the search was stopped by the time limit: results depend on the machine's speed"
+                .into(),
+        );
+    }
+    let accounting = Accounting {
+        search_evaluations: r.evaluations.len(),
+        search_rollouts: r.evaluations.len() * ev.scenarios.len(),
+        baseline_rollouts: oc_seeds_rounds(&window, oc.seeds.len())
+            + ev.scenarios.len()
+            + val.scenarios.len()
+            + hold.scenarios.len(),
+        validated_settings: v.candidates.len(),
+        validation_rollouts: v.candidates.len() * val.scenarios.len(),
+        holdout_rollouts: marked.len() * hold.scenarios.len(),
+    };
+    Ok(OptimizeRun {
+        software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+        problem: s.source.clone(),
+        loop_name: cfg.name.clone(),
+        time_unit: cfg.timing.time_unit.name().to_string(),
+        h: cfg.timing.h,
+        optimizer: oc,
+        costs: s.costs,
+        window,
+        training,
+        search: r,
+        validation: v,
+        pick,
+        rule,
+        accounting,
+        warnings,
+        seconds: t0.elapsed().as_secs_f64(),
+        full: false,
+    })
+}
+
+/// Knocker-off rollouts of the window sizing: one per training seed and measuring round.
+fn oc_seeds_rounds(w: &WindowReport, seeds: usize) -> usize {
+    seeds * (1 + w.rounds)
+}
+
+/// Hourly cost of the knocker-off loop under `c` on the validation scenarios.
+fn off_cost(v: &Validation, c: &Costs) -> f64 {
+    c.per_1000_reversals * v.baseline_reversals_per_hour / 1000.0
+        + c.variability_per_hour.unwrap_or(0.0)
+}
+
+impl OptimizeRun {
+    /// The recommended setting (position in `validation.candidates`): the cost-weighted
+    /// pick when a quality value or a reversal budget was given, else the knee of the
+    /// validated front. None: no knocker.
+    pub fn recommended(&self) -> Option<usize> {
+        match self.rule {
+            Rule::CostWeightedPick => self.pick,
+            Rule::Knee => self.validation.knee,
+        }
+    }
+
+    /// The candidate at position `k`.
+    pub fn candidate(&self, k: usize) -> &Candidate {
+        &self.validation.candidates[k]
+    }
+
+    /// The figures reported for candidate `k`: its hold-out figures where it has them (the
+    /// marked settings), else its validation figures.
+    pub fn reported(&self, k: usize) -> &validate::Figures {
+        let c = self.candidate(k);
+        c.holdout.as_ref().unwrap_or(&c.validation)
+    }
+
+    /// Hourly cost of candidate `k` under the run's costs (its reported figures).
+    pub fn hourly_cost(&self, k: usize) -> f64 {
+        validate::hourly_cost(self.reported(k), &self.costs)
+    }
+
+    /// Labels of the marked candidates: position -> labels.
+    pub fn marks(&self) -> Vec<(usize, String)> {
+        let v = &self.validation;
+        let mut m = Vec::new();
+        if let Some(i) = v.heuristic {
+            m.push((i, "paper heuristic".to_string()));
+        }
+        if let Some(i) = v.hagglund {
+            m.push((i, "Hägglund defaults".to_string()));
+        }
+        if let Some(i) = v.knee {
+            m.push((i, "knee".to_string()));
+        }
+        if let Some(i) = self.pick {
+            m.push((i, "cost-weighted pick".to_string()));
+        }
+        m
+    }
+
+    /// The candidates in report order: validated front by validation ISE ratio, then the
+    /// not-confirmed ones by validation ISE ratio.
+    pub fn report_order(&self) -> Vec<usize> {
+        let v = &self.validation;
+        let mut rest: Vec<usize> = (0..v.candidates.len())
+            .filter(|k| !v.front.contains(k))
+            .collect();
+        rest.sort_by(|&a, &b| {
+            v.candidates[a]
+                .validation
+                .ise_ratio
+                .mean
+                .total_cmp(&v.candidates[b].validation.ise_ratio.mean)
+                .then(a.cmp(&b))
+        });
+        v.front.iter().copied().chain(rest).collect()
+    }
+
+    /// `front.csv`: every validated candidate with training and validation figures.
+    pub fn front_csv(&self) -> String {
+        let h = self.h;
+        let marks = self.marks();
+        let mut s = String::from(
+            "index,a,tau_samples,hk_samples,tau,hk,confirmed,training_front,train_ise_ratio,val_ise_ratio,val_ise_ratio_p10,val_ise_ratio_p90,val_ise_ratio_ci90_lo,val_ise_ratio_ci90_hi,train_reversals_per_hour,val_reversals_per_hour,val_reversals_per_hour_p10,val_reversals_per_hour_p90,val_reversals_per_hour_ci90_lo,val_reversals_per_hour_ci90_hi,train_travel_per_hour,val_travel_per_hour,val_travel_per_hour_p10,val_travel_per_hour_p90,energy,val_reversal_events,val_status,marks,note\n",
+        );
+        let num = |x: f64| {
+            if x == f64::MAX || !x.is_finite() {
+                String::new()
+            } else {
+                x.to_string()
+            }
+        };
+        for k in self.report_order() {
+            let c = self.candidate(k);
+            let t = &c.training;
+            let f = &c.validation;
+            let labels: Vec<&str> = marks
+                .iter()
+                .filter(|(i, _)| *i == k)
+                .map(|(_, l)| l.as_str())
+                .collect();
+            s += &format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                c.index,
+                c.setting.a,
+                c.setting.tau,
+                c.setting.hk,
+                c.setting.tau as f64 * h,
+                c.setting.hk as f64 * h,
+                if c.confirmed { "yes" } else { "not confirmed" },
+                c.training_front,
+                num(t.ise_ratio),
+                num(f.ise_ratio.mean),
+                num(f.ise_ratio.p10),
+                num(f.ise_ratio.p90),
+                num(f.ise_ratio.ci90[0]),
+                num(f.ise_ratio.ci90[1]),
+                num(t.reversals_per_hour),
+                num(f.reversals_per_hour.mean),
+                num(f.reversals_per_hour.p10),
+                num(f.reversals_per_hour.p90),
+                num(f.reversals_per_hour.ci90[0]),
+                num(f.reversals_per_hour.ci90[1]),
+                num(t.travel_per_hour),
+                num(f.travel_per_hour.mean),
+                num(f.travel_per_hour.p10),
+                num(f.travel_per_hour.p90),
+                f.energy,
+                f.reversal_events,
+                status_text(&f.status),
+                labels.join("; "),
+                c.note.as_deref().unwrap_or("").replace(',', ";"),
+            );
+        }
+        s
+    }
+
+    /// A search result whose evaluations are the validated candidates with their validation
+    /// figures and whose front is the validated front (for the front figure).
+    pub fn validated_view(&self) -> SearchResult {
+        let v = &self.validation;
+        let evaluations: Vec<Evaluation> = v
+            .candidates
+            .iter()
+            .enumerate()
+            .map(|(k, c)| Evaluation {
+                setting: c.setting,
+                ise_ratio: c.validation.ise_ratio.mean,
+                reversals_per_hour: c.validation.reversals_per_hour.mean,
+                travel_per_hour: c.validation.travel_per_hour.mean,
+                energy: c.validation.energy,
+                saturated_fraction: 0.0,
+                status: c.validation.status.clone(),
+                index: k,
+            })
+            .collect();
+        SearchResult {
+            evaluations,
+            front: v.front.clone(),
+            hypervolume: v.hypervolume,
+            reference: self.search.reference,
+            knee: v.knee,
+            heuristic: v.heuristic,
+            hagglund: v.hagglund,
+            baseline_reversals_per_hour: v.baseline_reversals_per_hour,
+            hv_by_budget: Vec::new(),
+            timed_out: self.search.timed_out,
+            solver_iterations: self.search.solver_iterations,
+        }
+    }
+
+    /// Write `front.csv`, `evaluations.csv` (the search's training evaluations),
+    /// `result.json` and the front figure (`front.svg` or `.png`) into `dir`; returns the
+    /// names written.
+    pub fn write_dir(&self, dir: &Path, fmt: Format) -> Result<Vec<String>, OptimizeError> {
+        std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        let w = |name: &str, text: String| write_atomic(&dir.join(name), text.as_bytes());
+        w("front.csv", self.front_csv())?;
+        let all: Vec<&Evaluation> = self.search.evaluations.iter().collect();
+        w("evaluations.csv", evaluations_csv(&all, self.h))?;
+        write_json(&dir.join("result.json"), self)?;
+        let ext = fmt.ext();
+        let fig = front_figure(
+            &self.validated_view(),
+            &self.loop_name,
+            &self.time_unit,
+            &self.marks(),
+        );
+        save(&fig, &dir.join(format!("front.{ext}")))?;
+        Ok(vec![
+            "front.csv".into(),
+            "evaluations.csv".into(),
+            "result.json".into(),
+            format!("front.{ext}"),
+        ])
+    }
+}
+
+fn status_text(s: &Status) -> String {
+    match s {
+        Status::Ok => "ok".to_string(),
+        Status::Diverged(m) => format!("diverged: {}", m.replace(',', ";")),
+        Status::Saturated => "saturated".into(),
+        Status::OverWearLimit => "over wear limit".into(),
+    }
+}
+
+/// The search's evaluations as CSV (training figures).
+pub fn evaluations_csv(evs: &[&Evaluation], h: f64) -> String {
+    let mut s = String::from(
+        "index,a,tau_samples,hk_samples,tau,hk,ise_ratio,ise_reduction,reversals_per_hour,travel_per_hour,energy,saturated_fraction,status\n",
+    );
+    let num = |x: f64| {
+        if x == f64::MAX {
+            String::new()
+        } else {
+            x.to_string()
+        }
+    };
+    for e in evs {
+        s += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            e.index,
+            e.setting.a,
+            e.setting.tau,
+            e.setting.hk,
+            e.setting.tau as f64 * h,
+            e.setting.hk as f64 * h,
+            num(e.ise_ratio),
+            num(1.0 / e.ise_ratio),
+            num(e.reversals_per_hour),
+            num(e.travel_per_hour),
+            e.energy,
+            e.saturated_fraction,
+            status_text(&e.status)
+        );
+    }
+    s
+}
+
+fn seeds_text(s: &[u64]) -> String {
+    if s.len() > 2 && s.windows(2).all(|w| w[1] == w[0].wrapping_add(1)) {
+        format!("{}..={}", s[0], s[s.len() - 1])
+    } else {
+        format!("{s:?}")
+    }
+}
+
+fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    })
+}
+
+impl fmt::Display for OptimizeRun {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let u = &self.time_unit;
+        let h = self.h;
+        let oc = &self.optimizer;
+        let v = &self.validation;
+        let a = &self.accounting;
+        writeln!(
+            f,
+            "optimize {} ({}): {} evaluations on {} training scenario(s), validated on {} in {:.2} s{}",
+            self.loop_name,
+            self.problem,
+            a.search_evaluations,
+            self.training.len(),
+            v.scenarios.len(),
+            self.seconds,
+            if self.search.timed_out {
+                " (search stopped by the time limit)"
+            } else {
+                ""
+            }
+        )?;
+        writeln!(
+            f,
+            "box: a in [{:.4}, {:.4}] %, tau in [{}, {}], hk in [{}, {}] samples (h = {h} {u}){}{}",
+            oc.a_min,
+            oc.a_max,
+            oc.tau_min,
+            oc.tau_max,
+            oc.hk_min,
+            oc.hk_max,
+            oc.max_energy
+                .map_or(String::new(), |e| format!(", a·tau <= {e}")),
+            oc.max_reversals_per_hour
+                .map_or(String::new(), |e| format!(", reversals <= {e}/h"))
+        )?;
+        writeln!(
+            f,
+            "seeds: training {} (the search sees only these), validation {} (every figure below marked 'val' comes from these)",
+            seeds_text(&oc.seeds),
+            seeds_text(&oc.validation_seeds)
+        )?;
+        let w = &self.window;
+        let (tp0, tp1) = range(self.training.iter().map(|s| s.periods));
+        let (vp0, vp1) = range(v.scenarios.iter().map(|s| s.periods));
+        writeln!(
+            f,
+            "scored window: {} samples ({:.3} h){}; knocker-off limit-cycle periods per scenario: training {}-{}, validation {}-{} (reversal events twice that)",
+            w.samples,
+            w.hours,
+            if w.lengthened {
+                format!(
+                    ", lengthened from the problem's {} samples ({:.3} h, {} periods) to hold {} periods",
+                    w.problem_samples,
+                    w.problem_hours,
+                    fmt_num(w.problem_periods),
+                    fmt_num(w.min_periods)
+                )
+            } else {
+                String::new()
+            },
+            fmt_num(tp0),
+            fmt_num(tp1),
+            fmt_num(vp0),
+            fmt_num(vp1)
+        )?;
+        writeln!(
+            f,
+            "rollouts: search {} ({} evaluations x {} scenarios), validation {} ({} settings x {} scenarios), knocker-off {}",
+            a.search_rollouts,
+            a.search_evaluations,
+            self.training.len(),
+            a.validation_rollouts,
+            a.validated_settings,
+            v.scenarios.len(),
+            a.baseline_rollouts
+        )?;
+        for x in &self.warnings {
+            writeln!(f, "warning: {x}")?;
+        }
+        let nc = v.candidates.iter().filter(|c| !c.confirmed).count();
+        let tf = v.candidates.iter().filter(|c| c.training_front).count();
+        let tf_conf = v
+            .candidates
+            .iter()
+            .filter(|c| c.training_front && c.confirmed)
+            .count();
+        writeln!(
+            f,
+            "front: {} of {} training-front settings confirmed on validation; validated front {} settings ({} validated, {} not confirmed); hypervolume: training {:.6e}, validation {:.6e} (reference ISE ratio {}, {} reversals/h, energy {})",
+            tf_conf,
+            tf,
+            v.front.len(),
+            v.candidates.len(),
+            nc,
+            self.search.hypervolume,
+            v.hypervolume,
+            fmt_num(self.search.reference[0]),
+            fmt_num(self.search.reference[1]),
+            fmt_num(self.search.reference[2])
+        )?;
+        let infeasible = self
+            .search
+            .evaluations
+            .iter()
+            .filter(|e| e.status != Status::Ok)
+            .count();
+        if infeasible > 0 {
+            writeln!(
+                f,
+                "{infeasible} evaluation(s) infeasible in training (diverged, saturated or over the wear limit): see evaluations.csv"
+            )?;
+        }
+        let ms = self.marks();
+        writeln!(
+            f,
+            "\n{:<5} {:>9} {:>24} {:>9} {:>20} {:>10} {:>9} {:>9} {:>7} {:>7}  marks",
+            "",
+            "train ISE",
+            "val ISE ratio [p10-p90]",
+            "train r/h",
+            "val rev/h [p10-p90]",
+            "val trav/h",
+            "a·tau",
+            "a %",
+            "tau",
+            "hk"
+        )?;
+        let row = |f: &mut fmt::Formatter<'_>, k: usize, tag: &str| -> fmt::Result {
+            let c = self.candidate(k);
+            let x = &c.validation;
+            let labels: Vec<&str> = ms
+                .iter()
+                .filter(|(i, _)| *i == k)
+                .map(|(_, l)| l.as_str())
+                .collect();
+            let val_ise = if x.status == Status::Ok || x.ise_ratio.mean != f64::MAX {
+                format!(
+                    "{:.4} [{:.4}-{:.4}]",
+                    x.ise_ratio.mean, x.ise_ratio.p10, x.ise_ratio.p90
+                )
+            } else {
+                "-".into()
+            };
+            let val_rev = if x.reversals_per_hour.mean != f64::MAX {
+                format!(
+                    "{:.0} [{:.0}-{:.0}]",
+                    x.reversals_per_hour.mean, x.reversals_per_hour.p10, x.reversals_per_hour.p90
+                )
+            } else {
+                "-".into()
+            };
+            writeln!(
+                f,
+                "{:<5} {:>9.4} {:>24} {:>9.1} {:>20} {:>10.1} {:>9.4} {:>9.4} {:>7} {:>7}  {}",
+                tag,
+                c.training.ise_ratio,
+                val_ise,
+                c.training.reversals_per_hour,
+                val_rev,
+                x.travel_per_hour.mean,
+                x.energy,
+                c.setting.a,
+                format!("{}{u}", fmt_num(c.setting.tau as f64 * h)),
+                format!("{}{u}", fmt_num(c.setting.hk as f64 * h)),
+                labels.join(", ")
+            )
+        };
+        let limit = if self.full { usize::MAX } else { 25 };
+        let n = v.front.len();
+        let shown: Vec<usize> = if n <= limit {
+            v.front.clone()
+        } else {
+            let mut s: Vec<usize> = (0..limit)
+                .map(|k| v.front[k * (n - 1) / (limit - 1)])
+                .collect();
+            for (i, _) in &ms {
+                if v.front.contains(i) && !s.contains(i) {
+                    s.push(*i);
+                }
+            }
+            s.sort_by(|a, b| {
+                v.candidates[*a]
+                    .validation
+                    .ise_ratio
+                    .mean
+                    .total_cmp(&v.candidates[*b].validation.ise_ratio.mean)
+            });
+            s
+        };
+        for &k in &shown {
+            row(f, k, "front")?;
+        }
+        if shown.len() < n {
+            writeln!(
+                f,
+                "... {} of {} validated front members shown (--full for all; front.csv has every one)",
+                shown.len(),
+                n
+            )?;
+        }
+        for (i, l) in &ms {
+            if !v.front.contains(i) {
+                row(f, *i, "n.c.")?;
+                writeln!(
+                    f,
+                    "      ^ {l} is not confirmed: {}",
+                    self.candidate(*i).note.as_deref().unwrap_or("")
+                )?;
+            }
+        }
+        writeln!(
+            f,
+            "{:<5} {:>9.4} {:>24} {:>9.1} {:>20} {:>10} {:>9} {:>9} {:>7} {:>7}  knocker off",
+            "off",
+            1.0,
+            "1",
+            self.search.baseline_reversals_per_hour,
+            format!("{:.0}", v.baseline_reversals_per_hour),
+            "-",
+            0,
+            "-",
+            "-",
+            "-"
+        )?;
+        if nc > 0 {
+            writeln!(
+                f,
+                "{nc} validated setting(s) not confirmed (dominated on the validation scenarios): in front.csv as 'not confirmed'"
+            )?;
+        }
+        writeln!(f)?;
+        let line = |f: &mut fmt::Formatter<'_>, label: &str, k: usize| -> fmt::Result {
+            let x = self.candidate(k);
+            let fig = self.reported(k);
+            write!(
+                f,
+                "{label}: a = {:.4}%, tau = {} samples ({} {u}), hk = {} samples ({} {u}): on {} hold-out seeds ISE ratio {:.4} (90% interval {:.4}-{:.4}; per seed p10-p90 {:.4}-{:.4}), {:.0} reversals/h (p10-p90 {:.0}-{:.0}); validation {:.4}, {:.0}/h; training {:.4}, {:.0}/h",
+                x.setting.a,
+                x.setting.tau,
+                fmt_num(x.setting.tau as f64 * h),
+                x.setting.hk,
+                fmt_num(x.setting.hk as f64 * h),
+                v.holdout_seeds.len(),
+                fig.ise_ratio.mean,
+                fig.ise_ratio.ci90[0],
+                fig.ise_ratio.ci90[1],
+                fig.ise_ratio.p10,
+                fig.ise_ratio.p90,
+                fig.reversals_per_hour.mean,
+                fig.reversals_per_hour.p10,
+                fig.reversals_per_hour.p90,
+                x.validation.ise_ratio.mean,
+                x.validation.reversals_per_hour.mean,
+                x.training.ise_ratio,
+                x.training.reversals_per_hour,
+            )
+        };
+        let c = &self.costs;
+        match self.pick {
+            Some(k) => {
+                line(f, "cost-weighted pick", k)?;
+                if c.max_reversals_per_hour.is_none() {
+                    write!(
+                        f,
+                        "; cost {:.4}/h (knocker off {:.4}/h)",
+                        self.hourly_cost(k),
+                        off_cost(v, c)
+                    )?;
+                }
+                writeln!(f)?;
+            }
+            None => writeln!(
+                f,
+                "cost-weighted pick: no knocker (every validated front setting costs more than it saves under the given costs)"
+            )?,
+        }
+        if let Some(k) = v.knee {
+            line(f, "knee", k)?;
+            writeln!(f)?;
+        }
+        writeln!(
+            f,
+            "(knee and pick are chosen on the validation seeds and reported on hold-out seeds {} that neither the search nor the choice saw)",
+            seeds_text(&v.holdout_seeds)
+        )?;
+        match self.rule {
+            Rule::CostWeightedPick => writeln!(f, "recommended: the cost-weighted pick")?,
+            Rule::Knee => writeln!(
+                f,
+                "recommended: the knee (no --variability-cost or --reversal-budget given; give the value of quality to trade it against wear)"
+            )?,
+        }
+        Ok(())
+    }
+}

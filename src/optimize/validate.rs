@@ -1,0 +1,477 @@
+//! Out-of-sample validation of a search's front.
+//!
+//! The search sees only the training scenarios; settings chosen there fit those noise
+//! sequences. [`validate`] re-simulates the candidates (the training front and the next
+//! non-dominated layers, so that a setting narrowly beaten on training noise gets its chance,
+//! and the marked settings: the paper's heuristic and Hägglund's defaults) on validation
+//! scenarios whose seeds the search never saw, and reports for each the validation ISE ratio
+//! (pooled: total knocker ISE over total knocker-off ISE), the reversal and travel rates (arithmetic), their 10th-90th
+//! percentiles over the scenarios and a 90 % bootstrap interval of the mean. The validated
+//! front is the non-dominated set on those figures; candidates off it stay listed as "not
+//! confirmed" with the reason. Knee and cost-weighted pick are chosen on validation figures.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::metrics::Metrics;
+use crate::optimize::objective::{Evaluation, Evaluator, Status};
+use crate::optimize::pareto::{dominates, hypervolume_3d, knee, non_dominated};
+use crate::optimize::search::{Costs, SearchResult};
+use crate::problem::KnockerSetting;
+
+/// Mean and spread of one figure over the validation scenarios.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Mean (geometric for ISE ratios, arithmetic for rates).
+    pub mean: f64,
+    /// 10th percentile over the scenarios.
+    pub p10: f64,
+    /// 90th percentile over the scenarios.
+    pub p90: f64,
+    /// 90 % bootstrap interval of the mean (5th and 95th percentiles of 1000 resamples of
+    /// the scenarios, drawn from a fixed seed).
+    pub ci90: [f64; 2],
+}
+
+/// A setting's figures on the validation scenarios.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Figures {
+    /// `ISE_knocker / ISE_PI`: `mean` is the pooled ratio `sum ISE_knocker / sum ISE_PI`
+    /// over the validation scenarios (the expected variability of the next hour relative to
+    /// the knocker-off loop), its interval resamples scenarios; p10/p90 are percentiles of
+    /// the per-scenario ratios.
+    pub ise_ratio: Spread,
+    /// Geometric mean of the per-scenario ratios (for comparison: dominated by the rare
+    /// scenarios where the knocker parks the stem and the ratio falls a hundredfold).
+    pub ise_ratio_geometric: f64,
+    /// Stem reversals per hour.
+    pub reversals_per_hour: Spread,
+    /// Stem travel per hour (% of span per hour).
+    pub travel_per_hour: Spread,
+    /// Stem reversals counted over all validation scenarios.
+    pub reversal_events: u64,
+    /// Pulse energy `a * tau` (exact, % x time units).
+    pub energy: f64,
+    /// Feasibility on the validation scenarios.
+    pub status: Status,
+}
+
+impl Figures {
+    /// Objective vector `[ise_ratio, reversals_per_hour, energy]` when feasible.
+    pub fn objectives(&self) -> Option<[f64; 3]> {
+        (self.status == Status::Ok).then_some([
+            self.ise_ratio.mean,
+            self.reversals_per_hour.mean,
+            self.energy,
+        ])
+    }
+}
+
+/// One validated setting.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Candidate {
+    /// Index of the setting in the search's evaluations.
+    pub index: usize,
+    /// The setting.
+    pub setting: KnockerSetting,
+    /// Whether it is on the training front.
+    pub training_front: bool,
+    /// Its training figures (the search's evaluation).
+    pub training: Evaluation,
+    /// Its validation figures.
+    pub validation: Figures,
+    /// Its figures on the hold-out seeds (the marked settings only: knee, pick, heuristic,
+    /// Hägglund's defaults); chosen on validation figures, reported on these.
+    pub holdout: Option<Figures>,
+    /// On the validated front.
+    pub confirmed: bool,
+    /// Why it is not confirmed (None when confirmed).
+    pub note: Option<String>,
+}
+
+/// A validation scenario's knocker-off figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioSummary {
+    /// Description.
+    pub label: String,
+    /// Noise seed.
+    pub seed: u64,
+    /// Knocker-off ISE.
+    pub knocker_off_ise: f64,
+    /// Knocker-off reversals per hour.
+    pub knocker_off_reversals_per_hour: f64,
+    /// Knocker-off stem reversals in the scored window.
+    pub knocker_off_reversals: u64,
+    /// Knocker-off limit-cycle periods in the scored window (half the reversals).
+    pub periods: f64,
+    /// Scored window (hours).
+    pub window_hours: f64,
+}
+
+impl ScenarioSummary {
+    /// The summaries of an evaluator's scenarios.
+    pub fn of(ev: &Evaluator) -> Vec<ScenarioSummary> {
+        ev.scenarios
+            .iter()
+            .map(|s| ScenarioSummary {
+                label: s.label.clone(),
+                seed: s.seed,
+                knocker_off_ise: s.baseline.ise,
+                knocker_off_reversals_per_hour: s.baseline.reversals_per_hour,
+                knocker_off_reversals: s.baseline.reversals,
+                periods: s.baseline.reversals as f64 / 2.0,
+                window_hours: s.baseline.window_hours,
+            })
+            .collect()
+    }
+}
+
+/// The validation of a search.
+#[derive(Debug, Clone, Serialize)]
+pub struct Validation {
+    /// Validation seeds.
+    pub seeds: Vec<u64>,
+    /// Hold-out seeds.
+    pub holdout_seeds: Vec<u64>,
+    /// Mean knocker-off reversal rate on the hold-out scenarios.
+    pub holdout_baseline_reversals_per_hour: f64,
+    /// Validation scenarios with their knocker-off figures.
+    pub scenarios: Vec<ScenarioSummary>,
+    /// Every validated setting.
+    pub candidates: Vec<Candidate>,
+    /// Positions in `candidates` of the validated front, sorted by validation ISE ratio.
+    pub front: Vec<usize>,
+    /// Position of the knee of the validated front.
+    pub knee: Option<usize>,
+    /// Position of the paper's heuristic.
+    pub heuristic: Option<usize>,
+    /// Position of Hägglund's defaults.
+    pub hagglund: Option<usize>,
+    /// Mean knocker-off reversal rate on the validation scenarios.
+    pub baseline_reversals_per_hour: f64,
+    /// Hypervolume of the validated front (same reference as the search's).
+    pub hypervolume: f64,
+    /// Rollouts spent on validation (candidates x scenarios, plus the knocker-off runs).
+    pub rollouts: usize,
+}
+
+/// How many non-dominated layers of the training evaluations are validated by default.
+pub const DEFAULT_LAYERS: usize = 2;
+/// Most candidates validated (the training front is always validated whole).
+pub const MAX_CANDIDATES: usize = 400;
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let x = p * (sorted.len() - 1) as f64;
+    let i = x.floor() as usize;
+    let j = (i + 1).min(sorted.len() - 1);
+    sorted[i] + (sorted[j] - sorted[i]) * (x - i as f64)
+}
+
+/// Mean and spread of `v`; `geometric`: of `ln v`, reported back on the linear scale.
+fn spread(v: &[f64], geometric: bool) -> Spread {
+    let t: Vec<f64> = if geometric {
+        v.iter().map(|x| x.ln()).collect()
+    } else {
+        v.to_vec()
+    };
+    let back = |x: f64| if geometric { x.exp() } else { x };
+    let n = t.len();
+    let mean = t.iter().sum::<f64>() / n as f64;
+    let mut s = t.clone();
+    s.sort_by(f64::total_cmp);
+    let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| (0..n).map(|_| t[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    Spread {
+        mean: back(mean),
+        p10: back(percentile(&s, 0.1)),
+        p90: back(percentile(&s, 0.9)),
+        ci90: [
+            back(percentile(&means, 0.05)),
+            back(percentile(&means, 0.95)),
+        ],
+    }
+}
+
+/// The pooled ratio of `(knocker, baseline)` ISE pairs with the percentiles of the
+/// per-scenario `ratios` and a bootstrap interval of the pooled ratio.
+fn pooled_spread(pairs: &[(f64, f64)], ratios: &[f64]) -> Spread {
+    let pool = |idx: &mut dyn Iterator<Item = usize>| {
+        let (mut k, mut b) = (0.0, 0.0);
+        for i in idx {
+            k += pairs[i].0;
+            b += pairs[i].1;
+        }
+        if b > 0.0 { k / b } else { 1.0 }
+    };
+    let n = pairs.len();
+    let mut s = ratios.to_vec();
+    s.sort_by(f64::total_cmp);
+    let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| {
+            let draws: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
+            pool(&mut draws.into_iter())
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    Spread {
+        mean: pool(&mut (0..n)),
+        p10: percentile(&s, 0.1),
+        p90: percentile(&s, 0.9),
+        ci90: [percentile(&means, 0.05), percentile(&means, 0.95)],
+    }
+}
+
+/// Seed of the bootstrap resampling (fixed: the intervals are deterministic).
+const BOOTSTRAP_SEED: u64 = 0x6b6e_6f63_6b6f_7074;
+/// Bootstrap resamples per interval.
+const BOOTSTRAP_RESAMPLES: usize = 1000;
+
+/// Figures of setting `s` from its per-scenario results on `ev`.
+pub fn figures(ev: &Evaluator, s: KnockerSetting, per: &[Result<Metrics, String>]) -> Figures {
+    let e = ev.combine(s, 0, per);
+    let ok: Vec<(&Metrics, f64)> = per
+        .iter()
+        .zip(&ev.scenarios)
+        .filter_map(|(r, sc)| {
+            r.as_ref().ok().map(|m| {
+                let ratio = if sc.baseline.ise > 0.0 {
+                    m.ise / sc.baseline.ise
+                } else if m.ise == 0.0 {
+                    1.0
+                } else {
+                    f64::INFINITY
+                };
+                (m, ratio)
+            })
+        })
+        .collect();
+    let nan = Spread {
+        mean: f64::MAX,
+        p10: f64::MAX,
+        p90: f64::MAX,
+        ci90: [f64::MAX; 2],
+    };
+    if ok.len() != per.len() {
+        return Figures {
+            ise_ratio: nan,
+            ise_ratio_geometric: f64::MAX,
+            reversals_per_hour: nan,
+            travel_per_hour: nan,
+            reversal_events: 0,
+            energy: e.energy,
+            status: e.status,
+        };
+    }
+    let ise: Vec<f64> = ok.iter().map(|x| x.1).collect();
+    let rev: Vec<f64> = ok.iter().map(|x| x.0.reversals_per_hour).collect();
+    let tr: Vec<f64> = ok.iter().map(|x| x.0.travel_per_hour).collect();
+    let pairs: Vec<(f64, f64)> = ok
+        .iter()
+        .zip(&ev.scenarios)
+        .map(|(x, sc)| (x.0.ise, sc.baseline.ise))
+        .collect();
+    Figures {
+        ise_ratio: pooled_spread(&pairs, &ise),
+        ise_ratio_geometric: spread(&ise, true).mean,
+        reversals_per_hour: spread(&rev, false),
+        travel_per_hour: spread(&tr, false),
+        reversal_events: ok.iter().map(|x| x.0.reversals).sum(),
+        energy: e.energy,
+        status: e.status,
+    }
+}
+
+/// Evaluate `settings` on every scenario of `ev` (in parallel over settings x scenarios;
+/// the result does not depend on the thread count).
+pub fn evaluate_all(ev: &Evaluator, settings: &[KnockerSetting]) -> Vec<Figures> {
+    let n = ev.scenarios.len();
+    let per: Vec<Result<Metrics, String>> = (0..settings.len() * n)
+        .into_par_iter()
+        .map(|k| ev.run_one(k % n, settings[k / n]))
+        .collect();
+    settings
+        .iter()
+        .enumerate()
+        .map(|(i, s)| figures(ev, *s, &per[i * n..(i + 1) * n]))
+        .collect()
+}
+
+/// The first `layers` non-dominated layers of the feasible training evaluations that the
+/// knocker-off loop does not dominate (layer 1 is the training front), at most
+/// `max(front, cap)` settings, as indices into `r.evaluations`.
+fn layered_candidates(r: &SearchResult, layers: usize, cap: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = r.front.clone();
+    let off = [1.0, r.baseline_reversals_per_hour, 0.0];
+    let mut rest: Vec<(usize, [f64; 3])> = r
+        .evaluations
+        .iter()
+        .filter(|e| !r.front.contains(&e.index))
+        .filter_map(|e| e.objectives().map(|f| (e.index, f)))
+        .filter(|(_, f)| !dominates(&off, f))
+        .collect();
+    for _ in 1..layers {
+        if rest.is_empty() || out.len() >= cap {
+            break;
+        }
+        let pts: Vec<[f64; 3]> = rest.iter().map(|p| p.1).collect();
+        let nd = non_dominated(&pts);
+        let mut layer: Vec<usize> = nd.iter().map(|&i| rest[i].0).collect();
+        layer.sort_by(|&a, &b| {
+            r.evaluations[a]
+                .ise_ratio
+                .total_cmp(&r.evaluations[b].ise_ratio)
+                .then(a.cmp(&b))
+        });
+        layer.truncate(cap.saturating_sub(out.len()));
+        out.extend(&layer);
+        rest.retain(|p| !layer.contains(&p.0));
+    }
+    out
+}
+
+/// Validate the search result `r` on the validation scenarios `val` (see the module doc);
+/// `layers` non-dominated layers of the training evaluations are candidates.
+pub fn validate(
+    r: &SearchResult,
+    val: &Evaluator,
+    layers: usize,
+    reference: [f64; 3],
+) -> Validation {
+    let mut idx = layered_candidates(r, layers.max(1), MAX_CANDIDATES);
+    for m in [r.heuristic, r.hagglund].into_iter().flatten() {
+        if !idx.contains(&m) {
+            idx.push(m);
+        }
+    }
+    let settings: Vec<KnockerSetting> = idx.iter().map(|&i| r.evaluations[i].setting).collect();
+    let figs = evaluate_all(val, &settings);
+    let mut cands: Vec<Candidate> = idx
+        .iter()
+        .zip(figs)
+        .map(|(&i, f)| Candidate {
+            index: i,
+            setting: r.evaluations[i].setting,
+            training_front: r.front.contains(&i),
+            training: r.evaluations[i].clone(),
+            validation: f,
+            holdout: None,
+            confirmed: false,
+            note: None,
+        })
+        .collect();
+    let base_rev = val.baseline_reversals_per_hour();
+    let off = [1.0, base_rev, 0.0];
+    let feas: Vec<(usize, [f64; 3])> = cands
+        .iter()
+        .enumerate()
+        .filter_map(|(k, c)| c.validation.objectives().map(|f| (k, f)))
+        .collect();
+    let pts: Vec<[f64; 3]> = feas.iter().map(|p| p.1).collect();
+    let mut front: Vec<usize> = non_dominated(&pts)
+        .into_iter()
+        .map(|i| feas[i].0)
+        .filter(|&k| {
+            cands[k]
+                .validation
+                .objectives()
+                .is_some_and(|f| !dominates(&off, &f))
+        })
+        .collect();
+    front.sort_by(|&a, &b| {
+        cands[a]
+            .validation
+            .ise_ratio
+            .mean
+            .total_cmp(&cands[b].validation.ise_ratio.mean)
+            .then(a.cmp(&b))
+    });
+    for k in 0..cands.len() {
+        if front.contains(&k) {
+            cands[k].confirmed = true;
+            continue;
+        }
+        cands[k].note = Some(match cands[k].validation.objectives() {
+            None => format!("infeasible on validation: {:?}", cands[k].validation.status),
+            Some(f) if dominates(&off, &f) => {
+                "dominated by the knocker-off loop on validation".to_string()
+            }
+            Some(f) => {
+                let by = feas
+                    .iter()
+                    .find(|(_, g)| dominates(g, &f))
+                    .map(|(j, _)| cands[*j].index);
+                match by {
+                    Some(j) => format!("dominated on validation by evaluation {j}"),
+                    None => "dominated on validation".to_string(),
+                }
+            }
+        });
+    }
+    let fpts: Vec<[f64; 3]> = front
+        .iter()
+        .filter_map(|&k| cands[k].validation.objectives())
+        .collect();
+    let hv = hypervolume_3d(&fpts, reference);
+    let kn = knee(&fpts).map(|i| front[i]);
+    let pos = |m: Option<usize>| m.and_then(|i| cands.iter().position(|c| c.index == i));
+    Validation {
+        seeds: Vec::new(),
+        holdout_seeds: Vec::new(),
+        holdout_baseline_reversals_per_hour: f64::NAN,
+        scenarios: ScenarioSummary::of(val),
+        knee: kn,
+        heuristic: pos(r.heuristic),
+        hagglund: pos(r.hagglund),
+        rollouts: settings.len() * val.scenarios.len() + val.scenarios.len(),
+        candidates: cands,
+        front,
+        baseline_reversals_per_hour: base_rev,
+        hypervolume: hv,
+    }
+}
+
+/// Hourly cost of validation figures under `c`.
+pub fn hourly_cost(f: &Figures, c: &Costs) -> f64 {
+    c.per_1000_reversals * f.reversals_per_hour.mean / 1000.0
+        + c.variability_per_hour.unwrap_or(0.0) * f.ise_ratio.mean
+}
+
+/// The cost-weighted pick on the validated front (a position in `v.candidates`), or None
+/// when the knocker-off loop is cheaper (or, with a reversal budget, nothing fits in it).
+pub fn pick(v: &Validation, c: &Costs) -> Option<usize> {
+    let fig = |k: usize| &v.candidates[k].validation;
+    if let Some(budget) = c.max_reversals_per_hour {
+        return v
+            .front
+            .iter()
+            .copied()
+            .filter(|&k| fig(k).reversals_per_hour.mean <= budget)
+            .min_by(|&a, &b| {
+                fig(a)
+                    .ise_ratio
+                    .mean
+                    .total_cmp(&fig(b).ise_ratio.mean)
+                    .then(a.cmp(&b))
+            });
+    }
+    let off = c.per_1000_reversals * v.baseline_reversals_per_hour / 1000.0
+        + c.variability_per_hour.unwrap_or(0.0);
+    v.front
+        .iter()
+        .copied()
+        .min_by(|&a, &b| {
+            hourly_cost(fig(a), c)
+                .total_cmp(&hourly_cost(fig(b), c))
+                .then(a.cmp(&b))
+        })
+        .filter(|&k| hourly_cost(fig(k), c) < off)
+}
