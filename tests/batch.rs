@@ -19,7 +19,13 @@ fn study(dir: &Path) -> PathBuf {
         if p.extension().is_some_and(|x| x == "toml") {
             let t = std::fs::read_to_string(&p)
                 .unwrap()
-                .replace("budget = 200", "budget = 40");
+                // Small validation and hold-out sets and the problems' own windows keep
+                // these integrity tests quick (the CSTR rollouts dominate); validation
+                // itself is tested in tests/validation.rs.
+                .replace(
+                    "budget = 200",
+                    "budget = 40\nvalidation_seeds = [100, 101]\nholdout_seeds = [200, 201]\nmin_periods = 0",
+                );
             std::fs::write(inp.join(p.file_name().unwrap()), t).unwrap();
         }
     }

@@ -165,7 +165,10 @@ fn optimize_writes_front_and_reproducible_json() {
     };
     let a = dir.path().join("a");
     let s = run(&a);
-    assert!(s.contains("80 evaluations on 2 scenario(s)"), "{s}");
+    assert!(
+        s.contains("80 evaluations on 2 training scenario(s), validated on 16"),
+        "{s}"
+    );
     assert!(s.contains("knocker off"));
     assert!(s.contains("cost-weighted pick"));
     for f in ["front.csv", "evaluations.csv", "result.json", "front.svg"] {
@@ -175,7 +178,12 @@ fn optimize_writes_front_and_reproducible_json() {
         serde_json::from_str(&std::fs::read_to_string(a.join("result.json")).unwrap()).unwrap();
     assert_eq!(v["optimizer"]["budget"], 80);
     assert_eq!(v["optimizer"]["seeds"], serde_json::json!([0, 1]));
-    assert_eq!(v["scenarios"].as_array().unwrap().len(), 2);
+    assert_eq!(v["training"].as_array().unwrap().len(), 2);
+    assert_eq!(v["validation"]["scenarios"].as_array().unwrap().len(), 16);
+    assert_eq!(
+        v["optimizer"]["validation_seeds"],
+        serde_json::json!((2..18).collect::<Vec<u64>>())
+    );
     assert!(v["software"].as_str().unwrap().starts_with("knockopt "));
     let evals = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
     assert_eq!(evals.lines().count(), 81);
@@ -221,7 +229,7 @@ fn optimize_scenarios_spec() {
     assert!(
         String::from_utf8(o.stdout)
             .unwrap()
-            .contains("on 6 scenario(s)")
+            .contains("on 6 training scenario(s), validated on 48")
     );
     let o = knockopt()
         .arg("optimize")

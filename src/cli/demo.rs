@@ -85,15 +85,44 @@ pub fn run(a: Args) -> Result<(), String> {
             tau: p.tau_samples,
             hk: p.hk_samples,
         };
-        let c = evaluate(
-            &true_cfg,
-            &Exogenous::new(&true_cfg, true_cfg.seed),
-            Some(s),
-        )
-        .map_err(|e| e.to_string())?;
+        // The true loop on the optimiser's scored window: on the same hold-out seeds as the
+        // prediction (the gap is model error: estimated band, FOPTD fit, identified PI), and
+        // on the true loop's own single seed (the further gap is the noise of one window).
+        let mut tw = true_cfg.clone();
+        if let Some(n) = t.window_samples {
+            tw.timing.n_steps = tw.timing.k_score + n;
+        }
+        let (mut ik, mut ib, mut rev) = (0.0, 0.0, 0.0);
+        for &seed in &t.holdout_seeds {
+            let c =
+                evaluate(&tw, &Exogenous::new(&tw, seed), Some(s)).map_err(|e| e.to_string())?;
+            ik += c.knocker.ise;
+            ib += c.baseline.ise;
+            rev += c.knocker.reversals_per_hour;
+        }
+        let n = t.holdout_seeds.len().max(1) as f64;
+        let (true_ise, true_rev) = (ik / ib, rev / n);
+        let one =
+            evaluate(&tw, &Exogenous::new(&tw, tw.seed), Some(s)).map_err(|e| e.to_string())?;
         println!(
-            "\ncheck on the true loop (problems/level-d6.toml): the pick gives ISE_knocker/ISE_PI = {:.4} (predicted {:.4}) at {:.0} reversals/h (predicted {:.0})",
-            c.ise_ratio, p.ise_ratio, c.knocker.reversals_per_hour, p.reversals_per_hour
+            "\ncheck on the true loop (problems/level-d6.toml), on the {} hold-out seeds of the prediction: the {} gives ISE_knocker/ISE_PI = {:.4} (predicted {:.4}: model error {:+.0} %) at {:.0} reversals/h (predicted {:.0}: {:+.0} %)",
+            t.holdout_seeds.len(),
+            p.role,
+            true_ise,
+            p.ise_ratio,
+            100.0 * (true_ise / p.ise_ratio - 1.0),
+            true_rev,
+            p.reversals_per_hour,
+            100.0 * (true_rev / p.reversals_per_hour - 1.0)
+        );
+        println!(
+            "  on the true loop's own seed {} alone (one {:.2} h window): {:.4} at {:.0} reversals/h (noise of one window: {:+.0} % on the ISE ratio against the {}-seed figure)",
+            tw.seed,
+            one.knocker.window_hours,
+            one.ise_ratio,
+            one.knocker.reversals_per_hour,
+            100.0 * (one.ise_ratio / true_ise - 1.0),
+            t.holdout_seeds.len()
         );
     }
     println!(

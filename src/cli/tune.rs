@@ -132,6 +132,10 @@ pub struct Tuned {
     pub process: Option<String>,
     /// Output directory.
     pub dir: PathBuf,
+    /// Hold-out seeds the recommendation's figures come from (empty: no optimisation).
+    pub holdout_seeds: Vec<u64>,
+    /// Scored samples of the optimiser's window (None: no optimisation).
+    pub window_samples: Option<usize>,
 }
 
 /// Run.
@@ -227,6 +231,8 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
                 heuristic: None,
                 process: None,
                 dir: dir.clone(),
+                holdout_seeds: Vec::new(),
+                window_samples: None,
             });
         }
         Err(NoTune::Unsupported(reason)) => {
@@ -336,6 +342,8 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         pick,
         off_reversals: Some(off),
         dir: dir.clone(),
+        holdout_seeds: r.optimizer.holdout_seeds.clone(),
+        window_samples: Some(r.window.samples),
     })
 }
 

@@ -1,0 +1,107 @@
+//! Does more search fit the training noise harder? On `problems/third-order-sp1.toml` (4
+//! training seeds), `optimize::run` at budgets 100, 200, 500 and 2000 for 8 optimiser seeds;
+//! each run's reported front (the validated front) and, for comparison, its training front
+//! are re-simulated on 16 fresh noise seeds (neither training, validation nor hold-out) and
+//! scored by the hypervolume of the fresh figures on a log ISE scale: objectives
+//! `(ln ISE ratio, reversals/h, energy)` against the reference `(0, 2 x the knocker-off
+//! reversal rate... capped by the box's largest wear, the box's largest energy)`.
+//!
+//! `cargo run --release --example hv_by_budget` (about 3 minutes on 2 cores).
+
+use std::path::Path;
+
+use knockopt::optimize::objective::Evaluator;
+use knockopt::optimize::pareto::{hypervolume_3d, non_dominated};
+use knockopt::optimize::run::{OptimizeSettings, run};
+use knockopt::optimize::validate::evaluate_all;
+use knockopt::problem::{KnockerSetting, load};
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    (m, s)
+}
+
+/// Hypervolume of the fresh figures of `settings` on the log ISE scale.
+fn fresh_hv(fresh: &Evaluator, settings: &[KnockerSetting], reference: [f64; 3]) -> f64 {
+    let figs = evaluate_all(fresh, settings);
+    let pts: Vec<[f64; 3]> = figs
+        .iter()
+        .filter_map(|f| f.objectives())
+        .map(|o| [o[0].ln(), o[1], o[2]])
+        .collect();
+    let nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
+    hypervolume_3d(&nd, reference)
+}
+
+fn main() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/third-order-sp1.toml");
+    let cfg = load(&path).unwrap();
+    let budgets = [100usize, 200, 500, 2000];
+    let seeds: Vec<u64> = (0..8).collect();
+    let fresh_seeds: Vec<u64> = (2_000_000..2_000_016).collect();
+    let mut rows = Vec::new();
+    for &b in &budgets {
+        let (mut hv_val, mut hv_train, mut n_front, mut secs) = (vec![], vec![], vec![], vec![]);
+        for &seed in &seeds {
+            let s = OptimizeSettings {
+                overrides: knockopt::optimize::RawOptimize {
+                    budget: Some(b),
+                    seed: Some(seed),
+                    ..Default::default()
+                },
+                ..OptimizeSettings::default()
+            };
+            let r = run(&cfg, &s).unwrap();
+            let mut cw = cfg.clone();
+            cw.timing.n_steps = cw.timing.k_score + r.window.samples;
+            for f in &fresh_seeds {
+                assert!(
+                    !r.optimizer.seeds.contains(f)
+                        && !r.optimizer.validation_seeds.contains(f)
+                        && !r.optimizer.holdout_seeds.contains(f)
+                );
+            }
+            let fresh = Evaluator::for_seeds(&cw, &r.optimizer, &fresh_seeds).unwrap();
+            // Log ISE axis from 0 (no improvement); wear up to the box's largest (two
+            // reversals per shortest period); energy up to the box's largest.
+            let rp = r.search.reference;
+            let reference = [0.0, rp[1], rp[2]];
+            let val: Vec<KnockerSetting> = r
+                .validation
+                .front
+                .iter()
+                .map(|&k| r.validation.candidates[k].setting)
+                .collect();
+            let train: Vec<KnockerSetting> = r
+                .search
+                .front
+                .iter()
+                .map(|&i| r.search.evaluations[i].setting)
+                .collect();
+            hv_val.push(fresh_hv(&fresh, &val, reference));
+            hv_train.push(fresh_hv(&fresh, &train, reference));
+            n_front.push(val.len() as f64);
+            secs.push(r.seconds);
+        }
+        rows.push((
+            b,
+            mean_sd(&hv_val),
+            mean_sd(&hv_train),
+            mean_sd(&n_front),
+            mean_sd(&secs),
+        ));
+    }
+    println!(
+        "| budget | fresh HV of the reported (validated) front | fresh HV of the training front | validated front size | run seconds |"
+    );
+    println!("|---|---|---|---|---|");
+    for (b, v, t, n, s) in rows {
+        println!(
+            "| {b} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.0} ± {:.0} | {:.2} ± {:.2} |",
+            v.0, v.1, t.0, t.1, n.0, n.1, s.0, s.1
+        );
+    }
+    println!("(mean ± std over 8 optimiser seeds; 16 fresh noise seeds 2000000..2000015)");
+}
