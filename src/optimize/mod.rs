@@ -73,6 +73,10 @@ pub struct RawOptimize {
 
 /// Default number of validation seeds.
 pub const DEFAULT_VALIDATION_SEEDS: usize = 16;
+/// Largest evaluation budget (the front pass per round is quadratic in the archive).
+pub const MAX_BUDGET: usize = 100_000;
+/// Most integer `(tau, hk)` pairs a box may hold.
+pub const MAX_PAIRS: u64 = 1_000_000;
 /// Default number of hold-out seeds.
 pub const DEFAULT_HOLDOUT_SEEDS: usize = 32;
 /// Default number of training seeds.
@@ -225,6 +229,19 @@ impl OptimizeConfig {
         }
         if hk_max > 100_000 || tau_max > 100_000 {
             bad("hk_max", "tau and hk are limited to 100000 samples".into());
+        } else if tau_max >= tau_min && hk_max >= hk_min {
+            // Counted before any pair is built: the search enumerates them.
+            let pairs: u64 = (tau_min..=tau_max)
+                .map(|t| (hk_max as u64 + 1).saturating_sub(hk_min.max(t + 1) as u64))
+                .sum();
+            if pairs > MAX_PAIRS {
+                bad(
+                    "hk_max",
+                    format!(
+                        "the box holds {pairs} (tau, hk) pairs, more than {MAX_PAIRS}: narrow tau_max (now {tau_max}) or hk_max (now {hk_max})"
+                    ),
+                );
+            }
         }
         if let Some(e) = raw.max_energy {
             if !e.is_finite() || e <= 0.0 {
@@ -354,10 +371,10 @@ impl OptimizeConfig {
             );
         }
         let budget = raw.budget.unwrap_or(500);
-        if !(10..=10_000_000).contains(&budget) {
+        if !(10..=MAX_BUDGET).contains(&budget) {
             bad(
                 "budget",
-                format!("must be 10 to 10,000,000 evaluations, got {budget}"),
+                format!("must be 10 to {MAX_BUDGET} evaluations, got {budget}"),
             );
         }
         if let Some(r) = raw.reference
