@@ -412,8 +412,16 @@ impl OptimizeRun {
                 .filter(|(i, _)| *i == k)
                 .map(|(_, l)| l.as_str())
                 .collect();
+            // mean, p10, p90 and (with `ci`) the interval of one validation figure.
+            let sp = |x: &validate::Spread, ci: bool| {
+                let mut v = vec![num(x.mean), num(x.p10), num(x.p90)];
+                if ci {
+                    v.extend([num(x.ci90[0]), num(x.ci90[1])]);
+                }
+                v.join(",")
+            };
             s += &format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 c.index,
                 c.setting.a,
                 c.setting.tau,
@@ -423,21 +431,11 @@ impl OptimizeRun {
                 if c.confirmed { "yes" } else { "not confirmed" },
                 c.training_front,
                 num(t.ise_ratio),
-                num(f.ise_ratio.mean),
-                num(f.ise_ratio.p10),
-                num(f.ise_ratio.p90),
-                num(f.ise_ratio.ci90[0]),
-                num(f.ise_ratio.ci90[1]),
+                sp(&f.ise_ratio, true),
                 num(t.reversals_per_hour),
-                num(f.reversals_per_hour.mean),
-                num(f.reversals_per_hour.p10),
-                num(f.reversals_per_hour.p90),
-                num(f.reversals_per_hour.ci90[0]),
-                num(f.reversals_per_hour.ci90[1]),
+                sp(&f.reversals_per_hour, true),
                 num(t.travel_per_hour),
-                num(f.travel_per_hour.mean),
-                num(f.travel_per_hour.p10),
-                num(f.travel_per_hour.p90),
+                sp(&f.travel_per_hour, false),
                 f.energy,
                 f.reversal_events,
                 status_text(&f.status),
