@@ -176,10 +176,14 @@ pub struct Row {
     pub heuristic_ise_ratio: Option<f64>,
     /// The paper's heuristic: reversals per hour.
     pub heuristic_reversals_per_hour: Option<f64>,
+    /// What the recommendation rests on: `validated: ...` (figures from hold-out seeds),
+    /// `heuristic only: <what is missing>`, or `none: <why>`.
+    #[serde(default)]
+    pub basis: String,
 }
 
 /// Header of `summary.csv`.
-pub const HEADER: &str = "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour";
+pub const HEADER: &str = "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour,basis";
 
 /// A loop's row from the JSON that `merge` reads: a complete `result.json` (`{"complete":
 /// true, "row": ...}`) or an `error.json` (the row itself). None for anything else.

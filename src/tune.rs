@@ -27,17 +27,46 @@ pub struct PiEstimate {
     pub action: Action,
     /// Share of the OP increments the PI law explains (1 = exact); NaN when given.
     pub r2: f64,
+    /// The identified form and execution period in samples (None when given).
+    pub form: Option<(PiForm, usize)>,
 }
 
-/// Identify a PI law `op_k - op_{k-1} = Kc (e_k - e_{k-1}) + Kc (h/Ti) e_{k-1}` (the
-/// position-form PI with a forward-rectangle integral that the simulator uses) by least
-/// squares on the OP increments, `e = sp - pv` (or the mean-removed PV negated). Returns
-/// `None` when the fit is poor (R² < 0.9), the gain is zero or the integral time is not
-/// positive: the data's controller is then not a plain PI (or is saturated, in manual, or
-/// has a filter) and the user must give it.
-pub fn identify_pi(data: &LoopData) -> Option<PiEstimate> {
-    let e = data.error();
-    let op = &data.op;
+/// The R² a PI law must reach on the OP increments to be accepted.
+pub const PI_MIN_R2: f64 = 0.9;
+
+/// How the identified controller is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PiForm {
+    /// Velocity form with a forward-rectangle integral: `du_k = Kc de_k + Kc (h/Ti) e_{k-1}`
+    /// (the simulator's own).
+    Forward,
+    /// Velocity form with a backward-rectangle integral: `du_k = Kc de_k + Kc (h/Ti) e_k`.
+    Backward,
+}
+
+/// One PI law fitted to the data: its form, how often the controller executes (in samples
+/// of the data), and the fit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PiFit {
+    /// The form.
+    pub form: PiForm,
+    /// Controller execution period in samples of the data (1: every sample).
+    pub every: usize,
+    /// Share of the OP increments explained.
+    pub r2: f64,
+    /// Signed proportional coefficient (positive: reverse action).
+    pub th1: f64,
+    /// Integral time (time units), from the fit.
+    pub ti: f64,
+}
+
+/// Fit the PI law of `form`, executing every `every` samples, to `data` by least squares on
+/// the OP increments; None when the normal equations are singular.
+pub fn fit_pi(data: &LoopData, form: PiForm, every: usize) -> Option<PiFit> {
+    let e_full = data.error();
+    let e: Vec<f64> = e_full.iter().step_by(every).copied().collect();
+    let op: Vec<f64> = data.op.iter().step_by(every).copied().collect();
     let n = op.len();
     if n < 20 {
         return None;
@@ -45,7 +74,10 @@ pub fn identify_pi(data: &LoopData) -> Option<PiEstimate> {
     let (mut s11, mut s12, mut s22, mut s1y, mut s2y, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for k in 1..n {
         let x1 = e[k] - e[k - 1];
-        let x2 = e[k - 1];
+        let x2 = match form {
+            PiForm::Forward => e[k - 1],
+            PiForm::Backward => e[k],
+        };
         let y = op[k] - op[k - 1];
         s11 += x1 * x1;
         s12 += x1 * x2;
@@ -61,18 +93,66 @@ pub fn identify_pi(data: &LoopData) -> Option<PiEstimate> {
     let th1 = (s22 * s1y - s12 * s2y) / det;
     let th2 = (s11 * s2y - s12 * s1y) / det;
     let sse = syy - th1 * s1y - th2 * s2y;
-    let r2 = 1.0 - sse / syy;
-    let ti = th1 * data.ts / th2;
-    (r2 >= 0.9 && th1 != 0.0 && ti.is_finite() && ti > 0.0).then_some(PiEstimate {
-        kc: th1.abs(),
-        ti,
-        action: if th1 > 0.0 {
-            Action::Reverse
-        } else {
-            Action::Direct
-        },
-        r2,
+    Some(PiFit {
+        form,
+        every,
+        r2: 1.0 - sse / syy,
+        th1,
+        ti: th1 * data.ts * every as f64 / th2,
     })
+}
+
+/// The controller execution periods tried (samples of the data).
+pub const PI_EVERY: [usize; 5] = [1, 2, 3, 5, 10];
+
+/// Every PI form tried on `data` (forward and backward integral, executing every 1, 2, 3,
+/// 5 or 10 samples), best R² first among the valid ones (gain non-zero, integral time
+/// positive).
+pub fn pi_fits(data: &LoopData) -> Vec<PiFit> {
+    let mut v: Vec<PiFit> = PI_EVERY
+        .iter()
+        .flat_map(|&m| [PiForm::Forward, PiForm::Backward].map(|f| (f, m)))
+        .filter_map(|(f, m)| fit_pi(data, f, m))
+        .filter(|p| p.r2.is_finite())
+        .collect();
+    v.sort_by(|a, b| {
+        let ok = |p: &PiFit| p.th1 != 0.0 && p.ti.is_finite() && p.ti > 0.0;
+        ok(b)
+            .cmp(&ok(a))
+            .then(b.r2.total_cmp(&a.r2))
+            .then(a.every.cmp(&b.every))
+    });
+    v
+}
+
+/// Identify a PI law from the data (see [`pi_fits`]): the forward form at the data's rate
+/// when it reaches `R² >= 0.9`, else the best-fitting other form that does (a slower
+/// controller or a backward integral; the simulator then runs the PI at the data's rate
+/// with the forward integral, an approximation recorded in the assumptions). `Err` carries
+/// the best fit found when none reaches 0.9: the data's controller is then not a plain PI
+/// (or is saturated, in manual, or has a filter) and the user must give it.
+pub fn identify_pi(data: &LoopData) -> Result<PiEstimate, Option<PiFit>> {
+    let fits = pi_fits(data);
+    let valid = |p: &&PiFit| p.th1 != 0.0 && p.ti.is_finite() && p.ti > 0.0;
+    let plain = fits
+        .iter()
+        .filter(valid)
+        .find(|p| p.form == PiForm::Forward && p.every == 1 && p.r2 >= PI_MIN_R2);
+    let best = plain.or_else(|| fits.iter().filter(valid).find(|p| p.r2 >= PI_MIN_R2));
+    match best {
+        Some(p) => Ok(PiEstimate {
+            kc: p.th1.abs(),
+            ti: p.ti,
+            action: if p.th1 > 0.0 {
+                Action::Reverse
+            } else {
+                Action::Direct
+            },
+            r2: p.r2,
+            form: Some((p.form, p.every)),
+        }),
+        None => Err(fits.first().copied()),
+    }
 }
 
 /// A first-order-plus-dead-time (or integrator-plus-dead-time) process reduced from the
@@ -403,6 +483,14 @@ pub enum NoTune {
     NoCompensation(String),
     /// The data do not support a model (an error for the loop).
     Unsupported(String),
+    /// A stiction verdict with the band `d`, but no loop model to optimise on (the reason
+    /// says what is missing): the paper's heuristic is the recommendation.
+    HeuristicOnly {
+        /// The band (%).
+        d: f64,
+        /// What is missing.
+        reason: String,
+    },
 }
 
 /// Build the tuning problem from the data and its estimate.
@@ -503,18 +591,35 @@ pub fn build_problem(
                     ti,
                     action,
                     r2: f64::NAN,
+                    form: None,
                 },
                 false,
             )
         }
         (None, None) => {
-            let p = identify_pi(data).ok_or_else(|| {
-                NoTune::Unsupported(
-                    "the data's controller could not be identified as a PI (R² < 0.9 on the OP increments): give --kc and --ti".into(),
-                )
+            let p = identify_pi(data).map_err(|best| {
+                let tried = match best {
+                    Some(b) => format!(
+                        "best of the forms tried (forward and backward integral, executing every {:?} samples): {:?} integral every {} sample(s), R² = {:.3}",
+                        PI_EVERY, b.form, b.every, b.r2
+                    ),
+                    None => "no form could be fitted".into(),
+                };
+                NoTune::HeuristicOnly {
+                    d,
+                    reason: format!(
+                        "the data's controller could not be identified as a PI (R² < {PI_MIN_R2} on the OP increments; {tried}): give kc and ti (in the manifest, or --kc and --ti) to optimise"
+                    ),
+                }
             })?;
+            let how = match p.form {
+                Some((PiForm::Forward, 1)) | None => String::new(),
+                Some((f, m)) => format!(
+                    " in the {f:?}-integral form executing every {m} sample(s) of the data (the simulator runs it every sample with the forward integral: an approximation)"
+                ),
+            };
             assumptions.push(format!(
-                "controller: PI identified from the data (least squares on the OP increments, R² = {:.4}): Kc = {:.4}, Ti = {:.3}, {:?} action — an assumption: the real controller may filter, limit or be a different form",
+                "controller: PI identified from the data (least squares on the OP increments, R² = {:.4}){how}: Kc = {:.4}, Ti = {:.3}, {:?} action — an assumption: the real controller may filter, limit or be a different form",
                 p.r2, p.kc, p.ti, p.action
             ));
             (p, true)
@@ -569,7 +674,30 @@ pub fn build_problem(
     let knocker_on = (n / 2) as f64 * ts;
     let settle = ((period / ts).ceil() as usize).min(n / 8) as f64 * ts;
     let pv_mean = data.pv.iter().sum::<f64>() / data.pv.len() as f64;
-    let op_mean = data.op.iter().sum::<f64>() / data.op.len() as f64;
+    let op_mean_data = data.op.iter().sum::<f64>() / data.op.len() as f64;
+    let (op_lo, op_hi) = data
+        .op
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    // Mean-centred or offset OP (ISDB exports): the loop is tuned in deviation variables
+    // around a nominal operating point, the OP range moved to sit centred on 50 %.
+    let op_mean = if op_lo < 0.0 || op_hi > 100.0 {
+        if op_hi - op_lo > 100.0 {
+            return Err(NoTune::Unsupported(format!(
+                "the OP spans {op_lo:.4} to {op_hi:.4}, more than 100 units: it is not in % of the valve span (rescale the OP to 0-100 %)"
+            )));
+        }
+        let shift = 50.0 - 0.5 * (op_lo + op_hi);
+        assumptions.push(format!(
+            "operating point: the OP data run from {op_lo:.4} to {op_hi:.4} (mean-centred or offset, outside 0-100 %): tuned in deviation variables around a nominal OP of {:.3} % (the data's OP + {shift:.4}); the band and the knocker amplitudes are unchanged by the shift",
+            op_mean_data + shift
+        ));
+        op_mean_data + shift
+    } else {
+        op_mean_data
+    };
     let pv_p2p = est.error_oscillation.amplitude.max(1e-6);
     assumptions.push(format!(
         "run: {n} samples of {ts} (30 observed periods of {period:.3}), knocker on at {knocker_on}, scored after a settling time of {settle}; operating point OP {op_mean:.3}%, PV {pv_mean:.4}; a set-point step of half the observed PV peak-to-peak ({:.4}) at 10 samples starts the limit cycle",

@@ -203,6 +203,7 @@ fn to_csv(rows: &[Row]) -> String {
             opt(&r.off_reversals_per_hour),
             opt(&r.heuristic_ise_ratio),
             opt(&r.heuristic_reversals_per_hour),
+            csv_cell(&r.basis),
         ]
         .join(",");
         s.push('\n');
@@ -212,7 +213,7 @@ fn to_csv(rows: &[Row]) -> String {
 
 fn to_md(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| loop | process | valve / verdict | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | status |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| loop | process | valve / verdict | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | basis | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
     for r in rows {
@@ -222,7 +223,7 @@ fn to_md(rows: &[Row]) -> String {
             _ => "-".into(),
         };
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}, {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}, {} | {} | {} |\n",
             r.id,
             r.process,
             r.valve,
@@ -234,6 +235,7 @@ fn to_md(rows: &[Row]) -> String {
             f(r.off_reversals_per_hour, 0),
             f(r.heuristic_ise_ratio, 4),
             f(r.heuristic_reversals_per_hour, 0),
+            r.basis.replace('|', "/"),
             r.status.replace('|', "/").replace('\n', " ")
         );
     }
@@ -331,6 +333,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         row.reversals_per_hour = Some(f.reversals_per_hour.mean);
         row.cost_per_hour = Some(run.hourly_cost(k));
     }
+    row.basis = super::tune::run_basis(&run);
     let oc = &run.optimizer;
     #[derive(serde::Serialize)]
     struct Out<'a> {
@@ -437,8 +440,17 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
     }
     row.off_reversals_per_hour = t.off_reversals;
     if let Some(h) = &t.heuristic {
-        row.heuristic_ise_ratio = Some(h.ise_ratio);
-        row.heuristic_reversals_per_hour = Some(h.reversals_per_hour);
+        row.heuristic_ise_ratio = Some(h.ise_ratio).filter(|x| x.is_finite());
+        row.heuristic_reversals_per_hour = Some(h.reversals_per_hour).filter(|x| x.is_finite());
+    }
+    row.basis = t.basis.clone();
+    if t.pick.is_none()
+        && t.basis.starts_with("heuristic only")
+        && let Some(h) = &t.heuristic
+    {
+        row.a = Some(h.a);
+        row.tau = Some(h.tau_samples);
+        row.hk = Some(h.hk_samples);
     }
     if let Some(p) = &t.pick {
         row.a = Some(p.a);
@@ -515,6 +527,7 @@ fn empty_row(id: &str, file: &Path) -> Row {
         off_reversals_per_hour: None,
         heuristic_ise_ratio: None,
         heuristic_reversals_per_hour: None,
+        basis: String::new(),
     }
 }
 

@@ -136,6 +136,9 @@ pub struct Tuned {
     pub holdout_seeds: Vec<u64>,
     /// Scored samples of the optimiser's window (None: no optimisation).
     pub window_samples: Option<usize>,
+    /// What the recommendation rests on: "validated ...", "heuristic only: ..." or
+    /// "none: ...".
+    pub basis: String,
 }
 
 /// Run.
@@ -224,7 +227,7 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
             );
             write_atomic(&dir.join("report.md"), md.as_bytes()).map_err(|e| e.to_string())?;
             return Ok(Tuned {
-                verdict: reason,
+                verdict: reason.clone(),
                 d: est.d,
                 pick: None,
                 off_reversals: None,
@@ -233,6 +236,67 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
                 dir: dir.clone(),
                 holdout_seeds: Vec::new(),
                 window_samples: None,
+                basis: format!("none: {reason}"),
+            });
+        }
+        Err(NoTune::HeuristicOnly { d, reason }) => {
+            let hs = knockopt::heuristic::paper_setting(d);
+            let h = Setting {
+                role: "heuristic",
+                a: hs.a,
+                tau_samples: hs.tau,
+                hk_samples: hs.hk,
+                ise_ratio: f64::NAN,
+                ise_ratio_p10_p90: [f64::NAN; 2],
+                reversals_per_hour: f64::NAN,
+                reversals_per_hour_p10_p90: [f64::NAN; 2],
+                training_ise_ratio: f64::NAN,
+                confirmed: false,
+            };
+            if verbose {
+                println!(
+                    "recommendation: the paper's heuristic a = {:.4}%, tau = 2 samples, hk = 5 samples (no figures: {reason})",
+                    hs.a
+                );
+            }
+            write_json(
+                &dir.join("tune.json"),
+                &mk_out(
+                    "heuristic_only",
+                    Some(reason.clone()),
+                    None,
+                    vec![h.clone()],
+                    None,
+                    false,
+                ),
+            )
+            .map_err(|e| e.to_string())?;
+            let md = format!(
+                "# {name}: the paper's heuristic only
+
+Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %, tau = 2 samples, hk = 5 samples, with no predicted figures: {reason}.
+
+## Evidence
+
+```
+{evidence}```
+
+![evidence](estimate.{ext})
+",
+                hs.a
+            );
+            write_atomic(&dir.join("report.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+            return Ok(Tuned {
+                verdict: format!("stiction, d = {d:.3}%"),
+                d: Some(d),
+                pick: None,
+                off_reversals: None,
+                heuristic: Some(h),
+                process: None,
+                dir: dir.clone(),
+                holdout_seeds: Vec::new(),
+                window_samples: None,
+                basis: format!("heuristic only: {reason}"),
             });
         }
         Err(NoTune::Unsupported(reason)) => {
@@ -301,6 +365,12 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         setting(role, &v.candidates[k])
     });
     let off = v.baseline_reversals_per_hour;
+    let mut basis = run_basis(&r);
+    if r.recommended().is_none() && r.window.problem_reversals == 0 {
+        // The model built from the data does not limit-cycle, so no setting can improve on
+        // it: the stiction verdict stands and the paper's heuristic is the recommendation.
+        basis = "heuristic only: the loop model built from the data shows no knocker-off limit cycle (the data oscillate, the model does not), so the optimiser has nothing to improve on; check the identified process and PI (report.md), or give kc and ti".to_string();
+    }
     write_json(
         &dir.join("tune.json"),
         &mk_out(
@@ -344,6 +414,7 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         dir: dir.clone(),
         holdout_seeds: r.optimizer.holdout_seeds.clone(),
         window_samples: Some(r.window.samples),
+        basis,
     })
 }
 
@@ -394,4 +465,30 @@ fn report_md(
         "\n## Evidence\n\n```\n{evidence}```\n\n![evidence](estimate.{ext})\n\n## Pareto front\n\n![front](front.{ext})\n\n```\n{opt_report}```\n\nFiles: `problem.toml` (re-run with `knockopt optimize problem.toml`), `front.csv`, `evaluations.csv`, `result.json`, `tune.json`.\n"
     ));
     s
+}
+
+/// What a run's recommendation rests on, for summaries.
+pub fn run_basis(r: &knockopt::optimize::run::OptimizeRun) -> String {
+    use knockopt::optimize::run::Rule;
+    match (r.recommended(), r.rule) {
+        (Some(_), Rule::CostWeightedPick) => format!(
+            "validated: cost-weighted pick, figures on {} hold-out seeds",
+            r.optimizer.holdout_seeds.len()
+        ),
+        (Some(_), Rule::Knee) => format!(
+            "validated: knee (no quality value given), figures on {} hold-out seeds",
+            r.optimizer.holdout_seeds.len()
+        ),
+        (None, _) if r.validation.front.is_empty() => format!(
+            "none: no setting beats the knocker-off loop on validation{}",
+            if r.window.problem_reversals == 0 {
+                " (the loop model shows no knocker-off limit cycle)"
+            } else {
+                ""
+            }
+        ),
+        (None, _) => {
+            "none: knocker off is cheaper than every validated setting at the given costs".into()
+        }
+    }
 }
