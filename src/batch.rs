@@ -79,6 +79,7 @@ pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob
     }
     let base = p.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
+    let mut seen: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
     for (i, line) in lines {
         if line.trim().is_empty() {
             continue;
@@ -109,6 +110,12 @@ pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob
                 .transpose()
         };
         let file = get("file").ok_or_else(|| at("empty 'file'".into()))?;
+        if let Some(first) = seen.get(&file) {
+            return Err(at(format!(
+                "'{file}' is already named on line {first}: one row per loop (two rows of one file would share a loop id and one would be dropped)"
+            )));
+        }
+        seen.insert(file.clone(), i + 1);
         if let Some(lt) = get("loop_type") {
             <crate::estimate::shape::LoopType as clap::ValueEnum>::from_str(&lt, true).map_err(
                 |_| {

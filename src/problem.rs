@@ -658,11 +658,11 @@ pub struct KnockerSetting {
 }
 
 impl KnockerSetting {
-    /// Check a setting: finite non-negative `a`, `1 <= tau < hk`.
+    /// Check a setting: finite `a` in `[0, 100]` (% of span), `1 <= tau < hk`.
     pub fn new(a: f64, tau: u32, hk: u32) -> Result<Self, String> {
-        if !a.is_finite() || a < 0.0 {
+        if !a.is_finite() || !(0.0..=100.0).contains(&a) {
             return Err(format!(
-                "a must be a finite number >= 0 (% of span), got {a}"
+                "a must be a finite amplitude in [0, 100] (% of span; larger pulses are clipped to the output range, so their energy would be misreported), got {a}"
             ));
         }
         if tau < 1 {

@@ -106,7 +106,7 @@ fn simulate_knocker_option_is_in_time_units_and_checked() {
         ("2,2.5,2.5", "tau < hk"),
         ("2,1", "three comma-separated"),
         ("x,1,2.5", "not a finite number"),
-        ("-1,1,2.5", ">= 0"),
+        ("-1,1,2.5", "in [0, 100]"),
     ] {
         let out = knockopt()
             .arg("simulate")

@@ -182,10 +182,23 @@ fn logic_switch_suppresses_pulses_below_cutoff() {
         p.knocker.as_mut().unwrap().d_estimate = Some(0.3);
     });
     assert!(!cfg.knocker.switch_on());
-    let c = evaluate(&cfg, &Exogenous::new(&cfg, 1), cfg.knocker.setting).unwrap();
+    let exo = Exogenous::new(&cfg, 1);
+    let c = evaluate(&cfg, &exo, cfg.knocker.setting).unwrap();
     assert!(c.setting.is_none());
-    assert_eq!(c.knocker, c.baseline);
+    // The knocker figures are those of an independent knocker-off rollout...
+    let mut t_off = Trace::for_config(&cfg);
+    let off = rollout(&cfg, &exo, None, &mut t_off).unwrap();
+    assert_eq!(c.knocker.ise, off.sum_e2 * cfg.timing.h);
+    assert_eq!(c.knocker.reversals, off.reversals);
     assert_eq!(c.ise_reduction, 1.0);
+    // ... and the same setting above the cutoff does change the loop (so the comparison
+    // above can tell the switch apart from a no-op knocker).
+    let on_cfg = load_with("level-d4.toml", |_| {});
+    assert!(on_cfg.knocker.switch_on());
+    let c_on = evaluate(&on_cfg, &exo, on_cfg.knocker.setting).unwrap();
+    assert!(c_on.setting.is_some());
+    assert_ne!(c_on.knocker.reversals, off.reversals);
+    assert!(c_on.ise_reduction != 1.0);
 }
 
 #[test]

@@ -71,3 +71,19 @@ fn huge_boxes_and_budgets_are_refused() {
         &["optimize.min_periods", "[0, 10000]"],
     );
 }
+
+#[test]
+fn a_knocker_amplitude_beyond_the_span_is_refused() {
+    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("simulate")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/problems/level-d4.toml"
+        ))
+        .args(["--knocker", "500,1,2.5"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("--knocker") && e.contains("[0, 100]"), "{e}");
+}

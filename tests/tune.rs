@@ -115,18 +115,18 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
     let (ise_true, rev_true) = resimulate("level-d6.toml", &knocker, dir.path());
     let ise_pred = pick["ise_ratio"].as_f64().unwrap();
     let rev_pred = pick["reversals_per_hour"].as_f64().unwrap();
-    // Stated factors (README): the true ISE ratio within 6x of the prediction and below 1
-    // (the setting helps the real loop), the reversal rate within 2x.
+    // Stated factors (README): the true ISE ratio within 3x of the prediction and below 1
+    // (the setting helps the real loop), the reversal rate within 1.5x.
     assert!(
         ise_true < 1.0,
         "the pick does not help the true loop: {ise_true}"
     );
     assert!(
-        ise_true / ise_pred <= 6.0 && ise_pred / ise_true <= 6.0,
+        ise_true / ise_pred <= 3.0 && ise_pred / ise_true <= 3.0,
         "ISE ratio: predicted {ise_pred}, true {ise_true}"
     );
     assert!(
-        rev_true / rev_pred <= 2.0 && rev_pred / rev_true <= 2.0,
+        rev_true / rev_pred <= 1.5 && rev_pred / rev_true <= 1.5,
         "reversals/h: predicted {rev_pred}, true {rev_true}"
     );
 }

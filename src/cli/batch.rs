@@ -353,6 +353,13 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     let res = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
         .and_then(|_| {
+            // The run's own files (the same layout as `optimize` and as a data loop's
+            // `tune/`): front.csv, evaluations.csv, result.json, front plot.
+            run.write_dir(&dir.join("optimize"), a.format.into())
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        })
+        .and_then(|_| {
             write_atomic(&dir.join("front.csv"), run.front_csv().as_bytes())
                 .map_err(|e| e.to_string())
         })

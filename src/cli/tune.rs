@@ -366,6 +366,13 @@ Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %,
     });
     let off = v.baseline_reversals_per_hour;
     let mut basis = run_basis(&r);
+    if tp
+        .assumptions
+        .iter()
+        .any(|x| x.starts_with("operating point: "))
+    {
+        basis.push_str("; OP data offset or mean-centred: tuned in deviation variables around a nominal OP (report.md)");
+    }
     if r.recommended().is_none() && r.window.problem_reversals == 0 {
         // The model built from the data does not limit-cycle, so no setting can improve on
         // it: the stiction verdict stands and the paper's heuristic is the recommendation.

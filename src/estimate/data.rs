@@ -166,10 +166,31 @@ where
     let mut pv: Vec<f64> = Vec::new();
     let mut op: Vec<f64> = Vec::new();
     let mut lineno: Vec<u32> = Vec::new();
+    let mut row_k: u64 = 0;
     for item in lines {
         let (i, l) = item?;
         let cells: Vec<&str> = l.split(sep).collect();
         let line = i + 1;
+        if cells.len() != names.len() {
+            return Err(err(
+                path,
+                Some(line),
+                format!(
+                    "{} fields, the header has {} (a quoted decimal comma such as \"49,5\" in a comma-separated file shifts the columns: export with ';' as separator or '.' as decimal mark)",
+                    cells.len(),
+                    names.len()
+                ),
+            ));
+        }
+        // With --ts the time of a row is its index times ts (the time column unread), and
+        // --from / --to select on that time.
+        if let Some(ts) = o.ts {
+            let tv = row_k as f64 * ts;
+            row_k += 1;
+            if o.from.is_some_and(|f| tv < f) || o.to.is_some_and(|x| tv > x) {
+                continue;
+            }
+        }
         let get = |c: Option<usize>| c.and_then(|c| cells.get(c).copied());
         let tv = match it {
             Some(c) if o.ts.is_none() => {
