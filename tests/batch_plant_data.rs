@@ -124,3 +124,37 @@ fn mean_centred_and_unidentifiable_loops_get_usable_rows() {
         panic!("the filtered loop lost its stiction verdict: {filtered}");
     }
 }
+
+#[test]
+fn a_summary_of_an_older_version_in_an_input_directory_is_not_read_as_a_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let inp = dir.path().join("in");
+    std::fs::create_dir_all(&inp).unwrap();
+    let src =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/batch/flow-first-order-d0.6.toml");
+    let t = std::fs::read_to_string(src).unwrap().replace(
+        "budget = 200",
+        "budget = 20\nvalidation_seeds = [100, 101]\nholdout_seeds = [200]\nmin_periods = 0",
+    );
+    std::fs::write(inp.join("flow.toml"), t).unwrap();
+    // The header of the summaries before the `basis` column existed.
+    std::fs::write(
+        inp.join("summary.csv"),
+        "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour\nin_flow,flow.toml,ok,x,y,1,,,,,,,,,\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("batch")
+        .arg(&inp)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    let so = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{so}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(so.contains("batch: 1 loop(s)"), "{so}");
+}

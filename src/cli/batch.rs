@@ -108,13 +108,18 @@ fn collect(p: &Path, out: &mut Vec<Job>) -> Result<(), String> {
     Ok(())
 }
 
-/// Whether a CSV is a batch summary (its header is [`HEADER`]).
+/// Whether a CSV is a batch summary: its header is [`HEADER`], or that of an older
+/// version's summary (`id,file,status,...`; older summaries lack later columns), so a
+/// directory holding one is not read as a manifest.
 fn is_summary(p: &Path) -> bool {
     use std::io::BufRead;
     std::fs::File::open(p)
         .ok()
         .and_then(|f| std::io::BufReader::new(f).lines().next()?.ok())
-        .is_some_and(|h| h.trim_end() == HEADER)
+        .is_some_and(|h| {
+            let h = h.trim_end();
+            h == HEADER || h.starts_with("id,file,status,process,valve,")
+        })
 }
 
 /// Hash of a loop's inputs (file text and tuning options): a finished result counts only
