@@ -91,8 +91,9 @@ pub struct Comparison {
     pub iae_ratio: f64,
 }
 
-/// Ratio `num / den` with `0/0 = 1` and `x/0 = inf`.
-fn ratio(num: f64, den: f64) -> f64 {
+/// Ratio `num / den` with `0/0 = 1` and `x/0 = inf` (an ISE ratio against a knocker-off
+/// loop with no error: no change is 1, any error is infinitely worse).
+pub fn ratio(num: f64, den: f64) -> f64 {
     if den == 0.0 {
         if num == 0.0 { 1.0 } else { f64::INFINITY }
     } else {

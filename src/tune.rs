@@ -61,6 +61,13 @@ pub struct PiFit {
     pub ti: f64,
 }
 
+impl PiFit {
+    /// A usable PI: non-zero gain and a finite positive integral time.
+    pub fn is_valid(&self) -> bool {
+        self.th1 != 0.0 && self.ti.is_finite() && self.ti > 0.0
+    }
+}
+
 /// Fit the PI law of `form`, executing every `every` samples, to `data` by least squares on
 /// the OP increments; None when the normal equations are singular.
 pub fn fit_pi(data: &LoopData, form: PiForm, every: usize) -> Option<PiFit> {
@@ -116,9 +123,8 @@ pub fn pi_fits(data: &LoopData) -> Vec<PiFit> {
         .filter(|p| p.r2.is_finite())
         .collect();
     v.sort_by(|a, b| {
-        let ok = |p: &PiFit| p.th1 != 0.0 && p.ti.is_finite() && p.ti > 0.0;
-        ok(b)
-            .cmp(&ok(a))
+        b.is_valid()
+            .cmp(&a.is_valid())
             .then(b.r2.total_cmp(&a.r2))
             .then(a.every.cmp(&b.every))
     });
@@ -133,12 +139,12 @@ pub fn pi_fits(data: &LoopData) -> Vec<PiFit> {
 /// (or is saturated, in manual, or has a filter) and the user must give it.
 pub fn identify_pi(data: &LoopData) -> Result<PiEstimate, Option<PiFit>> {
     let fits = pi_fits(data);
-    let valid = |p: &&PiFit| p.th1 != 0.0 && p.ti.is_finite() && p.ti > 0.0;
+    let good = |p: &&PiFit| p.is_valid() && p.r2 >= PI_MIN_R2;
     let plain = fits
         .iter()
-        .filter(valid)
-        .find(|p| p.form == PiForm::Forward && p.every == 1 && p.r2 >= PI_MIN_R2);
-    let best = plain.or_else(|| fits.iter().filter(valid).find(|p| p.r2 >= PI_MIN_R2));
+        .filter(good)
+        .find(|p| p.form == PiForm::Forward && p.every == 1);
+    let best = plain.or_else(|| fits.iter().find(good));
     match best {
         Some(p) => Ok(PiEstimate {
             kc: p.th1.abs(),

@@ -28,6 +28,25 @@ fn rewrite(src: &Path, dst: &Path, f: impl Fn(&mut Vec<f64>, &mut Vec<f64>)) {
     std::fs::write(dst, out).unwrap();
 }
 
+/// `knockopt batch INPUT --out OUT EXTRA...`, which must succeed; its stdout.
+fn batch(input: &Path, out: &Path, extra: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("batch")
+        .arg(input)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap();
+    let so = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{so}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    so
+}
+
 #[test]
 fn mean_centred_and_unidentifiable_loops_get_usable_rows() {
     let dir = tempfile::tempdir().unwrap();
@@ -69,20 +88,7 @@ fn mean_centred_and_unidentifiable_loops_get_usable_rows() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
-        .arg("batch")
-        .arg(&manifest)
-        .arg("--out")
-        .arg(&out)
-        .args(["--budget", "60"])
-        .output()
-        .unwrap();
-    let so = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{so}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let so = batch(&manifest, &out, &["--budget", "60"]);
     assert!(so.contains("0 failed"), "{so}");
     let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let row = |id: &str| {
@@ -143,18 +149,6 @@ fn a_summary_of_an_older_version_in_an_input_directory_is_not_read_as_a_manifest
         "id,file,status,process,valve,d,a,tau,hk,ise_ratio,reversals_per_hour,cost_per_hour,off_reversals_per_hour,heuristic_ise_ratio,heuristic_reversals_per_hour\nin_flow,flow.toml,ok,x,y,1,,,,,,,,,\n",
     )
     .unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
-        .arg("batch")
-        .arg(&inp)
-        .arg("--out")
-        .arg(dir.path().join("out"))
-        .output()
-        .unwrap();
-    let so = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{so}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let so = batch(&inp, &dir.path().join("out"), &[]);
     assert!(so.contains("batch: 1 loop(s)"), "{so}");
 }

@@ -470,11 +470,8 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
         row.hk = Some(p.hk_samples);
         row.ise_ratio = Some(p.ise_ratio);
         row.reversals_per_hour = Some(p.reversals_per_hour);
-        let c = super::optimize::costs(&cost);
-        row.cost_per_hour = Some(
-            c.per_1000_reversals * p.reversals_per_hour / 1000.0
-                + c.variability_per_hour.unwrap_or(0.0) * p.ise_ratio,
-        );
+        row.cost_per_hour =
+            Some(super::optimize::costs(&cost).hourly(p.reversals_per_hour, p.ise_ratio));
     }
     row.status = "ok".into();
     #[derive(serde::Serialize)]

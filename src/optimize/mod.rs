@@ -107,9 +107,18 @@ pub fn default_validation_seeds(training: &[u64], n: usize) -> Vec<u64> {
     v
 }
 
-fn first_repeat(v: &[u64]) -> Option<u64> {
+/// A seed list holds 1 to 1000 seeds, none twice (`noun` names the set in the message).
+fn check_seed_list(bad: &mut impl FnMut(&str, String), field: &str, noun: &str, v: &[u64]) {
+    if v.is_empty() || v.len() > 1000 {
+        bad(
+            field,
+            format!("give 1 to 1000 {noun}seeds, got {}", v.len()),
+        );
+    }
     let mut seen = std::collections::BTreeSet::new();
-    v.iter().copied().find(|s| !seen.insert(*s))
+    if let Some(s) = v.iter().copied().find(|s| !seen.insert(*s)) {
+        bad(field, format!("seed {s} is listed twice"));
+    }
 }
 
 /// Validated optimiser configuration.
@@ -271,31 +280,17 @@ impl OptimizeConfig {
             .seeds
             .clone()
             .unwrap_or_else(|| default_training_seeds(cfg.seed));
-        if seeds.is_empty() || seeds.len() > 1000 {
-            bad(
-                "seeds",
-                format!("give 1 to 1000 seeds, got {}", seeds.len()),
-            );
-        }
-        if let Some(s) = first_repeat(&seeds) {
-            bad("seeds", format!("seed {s} is listed twice"));
-        }
+        check_seed_list(&mut bad, "seeds", "", &seeds);
         let validation_seeds = raw
             .validation_seeds
             .clone()
             .unwrap_or_else(|| default_validation_seeds(&seeds, DEFAULT_VALIDATION_SEEDS));
-        if validation_seeds.is_empty() || validation_seeds.len() > 1000 {
-            bad(
-                "validation_seeds",
-                format!(
-                    "give 1 to 1000 validation seeds, got {}",
-                    validation_seeds.len()
-                ),
-            );
-        }
-        if let Some(s) = first_repeat(&validation_seeds) {
-            bad("validation_seeds", format!("seed {s} is listed twice"));
-        }
+        check_seed_list(
+            &mut bad,
+            "validation_seeds",
+            "validation ",
+            &validation_seeds,
+        );
         if let Some(s) = validation_seeds.iter().find(|s| seeds.contains(s)) {
             bad(
                 "validation_seeds",
@@ -309,15 +304,7 @@ impl OptimizeConfig {
             .holdout_seeds
             .clone()
             .unwrap_or_else(|| default_validation_seeds(&both, DEFAULT_HOLDOUT_SEEDS));
-        if holdout_seeds.is_empty() || holdout_seeds.len() > 1000 {
-            bad(
-                "holdout_seeds",
-                format!("give 1 to 1000 hold-out seeds, got {}", holdout_seeds.len()),
-            );
-        }
-        if let Some(s) = first_repeat(&holdout_seeds) {
-            bad("holdout_seeds", format!("seed {s} is listed twice"));
-        }
+        check_seed_list(&mut bad, "holdout_seeds", "hold-out ", &holdout_seeds);
         if let Some(s) = holdout_seeds.iter().find(|s| both.contains(s)) {
             bad(
                 "holdout_seeds",

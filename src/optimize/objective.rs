@@ -211,13 +211,7 @@ impl Evaluator {
         let n = self.scenarios.len() as f64;
         let mut ev = Evaluation {
             setting: s,
-            ise_ratio: if ise_b > 0.0 {
-                ise_k / ise_b
-            } else if ise_k == 0.0 {
-                1.0
-            } else {
-                f64::INFINITY
-            },
+            ise_ratio: crate::metrics::ratio(ise_k, ise_b),
             reversals_per_hour: rev / n,
             travel_per_hour: travel / n,
             energy,

@@ -318,12 +318,6 @@ fn oc_seeds_rounds(w: &WindowReport, seeds: usize) -> usize {
     seeds * (1 + w.rounds)
 }
 
-/// Hourly cost of the knocker-off loop under `c` on the validation scenarios.
-fn off_cost(v: &Validation, c: &Costs) -> f64 {
-    c.per_1000_reversals * v.baseline_reversals_per_hour / 1000.0
-        + c.variability_per_hour.unwrap_or(0.0)
-}
-
 impl OptimizeRun {
     /// The recommended setting (position in `validation.candidates`): the cost-weighted
     /// pick when a quality value or a reversal budget was given, else the knee of the
@@ -396,13 +390,7 @@ impl OptimizeRun {
         let mut s = String::from(
             "index,a,tau_samples,hk_samples,tau,hk,confirmed,training_front,train_ise_ratio,val_ise_ratio,val_ise_ratio_p10,val_ise_ratio_p90,val_ise_ratio_ci90_lo,val_ise_ratio_ci90_hi,train_reversals_per_hour,val_reversals_per_hour,val_reversals_per_hour_p10,val_reversals_per_hour_p90,val_reversals_per_hour_ci90_lo,val_reversals_per_hour_ci90_hi,train_travel_per_hour,val_travel_per_hour,val_travel_per_hour_p10,val_travel_per_hour_p90,energy,val_reversal_events,val_status,marks,note\n",
         );
-        let num = |x: f64| {
-            if x == f64::MAX || !x.is_finite() {
-                String::new()
-            } else {
-                x.to_string()
-            }
-        };
+        let num = csv_num;
         for k in self.report_order() {
             let c = self.candidate(k);
             let t = &c.training;
@@ -519,18 +507,22 @@ fn status_text(s: &Status) -> String {
     }
 }
 
+/// A CSV number cell: empty for the `f64::MAX` sentinel of an infeasible setting (and,
+/// in `front.csv`, for a non-finite value).
+fn csv_num(x: f64) -> String {
+    if x == f64::MAX || !x.is_finite() {
+        String::new()
+    } else {
+        x.to_string()
+    }
+}
+
 /// The search's evaluations as CSV (training figures).
 pub fn evaluations_csv(evs: &[&Evaluation], h: f64) -> String {
     let mut s = String::from(
         "index,a,tau_samples,hk_samples,tau,hk,ise_ratio,ise_reduction,reversals_per_hour,travel_per_hour,energy,saturated_fraction,status\n",
     );
-    let num = |x: f64| {
-        if x == f64::MAX {
-            String::new()
-        } else {
-            x.to_string()
-        }
-    };
+    let num = csv_num;
     for e in evs {
         s += &format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
@@ -833,7 +825,7 @@ impl fmt::Display for OptimizeRun {
                         f,
                         "; cost {:.4}/h (knocker off {:.4}/h)",
                         self.hourly_cost(k),
-                        off_cost(v, c)
+                        c.hourly(v.baseline_reversals_per_hour, 1.0)
                     )?;
                 }
                 writeln!(f)?;

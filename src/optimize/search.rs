@@ -705,10 +705,18 @@ pub struct Costs {
     pub max_reversals_per_hour: Option<f64>,
 }
 
+impl Costs {
+    /// Hourly cost (wear + variability) of a loop at `reversals_per_hour` with ISE ratio
+    /// `ise_ratio` against the knocker-off loop (the knocker-off loop itself: ratio 1).
+    pub fn hourly(&self, reversals_per_hour: f64, ise_ratio: f64) -> f64 {
+        self.per_1000_reversals * reversals_per_hour / 1000.0
+            + self.variability_per_hour.unwrap_or(0.0) * ise_ratio
+    }
+}
+
 /// Hourly cost of an evaluation under `c` (wear + variability).
 pub fn hourly_cost(e: &Evaluation, c: &Costs) -> f64 {
-    c.per_1000_reversals * e.reversals_per_hour / 1000.0
-        + c.variability_per_hour.unwrap_or(0.0) * e.ise_ratio
+    c.hourly(e.reversals_per_hour, e.ise_ratio)
 }
 
 /// The cost-weighted pick among the front (and the knocker-off loop).
@@ -726,8 +734,7 @@ pub fn pick(r: &SearchResult, c: &Costs) -> Pick {
             })
             .map_or(Pick::Off, Pick::Knocker);
     }
-    let off = c.per_1000_reversals * r.baseline_reversals_per_hour / 1000.0
-        + c.variability_per_hour.unwrap_or(0.0);
+    let off = c.hourly(r.baseline_reversals_per_hour, 1.0);
     let best = r.front.iter().copied().min_by(|&a, &b| {
         hourly_cost(&r.evaluations[a], c).total_cmp(&hourly_cost(&r.evaluations[b], c))
     });

@@ -172,62 +172,51 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i] + (sorted[j] - sorted[i]) * (x - i as f64)
 }
 
-/// Mean and spread of `v`; `geometric`: of `ln v`, reported back on the linear scale.
-fn spread(v: &[f64], geometric: bool) -> Spread {
-    let t: Vec<f64> = if geometric {
-        v.iter().map(|x| x.ln()).collect()
-    } else {
-        v.to_vec()
-    };
-    let back = |x: f64| if geometric { x.exp() } else { x };
-    let n = t.len();
-    let mean = t.iter().sum::<f64>() / n as f64;
-    let mut s = t.clone();
-    s.sort_by(f64::total_cmp);
+/// 90 % bootstrap interval of the statistic `stat` of `n` scenarios: its 5th and 95th
+/// percentiles over resamples (index sets drawn with replacement from a fixed seed).
+fn bootstrap90(n: usize, stat: impl Fn(&[usize]) -> f64) -> [f64; 2] {
     let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
-    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
-        .map(|_| (0..n).map(|_| t[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+    let mut draws = vec![0usize; n];
+    let mut stats: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| {
+            draws.iter_mut().for_each(|d| *d = rng.random_range(0..n));
+            stat(&draws)
+        })
         .collect();
-    means.sort_by(f64::total_cmp);
+    stats.sort_by(f64::total_cmp);
+    [percentile(&stats, 0.05), percentile(&stats, 0.95)]
+}
+
+/// `mean` with the 10th and 90th percentiles of the per-scenario `values` and the interval.
+fn spread_of(mean: f64, values: &[f64], ci90: [f64; 2]) -> Spread {
+    let mut s = values.to_vec();
+    s.sort_by(f64::total_cmp);
     Spread {
-        mean: back(mean),
-        p10: back(percentile(&s, 0.1)),
-        p90: back(percentile(&s, 0.9)),
-        ci90: [
-            back(percentile(&means, 0.05)),
-            back(percentile(&means, 0.95)),
-        ],
+        mean,
+        p10: percentile(&s, 0.1),
+        p90: percentile(&s, 0.9),
+        ci90,
     }
+}
+
+/// Arithmetic mean and spread of `v`.
+fn spread(v: &[f64]) -> Spread {
+    let mean_of = |idx: &[usize]| idx.iter().map(|&i| v[i]).sum::<f64>() / idx.len() as f64;
+    let all: Vec<usize> = (0..v.len()).collect();
+    spread_of(mean_of(&all), v, bootstrap90(v.len(), mean_of))
 }
 
 /// The pooled ratio of `(knocker, baseline)` ISE pairs with the percentiles of the
 /// per-scenario `ratios` and a bootstrap interval of the pooled ratio.
 fn pooled_spread(pairs: &[(f64, f64)], ratios: &[f64]) -> Spread {
-    let pool = |idx: &mut dyn Iterator<Item = usize>| {
-        let (mut k, mut b) = (0.0, 0.0);
-        for i in idx {
-            k += pairs[i].0;
-            b += pairs[i].1;
-        }
-        if b > 0.0 { k / b } else { 1.0 }
+    let pool = |idx: &[usize]| {
+        let (k, b) = idx
+            .iter()
+            .fold((0.0, 0.0), |(k, b), &i| (k + pairs[i].0, b + pairs[i].1));
+        crate::metrics::ratio(k, b)
     };
-    let n = pairs.len();
-    let mut s = ratios.to_vec();
-    s.sort_by(f64::total_cmp);
-    let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
-    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
-        .map(|_| {
-            let draws: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
-            pool(&mut draws.into_iter())
-        })
-        .collect();
-    means.sort_by(f64::total_cmp);
-    Spread {
-        mean: pool(&mut (0..n)),
-        p10: percentile(&s, 0.1),
-        p90: percentile(&s, 0.9),
-        ci90: [percentile(&means, 0.05), percentile(&means, 0.95)],
-    }
+    let all: Vec<usize> = (0..pairs.len()).collect();
+    spread_of(pool(&all), ratios, bootstrap90(pairs.len(), pool))
 }
 
 /// Seed of the bootstrap resampling (fixed: the intervals are deterministic).
@@ -242,16 +231,9 @@ pub fn figures(ev: &Evaluator, s: KnockerSetting, per: &[Result<Metrics, String>
         .iter()
         .zip(&ev.scenarios)
         .filter_map(|(r, sc)| {
-            r.as_ref().ok().map(|m| {
-                let ratio = if sc.baseline.ise > 0.0 {
-                    m.ise / sc.baseline.ise
-                } else if m.ise == 0.0 {
-                    1.0
-                } else {
-                    f64::INFINITY
-                };
-                (m, ratio)
-            })
+            r.as_ref()
+                .ok()
+                .map(|m| (m, crate::metrics::ratio(m.ise, sc.baseline.ise)))
         })
         .collect();
     let nan = Spread {
@@ -281,9 +263,9 @@ pub fn figures(ev: &Evaluator, s: KnockerSetting, per: &[Result<Metrics, String>
         .collect();
     Figures {
         ise_ratio: pooled_spread(&pairs, &ise),
-        ise_ratio_geometric: spread(&ise, true).mean,
-        reversals_per_hour: spread(&rev, false),
-        travel_per_hour: spread(&tr, false),
+        ise_ratio_geometric: (ise.iter().map(|x| x.ln()).sum::<f64>() / ise.len() as f64).exp(),
+        reversals_per_hour: spread(&rev),
+        travel_per_hour: spread(&tr),
         reversal_events: ok.iter().map(|x| x.0.reversals).sum(),
         energy: e.energy,
         status: e.status,
@@ -441,8 +423,7 @@ pub fn validate(
 
 /// Hourly cost of validation figures under `c`.
 pub fn hourly_cost(f: &Figures, c: &Costs) -> f64 {
-    c.per_1000_reversals * f.reversals_per_hour.mean / 1000.0
-        + c.variability_per_hour.unwrap_or(0.0) * f.ise_ratio.mean
+    c.hourly(f.reversals_per_hour.mean, f.ise_ratio.mean)
 }
 
 /// The cost-weighted pick on the validated front (a position in `v.candidates`), or None
@@ -463,8 +444,7 @@ pub fn pick(v: &Validation, c: &Costs) -> Option<usize> {
                     .then(a.cmp(&b))
             });
     }
-    let off = c.per_1000_reversals * v.baseline_reversals_per_hour / 1000.0
-        + c.variability_per_hour.unwrap_or(0.0);
+    let off = c.hourly(v.baseline_reversals_per_hour, 1.0);
     v.front
         .iter()
         .copied()

@@ -5,10 +5,11 @@
 //! Before a search, [`size_window`] runs the knocker-off loop on the problem's own window
 //! for every training seed, counts its limit-cycle periods (half its stem reversals: an eq 1
 //! stick-slip cycle reverses the stem once up and once down) and, when their median over
-//! the seeds is below `min_periods`, lengthens the run after the problem's scored window so that it
-//! holds them (10 % margin), up to `max_window_samples`; it measures again on the longer
-//! window and repeats (at most 4 rounds), because the cycle's period varies with the noise. The set-point steps, disturbances and
-//! switch-on time of the problem are kept; only the steady stretch at the end grows.
+//! the seeds is below `min_periods`, lengthens the run after the problem's scored window so
+//! that it holds them (10 % margin), up to `max_window_samples`; it measures again on the
+//! longer window and repeats (at most 4 rounds), because the cycle's period varies with the
+//! noise. The set-point steps, disturbances and switch-on time of the problem are kept; only
+//! the steady stretch at the end grows.
 
 use serde::Serialize;
 
@@ -58,7 +59,7 @@ pub fn size_window(
     let hours = |n: usize| n as f64 * t.h * t.time_unit.seconds() / 3600.0;
     // Median knocker-off reversals over the training seeds on the window of `c` (the
     // cycle is irregular under noise: one seed's short window can hold a single cycle).
-    let fewest = |c: &LoopConfig| -> Result<u64, SimError> {
+    let median_reversals = |c: &LoopConfig| -> Result<u64, SimError> {
         let mut v = Vec::with_capacity(oc.seeds.len());
         for &seed in &oc.seeds {
             let st = rollout(c, &Exogenous::new(c, seed), None, &mut NoTrace)?;
@@ -67,7 +68,7 @@ pub fn size_window(
         v.sort_unstable();
         Ok(v[(v.len() - 1) / 2])
     };
-    let rev0 = fewest(cfg)?;
+    let rev0 = median_reversals(cfg)?;
     let periods = rev0 as f64 / 2.0;
     let mut out = cfg.clone();
     let mut rep = WindowReport {
@@ -126,7 +127,7 @@ pub fn size_window(
             rep.lengthened = true;
         }
         rep.rounds = round;
-        cur_periods = fewest(&out)? as f64 / 2.0;
+        cur_periods = median_reversals(&out)? as f64 / 2.0;
         if capped && cur_periods < oc.min_periods {
             rep.warnings.push(format!(
                 "the scored window would need {need} samples to hold {} knocker-off periods (median over the training seeds); capped at optimize.max_window_samples = {} ({} periods)",
