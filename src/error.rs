@@ -131,3 +131,31 @@ pub enum OptimizeError {
     #[error(transparent)]
     Output(#[from] OutputError),
 }
+
+/// The output directory of a batch could not be locked for this process.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    /// Another process holds the lock.
+    #[error(
+        "{dir}: another batch ({owner}) is writing to this directory (lock file {lock}); \
+         wait for it to finish or use another --out"
+    )]
+    Held {
+        /// The output directory.
+        dir: PathBuf,
+        /// The lock file.
+        lock: PathBuf,
+        /// What the lock file says about its holder (host, process, start time).
+        owner: String,
+    },
+    /// The lock file could not be created, opened or locked.
+    #[error("{dir}: the output directory is not writable (lock file {lock}): {source}")]
+    Io {
+        /// The output directory.
+        dir: PathBuf,
+        /// The lock file.
+        lock: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}

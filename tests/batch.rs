@@ -89,13 +89,9 @@ fn rerun_skips_complete_loops_and_redoes_missing_ones() {
     let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     // As if killed before one loop finished: its completion marker is missing and a
     // temporary file is left over.
-    let loops = out.join("loops");
-    let victim = std::fs::read_dir(&loops)
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+    // A loop that succeeded (named, so the broken loop, which has no result, is never picked).
+    let victim = out.join("loops/in_level-integrating-d3");
+    assert!(first.contains("\nin_level-integrating-d3,"), "{first}");
     std::fs::remove_file(victim.join("result.json")).unwrap();
     std::fs::write(victim.join(".result.json.tmp-1"), "{ half").unwrap();
     let (ok, s, _) = batch(&inp, &out, &[]);
@@ -133,33 +129,45 @@ fn killed_batch_leaves_no_partial_result_and_resumes() {
         .arg(&inp)
         .arg("--out")
         .arg(&out)
+        .args(["--budget", "400"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(150));
-    let _ = child.kill();
-    let _ = child.wait();
+    // Killed once it holds the lock, i.e. mid-batch (the run takes seconds).
+    let lock = out.join(".knockopt-batch.lock");
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_to_string(&lock).is_ok_and(|t| t.contains("process ")) {
+        assert!(t0.elapsed().as_secs() < 60, "the batch never took its lock");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // SIGKILL cannot clean up: the lock file stays, naming a process that is gone.
+    assert!(lock.exists(), "SIGKILL left no lock file");
     // Whatever finished is complete JSON; nothing else claims completion.
-    if let Ok(rd) = std::fs::read_dir(out.join("loops")) {
-        for e in rd {
-            let p = e.unwrap().path().join("result.json");
-            if p.exists() {
-                let v: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-                assert_eq!(v["complete"], true);
-            }
+    let mut done = 0;
+    for e in std::fs::read_dir(out.join("loops")).into_iter().flatten() {
+        let p = e.unwrap().path().join("result.json");
+        if p.exists() {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            assert_eq!(v["complete"], true);
+            done += 1;
         }
     }
-    // The killed run's lock names a process that is gone: the rerun removes it and resumes.
-    let lock = out.join(".knockopt-batch.lock");
-    let had_lock = lock.exists();
-    let (ok, s, e) = batch(&inp, &out, &[]);
+    assert!(done < 8, "all loops finished before the kill: {done}");
+    // The rerun takes the lock over (the kernel released it with the process) and resumes.
+    let (ok, s, e) = batch(&inp, &out, &["--budget", "400"]);
     assert!(ok, "{e}");
-    if had_lock {
-        assert!(e.contains("removing the stale lock"), "{e}");
-    }
-    assert!(s.contains("9 loop(s)"), "{s}");
+    assert!(e.contains("taking over the stale lock"), "{e}");
+    assert!(
+        s.contains(&format!("9 loop(s), {done} already complete (skipped)")),
+        "{done}: {s}"
+    );
     let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
+    assert!(!lock.exists());
 }
 
 #[test]
@@ -360,17 +368,250 @@ fn a_second_batch_on_the_same_directory_is_refused() {
     let inp = study(d.path());
     let out = d.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
-    // A live batch holds the lock (here: this test process's PID).
-    let lock = out.join(".knockopt-batch.lock");
-    std::fs::write(&lock, std::process::id().to_string()).unwrap();
+    // A live batch holds the lock (here: this test process, through the library).
+    let held = knockopt::batch::OutputLock::acquire(&out).unwrap();
     let (ok, _, e) = batch(&inp, &out, &[]);
     assert!(
-        !ok && e.contains("another batch") && e.contains(&std::process::id().to_string()),
+        !ok && e.contains("another batch")
+            && e.contains(&format!("process {}", std::process::id())),
         "{e}"
     );
     assert!(
         !out.join("loops").exists(),
         "work was done despite the lock"
     );
-    assert!(lock.exists(), "the live lock was removed");
+    assert!(held.path().exists(), "the live lock was removed");
+    drop(held);
+    // A lock file whose holder has ended but whose PID is alive again (a restarted
+    // container: PID 1, or here our own PID) is taken over.
+    let lock = out.join(".knockopt-batch.lock");
+    std::fs::write(
+        &lock,
+        format!("host old, process {}, started 0", std::process::id()),
+    )
+    .unwrap();
+    let (ok, s, e) = batch(&inp, &out, &[]);
+    assert!(ok && e.contains("taking over the stale lock"), "{s}{e}");
+}
+
+#[test]
+fn two_batches_started_together_on_one_directory_one_runs_one_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = d.path().join("out");
+    for round in 0..3 {
+        let o = out.join(round.to_string());
+        let spawn = || {
+            knockopt()
+                .arg("batch")
+                .arg(&inp)
+                .arg("--out")
+                .arg(&o)
+                .args(["--budget", "100"])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let (a, b) = (spawn(), spawn());
+        let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+        let refused = |o: &std::process::Output| {
+            !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("another batch")
+        };
+        // The batch takes seconds, so the two overlap: exactly one runs.
+        assert!(
+            (a.status.success() && refused(&b)) || (b.status.success() && refused(&a)),
+            "round {round}: {a:?} {b:?}"
+        );
+    }
+}
+
+/// Run a batch with its default options, then return (input dir, output dir, first summary).
+fn done_batch(d: &Path) -> (PathBuf, PathBuf, String) {
+    let inp = study(d);
+    let out = d.join("out");
+    let (ok, _, e) = batch(&inp, &out, &[]);
+    assert!(ok, "{e}");
+    let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    (inp, out, sum)
+}
+
+#[test]
+fn a_rerun_with_other_options_or_another_version_redoes_the_loops() {
+    let d = tempfile::tempdir().unwrap();
+    let (inp, out, first) = done_batch(d.path());
+    let costs = [
+        "--variability-cost",
+        "10",
+        "--cost-per-1000-reversals",
+        "0.5",
+    ];
+    let (ok, s, _) = batch(&inp, &out, &costs);
+    assert!(ok && s.contains("0 already complete (skipped)"), "{s}");
+    let costed = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_ne!(costed, first, "the costs changed nothing in the summary");
+    let (ok, s, _) = batch(&inp, &out, &costs);
+    assert!(ok && s.contains("8 already complete (skipped)"), "{s}");
+    for extra in [
+        &["--budget", "41"][..],
+        &["--time-limit", "100"],
+        &["--format", "png"],
+    ] {
+        let mut args = costs.to_vec();
+        args.extend_from_slice(extra);
+        let (_, s, _) = batch(&inp, &out, &args);
+        assert!(s.contains("0 already complete (skipped)"), "{extra:?}: {s}");
+    }
+    // A result recorded by another version of knockopt is redone.
+    let (_, s, _) = batch(&inp, &out, &[]);
+    assert!(s.contains("0 already complete"), "{s}");
+    let r = out.join("loops/in_cstr-d4/result.json");
+    let t = std::fs::read_to_string(&r).unwrap();
+    let v = format!("knockopt {}", env!("CARGO_PKG_VERSION"));
+    assert!(t.contains(&v));
+    std::fs::write(&r, t.replace(&v, "knockopt 0.0.0")).unwrap();
+    let (_, s, _) = batch(&inp, &out, &[]);
+    assert!(s.contains("7 already complete (skipped)"), "{s}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        first
+    );
+}
+
+#[test]
+fn an_output_directory_inside_the_inputs_is_not_read_as_input() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let out = inp.join("results");
+    let (ok, s, e) = batch(&inp, &out, &[]);
+    assert!(ok, "{e}");
+    let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    // The rerun sees the same 9 loops (not front.csv, problem.toml or summaries as loops).
+    let (ok, s2, e) = batch(&inp, &out, &[]);
+    assert!(ok, "{e}");
+    assert!(
+        s.contains("9 loop(s)") && s2.contains("9 loop(s), 8 already complete"),
+        "{s2}"
+    );
+    assert!(
+        e.contains("skipping") && e.contains("batch output directory"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        first
+    );
+    // Also under another name, as the input of another batch.
+    let (ok, s3, _) = batch(&inp, &d.path().join("elsewhere"), &["--budget", "40"]);
+    assert!(ok && s3.contains("9 loop(s)"), "{s3}");
+}
+
+#[test]
+fn an_unreadable_result_is_kept_and_a_failed_rerun_keeps_the_old_result() {
+    let d = tempfile::tempdir().unwrap();
+    let (inp, out, _) = done_batch(d.path());
+    // A read error that is not "missing" (here result.json is a directory: EISDIR; an NFS
+    // hiccup looks the same): not redone, nothing deleted, the row says why.
+    let ld = out.join("loops/in_cstr-d4");
+    let kept = std::fs::read_to_string(ld.join("result.json")).unwrap();
+    std::fs::rename(ld.join("result.json"), ld.join("moved.json")).unwrap();
+    std::fs::create_dir(ld.join("result.json")).unwrap();
+    let (ok, s, _) = batch(&inp, &out, &[]);
+    assert!(
+        ok && s.contains("7 already complete (skipped), 2 failed"),
+        "{s}"
+    );
+    assert!(s.contains("cannot read the previous result"), "{s}");
+    assert!(ld.join("result.json").is_dir() && ld.join("moved.json").is_file());
+    std::fs::remove_dir(ld.join("result.json")).unwrap();
+    std::fs::rename(ld.join("moved.json"), ld.join("result.json")).unwrap();
+    // The problem changes and its rerun fails: the earlier result is moved aside, not lost.
+    let f = inp.join("cstr-d4.toml");
+    let t = std::fs::read_to_string(&f).unwrap();
+    std::fs::write(&f, t.replace("h = 0.01", "h = -0.01")).unwrap();
+    let (ok, s, _) = batch(&inp, &out, &[]);
+    assert!(ok && s.contains("2 failed"), "{s}");
+    assert_eq!(
+        std::fs::read_to_string(ld.join("result.previous.json")).unwrap(),
+        kept
+    );
+    assert!(ld.join("error.json").is_file() && !ld.join("result.json").exists());
+    // An error that cannot be recorded (error.json is a non-empty directory) says so.
+    let bd = out.join("loops/in_broken");
+    std::fs::remove_file(bd.join("error.json")).unwrap();
+    std::fs::create_dir_all(bd.join("error.json/x")).unwrap();
+    let (_, s, _) = batch(&inp, &out, &[]);
+    assert!(s.contains("could not be recorded"), "{s}");
+}
+
+#[test]
+fn merge_refuses_missing_or_repeated_shards_and_reports_a_corrupt_result() {
+    let d = tempfile::tempdir().unwrap();
+    let inp = study(d.path());
+    let mut dirs = Vec::new();
+    for k in 1..=3 {
+        let o = d.path().join(format!("s{k}"));
+        assert!(batch(&inp, &o, &["--shard", &format!("{k}/3")]).0);
+        dirs.push(o);
+    }
+    let merge = |ds: &[&PathBuf]| {
+        let o = knockopt()
+            .arg("merge")
+            .args(ds)
+            .arg("--out")
+            .arg(d.path().join("m"))
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (ok, _, e) = merge(&[&dirs[0], &dirs[2]]);
+    assert!(
+        !ok && e.contains("incomplete shard set: 2 of 3") && e.contains("summary-shard-2-of-3.csv"),
+        "{e}"
+    );
+    let (ok, _, e) = merge(&[&dirs[0], &dirs[1], &dirs[2], &dirs[1]]);
+    assert!(!ok && e.contains("shard 2/3 is given twice"), "{e}");
+    // A whole batch beside its shards repeats every loop.
+    let all = d.path().join("all");
+    assert!(batch(&inp, &all, &[]).0);
+    let (ok, _, e) = merge(&[&dirs[0], &dirs[1], &dirs[2], &all]);
+    assert!(!ok && e.contains("appears twice"), "{e}");
+    // Shards run under other options are refused.
+    let other = d.path().join("other2");
+    assert!(batch(&inp, &other, &["--shard", "2/3", "--budget", "41"]).0);
+    let (ok, _, e) = merge(&[&dirs[0], &other, &dirs[2]]);
+    assert!(!ok && e.contains("different options"), "{e}");
+    // A corrupt result.json is that loop's error row; the others are merged.
+    let sum = std::fs::read_to_string(dirs[0].join("summary-shard-1-of-3.csv")).unwrap();
+    let victim = sum
+        .lines()
+        .skip(1)
+        .find(|l| l.contains(",ok,"))
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .to_string();
+    std::fs::write(
+        dirs[0].join("loops").join(&victim).join("result.json"),
+        "{ \"compl",
+    )
+    .unwrap();
+    let (ok, s, e) = merge(&[&dirs[0], &dirs[1], &dirs[2]]);
+    assert!(ok, "{e}");
+    assert!(
+        s.contains("1 loop(s) could not be read") && s.contains(&victim),
+        "{s}"
+    );
+    let m = std::fs::read_to_string(d.path().join("m/summary.csv")).unwrap();
+    let row = m
+        .lines()
+        .find(|l| l.starts_with(&format!("{victim},")))
+        .unwrap();
+    assert!(row.contains("corrupt"), "{row}");
+    assert_eq!(m.lines().count(), 10);
 }

@@ -76,9 +76,9 @@ pub type Job = (String, PathBuf, Option<DataJob>);
 /// path for files found in a directory, the file stem for a file given directly): problem
 /// files (*.toml), data CSVs (tuned with `knockopt tune`), and manifests (CSVs with a `file`
 /// column, one loop per row).
-fn collect(p: &Path, out: &mut Vec<Job>) -> Result<(), String> {
+fn collect(p: &Path, skip: Option<&Path>, out: &mut Vec<Job>) -> Result<(), String> {
     let mut files = Vec::new();
-    walk(p, &mut files)?;
+    walk(p, skip, &mut files)?;
     for f in files {
         let id = if p.is_dir() {
             let name = p
@@ -122,26 +122,42 @@ fn is_summary(p: &Path) -> bool {
         })
 }
 
-/// Hash of a loop's inputs (file text and tuning options): a finished result counts only
-/// for the same inputs.
-fn input_hash(file: &Path, job: Option<&DataJob>) -> Option<String> {
+/// Hash of a loop's inputs (file text, tuning options and the batch's [`options_key`]): a
+/// finished result counts only for the same inputs.
+fn input_hash(file: &Path, job: Option<&DataJob>, options: &str) -> Option<String> {
     let mut text = std::fs::read(file).ok()?;
     if let Some(j) = job {
         text.extend_from_slice(format!("{j:?}").as_bytes());
     }
+    text.extend_from_slice(options.as_bytes());
     Some(format!("{:016x}", fnv(&text)))
 }
 
-fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<(), String> {
+/// Files under `p` (sorted), skipping batch output directories: the `--out` of this run
+/// (`skip`) and any directory holding [`knockopt::batch::OUTPUT_MARKER`].
+fn walk(p: &Path, skip: Option<&Path>, out: &mut Vec<PathBuf>) -> Result<(), String> {
     if p.is_dir() {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
+        let is_out = skip.is_some_and(|o| std::fs::canonicalize(p).is_ok_and(|c| c == o));
+        if is_out || p.join(knockopt::batch::OUTPUT_MARKER).exists() {
+            eprintln!(
+                "note: skipping {}: it is a batch output directory, not input",
+                p.display()
+            );
+            return Ok(());
+        }
+        let mut entries = Vec::new();
+        for e in std::fs::read_dir(p)
             .map_err(|e| format!("{}: cannot read directory: {e}", p.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
+        {
+            entries.push(
+                e.map_err(|e| format!("{}: cannot read directory: {e}", p.display()))?
+                    .path(),
+            );
+        }
         entries.sort();
         for e in entries {
             if e.is_dir() || e.extension().is_some_and(|x| x == "toml" || x == "csv") {
-                walk(&e, out)?;
+                walk(&e, skip, out)?;
             }
         }
         Ok(())
@@ -271,18 +287,34 @@ fn run_loop(
     a: &Args,
     costs: &Costs,
 ) -> Row {
-    let row = match job {
+    let mut row = match job {
         Some(j) => run_data_loop(id, file, j, dir, a),
         None => run_loop_inner(id, file, dir, a, costs),
     };
     if row.status != "ok" {
-        // Error rows are recorded too (for merge), but never count as complete.
-        let _ = std::fs::create_dir_all(dir).and_then(|_| {
-            let _ = std::fs::remove_file(dir.join("result.json"));
-            write_json(&dir.join("error.json"), &row).map_err(std::io::Error::other)
-        });
-    } else {
-        let _ = std::fs::remove_file(dir.join("error.json"));
+        // Error rows are recorded too (for merge), but never count as complete. A result
+        // of an earlier run is kept as result.previous.json, never deleted.
+        let res = std::fs::create_dir_all(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))
+            .and_then(|_| {
+                let r = dir.join("result.json");
+                match std::fs::rename(&r, dir.join("result.previous.json")) {
+                    Ok(()) => Ok(()),
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+                    Err(e) => Err(format!("{}: cannot move aside: {e}", r.display())),
+                }
+            })
+            .and_then(|_| write_json(&dir.join("error.json"), &row).map_err(|e| e.to_string()));
+        if let Err(e) = res {
+            row.status = format!("{}; and this error could not be recorded: {e}", row.status);
+        }
+    } else if let Err(e) = std::fs::remove_file(dir.join("error.json"))
+        && e.kind() != std::io::ErrorKind::NotFound
+    {
+        row.status = format!(
+            "error: {}: an error of an earlier run could not be removed: {e}",
+            dir.join("error.json").display()
+        );
     }
     row
 }
@@ -344,6 +376,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
     struct Out<'a> {
         complete: bool,
         problem_hash: String,
+        options: &'a str,
         software: String,
         row: &'a Row,
         optimizer: &'a knockopt::optimize::OptimizeConfig,
@@ -354,6 +387,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
         validation_hypervolume: f64,
     }
     let front: Vec<_> = v.front.iter().map(|&k| &v.candidates[k]).collect();
+    let options = options_key(a);
     row.status = "ok".into();
     let res = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
@@ -374,7 +408,8 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &Args, costs: &Costs) ->
                 &dir.join("result.json"),
                 &Out {
                     complete: true,
-                    problem_hash: input_hash(file, None).unwrap_or_default(),
+                    problem_hash: input_hash(file, None, &options).unwrap_or_default(),
+                    options: &options,
                     software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
                     row: &row,
                     optimizer: oc,
@@ -478,14 +513,17 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
     struct Out<'a> {
         complete: bool,
         problem_hash: String,
+        options: &'a str,
         software: String,
         row: &'a Row,
     }
+    let options = options_key(a);
     let res = write_json(
         &dir.join("result.json"),
         &Out {
             complete: true,
-            problem_hash: input_hash(file, Some(job)).unwrap_or_default(),
+            problem_hash: input_hash(file, Some(job), &options).unwrap_or_default(),
+            options: &options,
             software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
             row: &row,
         },
@@ -540,82 +578,66 @@ fn empty_row(id: &str, file: &Path) -> Row {
     }
 }
 
-/// A finished loop's row, if `dir/result.json` is complete and for the same problem text.
-fn finished(file: &Path, job: Option<&DataJob>, dir: &Path) -> Option<Row> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).ok()?).ok()?;
-    if v["complete"] != true || v["problem_hash"] != input_hash(file, job)? {
-        return None;
-    }
-    serde_json::from_value(v["row"].clone()).ok()
+/// What an earlier run left for a loop.
+enum Previous {
+    /// A complete result for the same inputs and options.
+    Complete(Box<Row>),
+    /// Nothing usable (missing, incomplete, corrupt, or made from other inputs or options):
+    /// the loop is run.
+    Redo,
+    /// `result.json` exists but could not be read (a transient I/O error, permissions): the
+    /// loop is neither run nor its result touched; the row says so.
+    Unreadable(String),
 }
 
-struct Lock(PathBuf);
-
-/// Whether process `pid` is running (Unix: signal 0; elsewhere assumed running).
-fn process_alive(pid: u32) -> bool {
-    #[cfg(unix)]
-    {
-        // SAFETY: kill with signal 0 only checks for the process; no signal is sent.
-        let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
-        r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = pid;
-        true
-    }
-}
-
-/// Create the lock file (holding our PID). A lock whose process is gone (a batch killed by
-/// SIGKILL or a crash) is stale: it is removed with a message and taken over.
-fn take_lock(lock_path: &Path, out: &Path) -> Result<(), String> {
-    use std::io::Write;
-    for _ in 0..2 {
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(lock_path)
-        {
-            Ok(mut f) => {
-                let _ = write!(f, "{}", std::process::id());
-                return Ok(());
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let pid = std::fs::read_to_string(lock_path)
-                    .ok()
-                    .and_then(|t| t.trim().parse::<u32>().ok());
-                match pid {
-                    Some(p) if !process_alive(p) => {
-                        eprintln!(
-                            "note: removing the stale lock {} of batch process {p}, which is not running",
-                            lock_path.display()
-                        );
-                        let _ = std::fs::remove_file(lock_path);
-                    }
-                    _ => {
-                        return Err(format!(
-                            "{}: another batch{} is writing to this directory (lock file {}); if none is running, delete the lock file",
-                            out.display(),
-                            pid.map_or(String::new(), |p| format!(" (process {p})")),
-                            lock_path.display()
-                        ));
-                    }
-                }
-            }
-            Err(e) => {
-                return Err(format!(
-                    "{}: the output directory is not writable: {e}",
-                    out.display()
-                ));
-            }
+/// What `dir/result.json` holds for this loop under `options` (see [`options_key`]).
+fn previous(file: &Path, job: Option<&DataJob>, dir: &Path, options: &str) -> Previous {
+    let p = dir.join("result.json");
+    let text = match std::fs::read_to_string(&p) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Previous::Redo,
+        Err(e) => {
+            return Previous::Unreadable(format!(
+                "error: {}: cannot read the previous result ({e}); left as it is and not redone: rerun when it is readable, or use --force",
+                p.display()
+            ));
         }
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Previous::Redo;
+    };
+    let same = v["complete"] == true
+        && v["options"] == options
+        && input_hash(file, job, options).is_some_and(|h| v["problem_hash"] == h);
+    match serde_json::from_value(v["row"].clone()) {
+        Ok(r) if same => Previous::Complete(Box::new(r)),
+        _ => Previous::Redo,
     }
-    Err(format!(
-        "{}: could not take the lock {}",
-        out.display(),
-        lock_path.display()
-    ))
+}
+
+/// Every option that changes a loop's result or files, and the software version: a
+/// result counts as complete only when made under the same key (stored in result.json).
+/// `--shard`, `--force`, `--out` and `--max-memory` change which loops run, not their
+/// results, and are left out.
+fn options_key(a: &Args) -> String {
+    format!(
+        "knockopt {}; budget {:?}; variability cost {:?}; cost per 1000 reversals {:?}; time limit {:?}; plot format {:?}",
+        env!("CARGO_PKG_VERSION"),
+        a.budget,
+        a.cost.variability_cost,
+        a.cost.cost_per_1000_reversals,
+        a.time_limit,
+        a.format
+    )
+}
+
+/// Mark `out` as a batch output (see [`knockopt::batch::OUTPUT_MARKER`]).
+fn mark_output(out: &Path) -> Result<(), String> {
+    write_atomic(
+        &out.join(knockopt::batch::OUTPUT_MARKER),
+        b"knockopt batch output: directories holding this file are skipped when batch walks its inputs\n",
+    )
+    .map_err(|e| e.to_string())
 }
 
 #[cfg(unix)]
@@ -651,12 +673,6 @@ fn release_lock_on_signal(lock_path: &Path) {
     }
     #[cfg(not(unix))]
     let _ = lock_path;
-}
-
-impl Drop for Lock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
 }
 
 fn write_summary(
@@ -718,8 +734,9 @@ pub fn run(a: Args) -> Result<(), String> {
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let mut files: Vec<Job> = Vec::new();
+    let out_dir = std::fs::canonicalize(&a.out).ok();
     for i in &a.inputs {
-        collect(i, &mut files)?;
+        collect(i, out_dir.as_deref(), &mut files)?;
     }
     files.sort_by(|x, y| (&x.0, &x.1).cmp(&(&y.0, &y.1)));
     files.dedup_by(|x, y| x.0 == y.0 && x.1 == y.1);
@@ -770,25 +787,37 @@ pub fn run(a: Args) -> Result<(), String> {
             a.out.display()
         )
     })?;
-    let lock_path = a.out.join(".knockopt-batch.lock");
-    take_lock(&lock_path, &a.out)?;
-    let _lock = Lock(lock_path.clone());
-    release_lock_on_signal(&lock_path);
+    let lock = knockopt::batch::OutputLock::acquire(&a.out).map_err(|e| e.to_string())?;
+    if let Some(prev) = &lock.taken_over {
+        eprintln!(
+            "note: taking over the stale lock {} ({prev}): that batch is no longer running",
+            lock.path().display()
+        );
+    }
+    release_lock_on_signal(lock.path());
+    mark_output(&a.out)?;
+    let options = options_key(&a);
     let pb = super::sweep::progress_bar(files.len() as u64, "loops");
     let skipped = std::sync::atomic::AtomicUsize::new(0);
     let rows: Vec<Row> = files
         .par_iter()
         .map(|(id, f, job)| {
             let dir = a.out.join("loops").join(id);
-            let r = match (!a.force)
-                .then(|| finished(f, job.as_ref(), &dir))
-                .flatten()
-            {
-                Some(r) => {
+            let prev = if a.force {
+                Previous::Redo
+            } else {
+                previous(f, job.as_ref(), &dir, &options)
+            };
+            let r = match prev {
+                Previous::Complete(r) => {
                     skipped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    r
+                    *r
                 }
-                None => run_loop(id, f, job.as_ref(), &dir, &a, &costs),
+                Previous::Unreadable(status) => Row {
+                    status,
+                    ..empty_row(id, f)
+                },
+                Previous::Redo => run_loop(id, f, job.as_ref(), &dir, &a, &costs),
             };
             pb.inc(1);
             r
@@ -814,73 +843,196 @@ pub fn run(a: Args) -> Result<(), String> {
     Ok(())
 }
 
-fn read_rows(p: &Path) -> Result<Vec<Row>, String> {
+/// One loop's row as merge reads it, with where it came from and the options it was made
+/// under (None for error rows and results of versions that did not record them).
+struct Merged {
+    row: Row,
+    source: PathBuf,
+    options: Option<String>,
+}
+
+fn read_rows(p: &Path, warnings: &mut Vec<String>) -> Result<Vec<Merged>, String> {
     // Rows are re-read from the per-loop JSON files (result.json, or error.json for a loop
     // that failed) named by the summary's first column, so merging does not parse CSV cells.
     let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
     let mut lines = text.lines();
     if lines.next() != Some(HEADER) {
         return Err(format!(
-            "{}:1: not a knockopt batch summary (unexpected header)",
+            "{}:1: not a knockopt batch summary of this version (unexpected header)",
             p.display()
         ));
     }
     let dir = p.parent().unwrap_or(Path::new("."));
     let mut rows = Vec::new();
     for (i, l) in lines.enumerate() {
-        let id = l.split(',').next().unwrap_or("");
+        let cells = knockopt::estimate::data::split_quoted(l);
+        let id = cells.first().map(|c| c.trim()).unwrap_or("");
+        let file = cells.get(1).map(|c| c.trim()).unwrap_or("");
+        if id.is_empty() || id.contains('/') || id.contains('\\') || id.starts_with('.') {
+            return Err(format!(
+                "{}:{}: '{id}' is not a loop id",
+                p.display(),
+                i + 2
+            ));
+        }
         let ld = dir.join("loops").join(id);
         let read = |f: &str| std::fs::read_to_string(ld.join(f)).ok();
-        let row = row_from_json(
-            read("result.json").as_deref(),
-            read("error.json").as_deref(),
-        );
-        rows.push(row.ok_or_else(|| {
-            format!(
-                "{}:{}: loop '{id}' has neither a complete result.json nor an error.json in {}",
-                p.display(),
-                i + 2,
-                ld.display()
-            )
-        })?);
+        let result = read("result.json");
+        let options = result
+            .as_deref()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(t).ok())
+            .and_then(|v| v["options"].as_str().map(str::to_string));
+        let row = match row_from_json(result.as_deref(), read("error.json").as_deref()) {
+            Some(r) if r.id == id => r,
+            found => {
+                let what = if found.is_some() {
+                    "holds another loop's result".to_string()
+                } else if result.is_some() {
+                    "has a corrupt or incomplete result.json and no error.json".to_string()
+                } else {
+                    "has neither a complete result.json nor an error.json".to_string()
+                };
+                let status = format!(
+                    "error: merge: {} {what}: rerun this loop's batch (or shard)",
+                    ld.display()
+                );
+                warnings.push(format!("{}:{}: loop '{id}': {status}", p.display(), i + 2));
+                Row {
+                    status,
+                    ..empty_row(id, Path::new(file))
+                }
+            }
+        };
+        rows.push(Merged {
+            row,
+            source: p.to_path_buf(),
+            options,
+        });
     }
     Ok(rows)
 }
 
+/// The shard a summary file holds: `summary.csv` is a whole batch (None),
+/// `summary-shard-K-of-N.csv` shard K of N. Other names are not summaries.
+fn summary_kind(name: &str) -> Option<Option<(usize, usize)>> {
+    if name == "summary.csv" {
+        return Some(None);
+    }
+    let kn = name.strip_prefix("summary-shard-")?.strip_suffix(".csv")?;
+    let (k, n) = kn.split_once("-of-")?;
+    Some(Some((k.parse().ok()?, n.parse().ok()?)))
+}
+
 /// Run `merge`.
 pub fn merge(a: MergeArgs) -> Result<(), String> {
-    let mut rows = Vec::new();
+    let mut rows: Vec<Merged> = Vec::new();
+    let mut warnings = Vec::new();
+    // Shards seen: (K, N) -> the summary holding it.
+    let mut shards: std::collections::BTreeMap<(usize, usize), PathBuf> = Default::default();
     for d in &a.dirs {
-        let mut found = false;
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(d)
-            .map_err(|e| format!("{}: cannot read: {e}", d.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| n.starts_with("summary") && n.ends_with(".csv"))
-            })
-            .collect();
-        entries.sort();
-        for p in entries {
-            found = true;
-            rows.extend(read_rows(&p)?);
+        let mut entries = Vec::new();
+        for e in std::fs::read_dir(d).map_err(|e| format!("{}: cannot read: {e}", d.display()))? {
+            let p = e
+                .map_err(|e| format!("{}: cannot read: {e}", d.display()))?
+                .path();
+            let kind = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(summary_kind);
+            if let Some(kind) = kind {
+                entries.push((p, kind));
+            }
         }
-        if !found {
+        if entries.is_empty() {
             return Err(format!(
-                "{}: no summary*.csv (is it a batch output directory?)",
+                "{}: no summary.csv or summary-shard-K-of-N.csv (is it a batch output directory?)",
                 d.display()
             ));
         }
+        entries.sort();
+        for (p, kind) in entries {
+            if let Some(kn) = kind {
+                if let Some(first) = shards.insert(kn, p.clone()) {
+                    return Err(format!(
+                        "shard {}/{} is given twice: {} and {}",
+                        kn.0,
+                        kn.1,
+                        first.display(),
+                        p.display()
+                    ));
+                }
+            }
+            rows.extend(read_rows(&p, &mut warnings)?);
+        }
     }
-    rows.sort_by(|x, y| x.id.cmp(&y.id).then(x.file.cmp(&y.file)));
-    rows.dedup_by(|x, y| x.id == y.id);
+    // A sharded batch is merged only whole: one N, every K from 1 to N.
+    let ns: std::collections::BTreeSet<usize> = shards.keys().map(|k| k.1).collect();
+    if ns.len() > 1 {
+        return Err(format!(
+            "the shards come from different splits (N = {}): merge the shards of one batch",
+            ns.iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    if let Some(&n) = ns.first() {
+        let missing: Vec<String> = (1..=n)
+            .filter(|k| !shards.contains_key(&(*k, n)))
+            .map(|k| format!("summary-shard-{k}-of-{n}.csv"))
+            .collect();
+        if !missing.is_empty() {
+            return Err(format!(
+                "incomplete shard set: {} of {n} shards given; missing {}",
+                n - missing.len(),
+                missing.join(", ")
+            ));
+        }
+    }
+    rows.sort_by(|x, y| x.row.id.cmp(&y.row.id));
+    for w in rows.windows(2) {
+        if w[0].row.id == w[1].row.id {
+            return Err(format!(
+                "loop '{}' appears twice: in {} and in {}; merge each loop once",
+                w[0].row.id,
+                w[0].source.display(),
+                w[1].source.display()
+            ));
+        }
+    }
+    // Results made under other options (budget, costs, version) do not belong in one table.
+    let mut keys: Vec<(&str, &Merged)> = rows
+        .iter()
+        .filter_map(|m| Some((m.options.as_deref()?, m)))
+        .collect();
+    keys.sort_by(|x, y| x.0.cmp(y.0));
+    keys.dedup_by(|x, y| x.0 == y.0);
+    if keys.len() > 1 {
+        return Err(format!(
+            "the loops were run under different options; merge results of one batch:\n{}",
+            keys.iter()
+                .map(|(k, m)| format!("  {k} (e.g. loop '{}' in {})", m.row.id, m.source.display()))
+                .collect::<Vec<_>>()
+                .join("\n")
+        ));
+    }
+    let rows: Vec<Row> = rows.into_iter().map(|m| m.row).collect();
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    mark_output(&a.out)?;
     write_summary(&a.out, "summary", &rows, a.format.into())?;
     println!(
         "merged {} loop(s) into {}",
         rows.len(),
         a.out.join("summary.csv").display()
     );
+    if !warnings.is_empty() {
+        println!(
+            "{} loop(s) could not be read and are error rows:",
+            warnings.len()
+        );
+        for w in &warnings {
+            println!("  {w}");
+        }
+    }
     Ok(())
 }

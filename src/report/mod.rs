@@ -10,8 +10,10 @@ use crate::error::OutputError;
 use crate::sim::Trace;
 
 /// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
-/// synced, then renamed over the target, so an interrupted run never leaves a half-written
-/// result.
+/// synced, then renamed over the target and the directory synced, so an interrupted run
+/// (or a power cut) never leaves a half-written result or loses a finished one. The
+/// temporary name holds the PID and a per-process counter, so concurrent writers of one
+/// target never share a temporary file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     let err = |e| OutputError::Io {
         path: path.to_path_buf(),
@@ -25,17 +27,36 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    static SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let serial = SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp-{}-{serial}", std::process::id()));
     let res = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        sync_dir(&dir)
     })();
     if res.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     res.map_err(err)
+}
+
+/// Flush a directory's entries (the rename above) to disk, so that a crash after the write
+/// returns cannot lose the new name. Unix only; file systems that cannot sync a directory
+/// (`EINVAL`) are accepted.
+pub(crate) fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    #[cfg(unix)]
+    match std::fs::File::open(dir).and_then(|d| d.sync_all()) {
+        Err(e) if e.raw_os_error() == Some(libc::EINVAL) => Ok(()),
+        r => r,
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = dir;
+        Ok(())
+    }
 }
 
 /// Serialise `value` as pretty JSON and write it atomically.

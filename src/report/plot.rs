@@ -94,16 +94,24 @@ pub fn save<F: Figure>(fig: &F, path: &Path) -> Result<(), OutputError> {
                 root.fill(&WHITE).map_err(|e| err(path, e))?;
                 fig.draw(&root).map_err(|e| err(path, e))?;
                 root.present().map_err(|e| err(path, e))?;
-                Ok::<(), OutputError>(())
+                drop(root);
+                std::fs::File::open(&tmp)
+                    .and_then(|f| f.sync_all())
+                    .map_err(|e| OutputError::Io {
+                        path: path.to_path_buf(),
+                        source: e,
+                    })
             })();
             if let Err(e) = r {
                 let _ = std::fs::remove_file(&tmp);
                 return Err(e);
             }
-            std::fs::rename(&tmp, path).map_err(|e| OutputError::Io {
-                path: path.to_path_buf(),
-                source: e,
-            })
+            std::fs::rename(&tmp, path)
+                .and_then(|_| super::sync_dir(&dir))
+                .map_err(|e| OutputError::Io {
+                    path: path.to_path_buf(),
+                    source: e,
+                })
         }
         _ => Err(err(path, "the file name must end in .svg or .png")),
     }
