@@ -22,6 +22,8 @@ pub struct DataJob {
     pub cost_per_1000_reversals: Option<f64>,
     /// Hourly variability cost (overrides the batch's).
     pub variability_cost: Option<f64>,
+    /// Factor applied to the OP column (100 for an OP exported as 0-1).
+    pub op_scale: Option<f64>,
 }
 
 /// Columns a manifest may have besides `file`.
@@ -35,6 +37,7 @@ const MANIFEST_COLUMNS: &[&str] = &[
     "ts",
     "cost_per_1000_reversals",
     "variability_cost",
+    "op_scale",
 ];
 
 /// Whether a CSV is a manifest (its header has a `file` column) rather than loop data.
@@ -140,7 +143,13 @@ pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob
             ts: num("ts")?,
             cost_per_1000_reversals: num("cost_per_1000_reversals")?,
             variability_cost: num("variability_cost")?,
+            op_scale: num("op_scale")?,
         };
+        if job.op_scale == Some(0.0) {
+            return Err(at(
+                "op_scale: must be a factor > 0 (100 for an OP exported as 0-1)".into(),
+            ));
+        }
         let path = base.join(&file);
         if !path.is_file() {
             return Err(at(format!("file '{}' does not exist", path.display())));

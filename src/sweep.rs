@@ -21,32 +21,99 @@ pub struct Grid {
 
 impl Grid {
     /// Valid settings (`tau < hk`) in the order a (slowest), tau, hk (fastest), plus the
-    /// number of skipped (tau >= hk) combinations.
+    /// number of skipped (tau >= hk or otherwise invalid) combinations. The work is
+    /// proportional to the valid settings (plus sorting), not to all combinations, so a grid
+    /// whose [`Grid::count_valid`] passed the limits is built quickly however long its lists.
     pub fn settings(&self) -> (Vec<KnockerSetting>, usize) {
+        // hk indices by value: the valid hk of a tau are a suffix, put back in list order.
+        let mut by_value: Vec<usize> = (0..self.hk.len()).collect();
+        by_value.sort_by_key(|&i| self.hk[i]);
+        let valid_hk: Vec<Vec<u32>> = self
+            .tau
+            .iter()
+            .map(|&tau| {
+                let start = by_value.partition_point(|&i| self.hk[i] <= tau);
+                let mut idx = by_value[start..].to_vec();
+                idx.sort_unstable();
+                idx.into_iter().map(|i| self.hk[i]).collect()
+            })
+            .collect();
         let mut v = Vec::new();
-        let mut skipped = 0;
         for &a in &self.a {
-            for &tau in &self.tau {
-                for &hk in &self.hk {
-                    match KnockerSetting::new(a, tau, hk) {
-                        Ok(s) => v.push(s),
-                        Err(_) => skipped += 1,
+            for (&tau, hks) in self.tau.iter().zip(&valid_hk) {
+                for &hk in hks {
+                    if let Ok(s) = KnockerSetting::new(a, tau, hk) {
+                        v.push(s);
                     }
                 }
             }
         }
+        let skipped = self.len() - v.len();
         (v, skipped)
     }
 
-    /// Number of combinations (valid or not).
+    /// Number of combinations (valid or not), saturating.
     pub fn len(&self) -> usize {
-        self.a.len() * self.tau.len() * self.hk.len()
+        self.a
+            .len()
+            .saturating_mul(self.tau.len())
+            .saturating_mul(self.hk.len())
+    }
+
+    /// Number of valid settings ([`Grid::settings`]'s length) counted without building them
+    /// (sorting `hk` once), so a grid too large for the limits is refused before its memory is
+    /// taken. Assumes the amplitudes are in range (as `knockopt sweep` checks first).
+    pub fn count_valid(&self) -> u128 {
+        let mut hk = self.hk.clone();
+        hk.sort_unstable();
+        let per_a: u128 = self
+            .tau
+            .iter()
+            .filter(|&&t| t >= 1)
+            .map(|&t| (hk.len() - hk.partition_point(|&h| h <= t)) as u128)
+            .sum();
+        per_a * self.a.len() as u128
     }
 
     /// True when a dimension is empty.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// Most seeds a seed list may select.
+pub const MAX_SEEDS: u64 = 10_000;
+
+/// Parse a seed list (`--seeds`): `a..b` (end excluded), `a..=b`, or `s1,s2,...`; at most
+/// [`MAX_SEEDS`], counted before anything is allocated.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    const MAX: u64 = MAX_SEEDS;
+    let bad = |t: &str| format!("--seeds: '{t}' is not a whole number >= 0");
+    let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad(t));
+    let too_many = |n: u128| format!("--seeds '{s}' selects {n} seeds, at most {MAX}");
+    // Ranges are counted before anything is allocated.
+    let range = |a: u64, end_excl: u128| -> Result<Vec<u64>, String> {
+        let n = end_excl.saturating_sub(a as u128);
+        if n > MAX as u128 {
+            return Err(too_many(n));
+        }
+        Ok((0..n as u64).map(|i| a + i).collect())
+    };
+    let v: Vec<u64> = if let Some((a, b)) = s.split_once("..=") {
+        range(num(a)?, num(b)? as u128 + 1)?
+    } else if let Some((a, b)) = s.split_once("..") {
+        range(num(a)?, num(b)? as u128)?
+    } else {
+        let parts = s.split(',').count() as u128;
+        if parts > MAX as u128 {
+            return Err(too_many(parts));
+        }
+        s.split(',').map(num).collect::<Result<_, _>>()?
+    };
+    if v.is_empty() {
+        return Err(format!("--seeds '{s}' selects no seed"));
+    }
+    Ok(v)
 }
 
 /// Parse `start:stop:count` (inclusive, evenly spaced) or a comma list into numbers.

@@ -104,6 +104,20 @@ fn pulse_count_energy_and_reversals_known_by_hand() {
     let m = Metrics::from_stats(&st, &cfg, Some(s));
     assert_eq!(m.pulses, 340);
     assert_eq!(m.pulse_energy, 2.0 * 2.0 * 0.5); // a = 2%, tau = 2 samples of 0.5 s
+    // The energy against the simulated pulse train itself: the knocker's part of the
+    // compensated output, |u_compensated - op| h, summed over the scored window (OP stays
+    // far from the 0/100 % limits here, so no pulse is clipped), is pulses x a tau h.
+    let k0 = cfg.timing.k_score;
+    assert!(tr.op[k0..].iter().all(|u| (5.0..95.0).contains(u)));
+    let train: f64 = tr.u_compensated[k0..]
+        .iter()
+        .zip(&tr.op[k0..])
+        .map(|(uc, u)| (uc - u).abs() * 0.5)
+        .sum();
+    assert!(
+        (train - 340.0 * 2.0).abs() < 1e-9,
+        "pulse train energy {train}, 340 pulses x 2 %s expected"
+    );
     assert_eq!(m.samples, 1700);
     assert!((m.window_hours - 850.0 / 3600.0).abs() < 1e-15);
     // The rollout's on-the-fly counts equal a recount from the recorded stem.

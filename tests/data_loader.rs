@@ -75,3 +75,81 @@ fn a_manifest_naming_one_file_twice_is_refused_with_both_lines() {
         "{e}"
     );
 }
+
+#[test]
+fn an_op_exported_as_a_fraction_is_warned_about_and_op_scale_rescales_it() {
+    // OP between 0.39 and 0.41 (a 0-1 export of 39-41 %).
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..400 {
+        let x = (k as f64 * 0.1).sin();
+        text += &format!("{},50,{},{}\n", k as f64 * 0.5, 50.0 + x, 0.40 + 0.01 * x);
+    }
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default()).unwrap();
+    assert_eq!(d.notes.len(), 1, "{:?}", d.notes);
+    assert!(
+        d.notes[0].contains("0-1 fraction") && d.notes[0].contains("--op-scale 100"),
+        "{:?}",
+        d.notes
+    );
+    assert!((d.op[0] - 0.40).abs() < 1e-12, "not rescaled unasked");
+    let o = LoadOptions {
+        op_scale: 100.0,
+        ..LoadOptions::default()
+    };
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &o).unwrap();
+    assert!(d.notes.is_empty(), "{:?}", d.notes);
+    assert!((d.op[0] - 40.0).abs() < 1e-9, "{}", d.op[0]);
+    // An OP in % of span gets no note; a bad factor is refused with the flag.
+    let d = parse_lines(
+        lines(&record(400, ",")),
+        Path::new("x.csv"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    assert!(d.notes.is_empty());
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let o = LoadOptions {
+            op_scale: bad,
+            ..LoadOptions::default()
+        };
+        let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--op-scale"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn estimate_prints_the_fraction_warning_in_text_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("frac.csv");
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..2000 {
+        let x = (k as f64 * 0.05).sin();
+        text += &format!("{},50,{},{}\n", k as f64, 50.0 + x, 0.5 + 0.02 * x.signum());
+    }
+    std::fs::write(&f, text).unwrap();
+    let j = dir.path().join("e.json");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("estimate")
+        .arg(&f)
+        .arg("--json")
+        .arg(&j)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        s.contains("warning: the op column") && s.contains("0-1 fraction"),
+        "{s}"
+    );
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    assert!(
+        v["data_notes"][0].as_str().unwrap().contains("--op-scale"),
+        "{v}"
+    );
+}

@@ -87,3 +87,79 @@ fn a_knocker_amplitude_beyond_the_span_is_refused() {
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("--knocker") && e.contains("[0, 100]"), "{e}");
 }
+
+fn knockopt_in(dir: &std::path::Path, args: &[&str]) -> (Option<i32>, String, Duration) {
+    let t = Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        t.elapsed(),
+    )
+}
+
+const LEVEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/problems/level-d4.toml");
+
+#[test]
+fn a_huge_sweep_grid_is_refused_before_it_is_built() {
+    let d = tempfile::tempdir().unwrap();
+    // 100,000 x 100,000 (tau, hk) combinations x the 20 default amplitudes: 99,999,000,000
+    // valid settings (tau < hk), counted and never built.
+    let (code, e, took) = knockopt_in(
+        d.path(),
+        &[
+            "sweep",
+            LEVEL,
+            "--tau",
+            "1:100000:100000",
+            "--hk",
+            "1:100000:100000",
+            "--out",
+            "o",
+        ],
+    );
+    assert_eq!(code, Some(1), "{e}");
+    assert!(
+        e.contains("--max-rollouts") && e.contains("99999000000 points"),
+        "{e}"
+    );
+    assert!(took < Duration::from_secs(10), "{took:?}");
+}
+
+#[test]
+fn many_scenarios_are_refused_before_their_signals_are_built() {
+    let scales: Vec<String> = (0..100)
+        .map(|i| format!("{}", 0.5 + 0.01 * i as f64))
+        .collect();
+    refused(
+        &["--seeds", "0..1000", "--band-scale", &scales.join(",")],
+        &[
+            "optimize.seeds",
+            "scenarios",
+            "MB of input signals",
+            "fewer seeds",
+        ],
+    );
+}
+
+#[test]
+fn a_very_long_simulation_is_refused_before_memory_is_taken() {
+    let d = tempfile::tempdir().unwrap();
+    let t = std::fs::read_to_string(LEVEL)
+        .unwrap()
+        .replace("duration = 1800.0", "duration = 1e8");
+    assert!(t.contains("duration = 1e8"));
+    std::fs::write(d.path().join("long.toml"), t).unwrap();
+    let (code, e, took) = knockopt_in(d.path(), &["simulate", "long.toml", "--out", "trace.csv"]);
+    assert_eq!(code, Some(1), "{e}");
+    assert!(
+        e.contains("200000000 samples") && e.contains("--max-memory") && e.contains("--out"),
+        "{e}"
+    );
+    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(!d.path().join("trace.csv").exists());
+}

@@ -263,21 +263,23 @@ fn third_order_oc(budget: usize, seed: u64) -> (knockopt::LoopConfig, OptimizeCo
 }
 
 #[test]
-fn front_contains_or_dominates_the_heuristic_and_is_reproducible() {
+fn front_strictly_dominates_the_heuristic_and_is_reproducible() {
     let (cfg, oc) = third_order_oc(150, 3);
     let ev = Evaluator::new(&cfg, &oc).unwrap();
     let r = optimize(&ev, &SearchOptions::default());
-    assert_eq!(r.evaluations.len(), 150);
     let h = &r.evaluations[r.heuristic.expect("heuristic evaluated")];
     assert_eq!((h.setting.a, h.setting.tau, h.setting.hk), (0.1, 2, 5));
     let hf = h.objectives().unwrap();
+    // The heuristic is evaluated and archived, so "on or dominated by the front" would
+    // hold by construction; the search must find a setting that strictly dominates it.
     assert!(
         r.front.iter().any(|&i| {
             let f = r.evaluations[i].objectives().unwrap();
-            f == hf || dominates(&f, &hf)
+            dominates(&f, &hf) && f != hf
         }),
-        "heuristic neither on nor dominated by the front"
+        "no front member dominates the heuristic {hf:?}"
     );
+    assert_eq!(r.evaluations.len(), 150);
     // The front is non-dominated and every feasible evaluation is dominated by or on it.
     let fp: Vec<[f64; 3]> = r
         .front

@@ -234,3 +234,46 @@ fn plots_are_valid_svg_and_png_with_titles_and_data() {
         .collect();
     assert_eq!(names.len(), 4, "{names:?}");
 }
+
+#[test]
+fn grid_settings_match_a_plain_triple_loop_and_their_count() {
+    use knockopt::problem::KnockerSetting;
+    use knockopt::sweep::Grid;
+    // Unsorted lists with repeats, zeros and tau >= hk combinations.
+    let g = Grid {
+        a: vec![0.5, 2.0, 0.0],
+        tau: vec![3, 1, 0, 7, 3],
+        hk: vec![5, 2, 9, 3, 1, 5],
+    };
+    let mut plain = Vec::new();
+    for &a in &g.a {
+        for &tau in &g.tau {
+            for &hk in &g.hk {
+                if let Ok(s) = KnockerSetting::new(a, tau, hk) {
+                    plain.push(s);
+                }
+            }
+        }
+    }
+    let (v, skipped) = g.settings();
+    assert_eq!(v, plain);
+    assert_eq!(skipped, g.len() - plain.len());
+    assert_eq!(g.count_valid(), plain.len() as u128);
+}
+
+#[test]
+fn a_long_grid_with_few_valid_settings_is_built_from_those_only() {
+    use knockopt::sweep::Grid;
+    // 100,000 widths x 2,000 amplitudes x 3 periods = 6e8 combinations, 12,000 valid
+    // (tau 1: three periods, tau 2: two, tau 3: one): built without visiting the 6e8.
+    let g = Grid {
+        a: (0..2000).map(|i| i as f64 * 0.001).collect(),
+        tau: (1..=100_000).collect(),
+        hk: vec![4, 2, 3],
+    };
+    assert_eq!(g.count_valid(), 2000 * 6);
+    let (v, skipped) = g.settings();
+    assert_eq!(v.len(), 12_000);
+    assert_eq!(skipped, 600_000_000 - 12_000);
+    assert_eq!((v[0].tau, v[0].hk, v[1].hk, v[2].hk), (1, 4, 2, 3));
+}

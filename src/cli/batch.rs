@@ -14,7 +14,7 @@ use rayon::prelude::*;
 pub struct Args {
     /// Problem files (TOML), data CSVs (`t,sp,pv,op`: tuned as by `knockopt tune`),
     /// manifest CSVs (a `file` column and optional loop_type, kc, ti, action, columns, ts,
-    /// cost_per_1000_reversals, variability_cost), and directories (walked for *.toml, *.csv).
+    /// cost_per_1000_reversals, variability_cost, op_scale), and directories (walked for *.toml, *.csv).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
     /// Output directory: loops/<id>/{result.json, front.csv}, summary.csv, summary.md, plot.
@@ -456,6 +456,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
             max_samples: 200_000,
             max_memory: 4096.0,
             quick: false,
+            op_scale: job.op_scale.unwrap_or(1.0),
         },
         kc: job.kc,
         ti: job.ti,

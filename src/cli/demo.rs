@@ -56,6 +56,7 @@ pub fn run(a: Args) -> Result<(), String> {
             max_samples: 200_000,
             max_memory: 4096.0,
             quick: false,
+            op_scale: 1.0,
         },
         kc: None,
         ti: None,

@@ -50,6 +50,10 @@ pub struct DataArgs {
     /// times faster, less accurate; see README).
     #[arg(long)]
     pub quick: bool,
+    /// Multiply the OP column by this factor on reading: 100 for an OP exported as 0-1
+    /// (a 0-1 looking OP is warned about; it is not rescaled unasked).
+    #[arg(long, default_value_t = 1.0)]
+    pub op_scale: f64,
 }
 
 impl DataArgs {
@@ -78,6 +82,7 @@ impl DataArgs {
             from: self.from,
             to: self.to,
             missing: self.missing,
+            op_scale: self.op_scale,
             ..LoadOptions::default()
         })
     }
@@ -146,6 +151,8 @@ pub struct EstimateReport<'a> {
     pub file: String,
     /// Samples repaired by interpolation or dropped.
     pub repaired: usize,
+    /// What the loader noticed about the data (e.g. an OP that looks exported as 0-1).
+    pub data_notes: &'a [String],
     /// The estimate.
     #[serde(flatten)]
     pub estimate: &'a Estimate,
@@ -159,6 +166,7 @@ pub fn run(a: Args) -> Result<(), String> {
         let r = EstimateReport {
             file: a.data.file.display().to_string(),
             repaired: data.repaired,
+            data_notes: &data.notes,
             estimate: &est,
         };
         write_json(p, &r).map_err(|e| e.to_string())?;
@@ -197,6 +205,9 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             String::new()
         }
     );
+    for n in &data.notes {
+        let _ = writeln!(s, "warning: {n}");
+    }
     for (name, o) in [("error", &e.error_oscillation), ("OP", &e.op_oscillation)] {
         let _ = writeln!(
             s,

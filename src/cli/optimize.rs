@@ -119,11 +119,12 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
         ..RawOptimize::default()
     };
     if let Some(s) = &a.seeds {
-        raw.seeds = Some(super::sweep::parse_seeds(s)?);
+        raw.seeds = Some(knockopt::sweep::parse_seeds(s)?);
     }
     if let Some(s) = &a.validation_seeds {
         raw.validation_seeds = Some(
-            super::sweep::parse_seeds(s).map_err(|e| e.replace("--seeds", "--validation-seeds"))?,
+            knockopt::sweep::parse_seeds(s)
+                .map_err(|e| e.replace("--seeds", "--validation-seeds"))?,
         );
     }
     if let Some(s) = &a.band_scale {
@@ -135,7 +136,7 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
     if let Some(spec) = &a.scenarios {
         for part in spec.split(';').map(str::trim).filter(|p| !p.is_empty()) {
             match part.split_once('=') {
-                Some(("seeds", v)) => raw.seeds = Some(super::sweep::parse_seeds(v)?),
+                Some(("seeds", v)) => raw.seeds = Some(knockopt::sweep::parse_seeds(v)?),
                 Some(("band", v)) => raw.band_scale = Some(parse_list(v, "--scenarios band")?),
                 None if part == "asymmetric" => raw.asymmetric = Some(true),
                 _ => {

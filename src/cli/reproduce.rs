@@ -24,7 +24,7 @@ pub struct Args {
 
 /// Run.
 pub fn run(a: Args) -> Result<(), String> {
-    let seeds = super::sweep::parse_seeds(&a.seeds)?;
+    let seeds = knockopt::sweep::parse_seeds(&a.seeds)?;
     let fig = a.out.join("reproduction");
     std::fs::create_dir_all(&fig).map_err(|e| format!("{}: cannot create: {e}", fig.display()))?;
     let t0 = std::time::Instant::now();

@@ -40,7 +40,16 @@ pub struct Args {
     /// (.svg or .png).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Refuse runs whose signals (and, with --out or --plot, the stored time series and its
+    /// CSV text) would take more memory than this (MB).
+    #[arg(long, default_value_t = 4096.0)]
+    pub max_memory: f64,
 }
+
+/// Bytes per sample of the time series kept for --out/--plot (seven f64 series).
+const TRACE_BYTES_PER_SAMPLE: f64 = 56.0;
+/// Bytes per line of the --out CSV text (seven numbers; about 97 on level-d4).
+const CSV_BYTES_PER_SAMPLE: f64 = 120.0;
 
 /// Parse `a,tau,hk` (time units) into a setting in samples.
 pub fn parse_knocker(s: &str, cfg: &LoopConfig) -> Result<KnockerSetting, String> {
@@ -153,10 +162,39 @@ pub fn run(a: Args) -> Result<(), String> {
         );
     }
     let seed = a.seed.unwrap_or(cfg.seed);
+    // Sizes are checked before anything is allocated: the input signals always, the stored
+    // time series only when written or plotted.
+    let n = cfg.timing.n_steps as f64;
+    let keep = a.out.is_some() || a.plot.is_some();
+    let bytes = n
+        * (knockopt::optimize::SCENARIO_BYTES_PER_SAMPLE as f64
+            + if keep { TRACE_BYTES_PER_SAMPLE } else { 0.0 }
+            + if a.out.is_some() {
+                CSV_BYTES_PER_SAMPLE
+            } else {
+                0.0
+            });
+    knockopt::report::memory_guard(
+        &format!(
+            "a run of {} samples (timing.duration / timing.h){}",
+            cfg.timing.n_steps,
+            if keep {
+                " with its time series kept for --out/--plot"
+            } else {
+                ""
+            }
+        ),
+        bytes,
+        a.max_memory,
+    )?;
     let exo = Exogenous::new(&cfg, seed);
     let base = rollout(&cfg, &exo, None, &mut NoTrace).map_err(|e| format!("knocker off: {e}"))?;
-    let mut trace = Trace::for_config(&cfg);
-    let on = rollout(&cfg, &exo, setting, &mut trace).map_err(|e| format!("knocker on: {e}"))?;
+    let mut trace = keep.then(|| Trace::for_config(&cfg));
+    let on = match &mut trace {
+        Some(t) => rollout(&cfg, &exo, setting, t),
+        None => rollout(&cfg, &exo, setting, &mut NoTrace),
+    }
+    .map_err(|e| format!("knocker on: {e}"))?;
     let cmp = compare(
         setting,
         Metrics::from_stats(&on, &cfg, setting),
@@ -178,12 +216,12 @@ pub fn run(a: Args) -> Result<(), String> {
         None => println!("knocker: off"),
     }
     print!("{}", table(&cmp, unit));
-    if let Some(p) = &a.out {
-        write_atomic(p, trace_csv(&trace).as_bytes()).map_err(|e| e.to_string())?;
+    if let (Some(p), Some(trace)) = (&a.out, &trace) {
+        write_atomic(p, trace_csv(trace).as_bytes()).map_err(|e| e.to_string())?;
         println!("wrote {}", p.display());
     }
-    if let Some(p) = &a.plot {
-        let fig = knockopt::report::figures::time_series(&trace, &cfg, setting);
+    if let (Some(p), Some(trace)) = (&a.plot, &trace) {
+        let fig = knockopt::report::figures::time_series(trace, &cfg, setting);
         knockopt::report::plot::save(&fig, p).map_err(|e| e.to_string())?;
         println!("wrote {}", p.display());
     }

@@ -7,7 +7,7 @@ use knockopt::problem::{LoopConfig, load};
 use knockopt::report::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
 use knockopt::report::plot::{Format, save};
 use knockopt::report::{write_atomic, write_json};
-use knockopt::sweep::{Grid, parse_range, run};
+use knockopt::sweep::{Grid, parse_range, parse_seeds, run};
 
 /// Arguments.
 #[derive(Debug, clap::Args)]
@@ -72,37 +72,6 @@ impl From<PlotFormat> for Format {
     }
 }
 
-/// Parse a seed list.
-pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
-    const MAX: u64 = 10_000;
-    let bad = |t: &str| format!("--seeds: '{t}' is not a whole number >= 0");
-    let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad(t));
-    let too_many = |n: u128| format!("--seeds '{s}' selects {n} seeds, at most {MAX}");
-    // Ranges are counted before anything is allocated.
-    let range = |a: u64, end_excl: u128| -> Result<Vec<u64>, String> {
-        let n = end_excl.saturating_sub(a as u128);
-        if n > MAX as u128 {
-            return Err(too_many(n));
-        }
-        Ok((0..n as u64).map(|i| a + i).collect())
-    };
-    let v: Vec<u64> = if let Some((a, b)) = s.split_once("..=") {
-        range(num(a)?, num(b)? as u128 + 1)?
-    } else if let Some((a, b)) = s.split_once("..") {
-        range(num(a)?, num(b)? as u128)?
-    } else {
-        let parts = s.split(',').count() as u128;
-        if parts > MAX as u128 {
-            return Err(too_many(parts));
-        }
-        s.split(',').map(num).collect::<Result<_, _>>()?
-    };
-    if v.is_empty() {
-        return Err(format!("--seeds '{s}' selects no seed"));
-    }
-    Ok(v)
-}
-
 fn samples(cfg: &LoopConfig, name: &str, v: &[f64], time: bool) -> Result<Vec<u32>, String> {
     v.iter()
         .map(|&x| {
@@ -142,7 +111,7 @@ pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
         a.time,
     )?;
     let g = Grid { a: av, tau, hk };
-    if g.settings().0.is_empty() {
+    if g.count_valid() == 0 {
         return Err(
             "the grid has no valid setting: every tau must be >= 1 and below some hk".into(),
         );
@@ -174,7 +143,8 @@ pub fn run_cli(a: Args) -> Result<(), String> {
         Some(s) => parse_seeds(s)?,
         None => vec![cfg.seed],
     };
-    let n_points = g.settings().0.len();
+    // Counted, not built: a grid over the limit is refused before its settings take memory.
+    let n_points = usize::try_from(g.count_valid()).unwrap_or(usize::MAX);
     let total = n_points.saturating_mul(seeds.len());
     if total > a.max_rollouts {
         return Err(format!(

@@ -171,7 +171,7 @@ pub fn tune(a: &Args, verbose: bool) -> Result<Tuned, String> {
         &dir.join(format!("estimate.{ext}")),
     )
     .map_err(|e| e.to_string())?;
-    let seeds = super::sweep::parse_seeds(&a.seeds)?;
+    let seeds = knockopt::sweep::parse_seeds(&a.seeds)?;
     let opts = TuneOptions {
         kc: a.kc,
         ti: a.ti,

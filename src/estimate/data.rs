@@ -30,6 +30,9 @@ pub struct LoadOptions {
     pub missing: Missing,
     /// Fewest samples accepted.
     pub min_samples: usize,
+    /// Factor applied to the OP column after reading (1 for OP in % of span, 100 for an
+    /// export in 0-1). Must be finite and > 0.
+    pub op_scale: f64,
 }
 
 impl Default for LoadOptions {
@@ -41,6 +44,7 @@ impl Default for LoadOptions {
             to: None,
             missing: Missing::Reject,
             min_samples: 200,
+            op_scale: 1.0,
         }
     }
 }
@@ -62,7 +66,14 @@ pub struct LoopData {
     pub op: Vec<f64>,
     /// Rows dropped or interpolated because of missing cells.
     pub repaired: usize,
+    /// What the loader noticed and did not change (e.g. an OP that looks exported as 0-1).
+    pub notes: Vec<String>,
 }
+
+/// OP range (after `op_scale`) inside which a record looks exported as a 0-1 fraction rather
+/// than in % of span: every sample in [-0.01, 1.01]. A valve really travelling less than 1 %
+/// of its span is possible, so this is a warning, not a rescaling.
+pub const FRACTION_OP_RANGE: (f64, f64) = (-0.01, 1.01);
 
 /// A data file that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -349,6 +360,16 @@ where
         spv = sp;
         tv = t;
     }
+    if !(o.op_scale.is_finite() && o.op_scale > 0.0) {
+        return Err(err(
+            path,
+            None,
+            format!("--op-scale must be a finite factor > 0, got {}", o.op_scale),
+        ));
+    }
+    if o.op_scale != 1.0 {
+        opv.iter_mut().for_each(|u| *u *= o.op_scale);
+    }
     let n = pvv.len();
     if n < o.min_samples {
         return Err(err(
@@ -379,6 +400,16 @@ where
     if tv.is_empty() {
         tv = (0..n).map(|k| k as f64 * ts).collect();
     }
+    let mut notes = Vec::new();
+    let (lo, hi) = opv
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
+    if lo >= FRACTION_OP_RANGE.0 && hi <= FRACTION_OP_RANGE.1 {
+        notes.push(format!(
+            "the {} column stays within [{lo:.4}, {hi:.4}]: it looks exported as a 0-1 fraction, not in % of span; bands and amplitudes would then read 100 times too small (pass --op-scale 100 if so)",
+            o.columns[3]
+        ));
+    }
     Ok(LoopData {
         path: path.to_path_buf(),
         ts,
@@ -387,6 +418,7 @@ where
         pv: pvv,
         op: opv,
         repaired,
+        notes,
     })
 }
 
@@ -425,6 +457,7 @@ impl LoopData {
             pv: tr.pv.clone(),
             op: tr.op.clone(),
             repaired: 0,
+            notes: Vec::new(),
         }
     }
 
@@ -439,6 +472,7 @@ impl LoopData {
             pv: self.pv[from..to].to_vec(),
             op: self.op[from..to].to_vec(),
             repaired: self.repaired,
+            notes: self.notes.clone(),
         }
     }
 }

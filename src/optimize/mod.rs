@@ -85,6 +85,12 @@ pub const DEFAULT_TRAINING_SEEDS: u64 = 4;
 pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
 /// Default cap on a lengthened scored window (samples).
 pub const DEFAULT_MAX_WINDOW_SAMPLES: usize = 200_000;
+/// Bytes of input signals a scenario holds per sample (six `f64` series, see
+/// [`crate::sim::Exogenous`]).
+pub const SCENARIO_BYTES_PER_SAMPLE: usize = 48;
+/// Largest memory the scenarios' input signals of one run may take (MB), checked with the
+/// settings.
+pub const MAX_SCENARIO_MEMORY_MB: f64 = 4096.0;
 
 /// The default training seeds: `seed, seed + 1, ...` (4 of them, wrapping at `u64::MAX`).
 pub fn default_training_seeds(seed: u64) -> Vec<u64> {
@@ -354,6 +360,25 @@ impl OptimizeConfig {
                 format!(
                     "the asymmetric scenario needs a one_parameter valve, the problem has: {}",
                     cfg.valve.describe()
+                ),
+            );
+        }
+        // Every scenario holds its input signals (set point, disturbances, noise and the two
+        // references: SCENARIO_BYTES_PER_SAMPLE per sample) for the run: refused before they
+        // are built when the seed sets times the valve variants would not fit.
+        let variants = band_scale.len() + usize::from(asymmetric);
+        let n_seeds = seeds.len() + validation_seeds.len() + holdout_seeds.len();
+        let mb = (variants * n_seeds) as f64
+            * cfg.timing.n_steps as f64
+            * SCENARIO_BYTES_PER_SAMPLE as f64
+            / 1e6;
+        if mb > MAX_SCENARIO_MEMORY_MB {
+            bad(
+                "seeds",
+                format!(
+                    "{n_seeds} training, validation and hold-out seeds x {variants} valve variants (band_scale, asymmetric) = {} scenarios of {} samples would hold about {mb:.0} MB of input signals, more than {MAX_SCENARIO_MEMORY_MB} MB: use fewer seeds or band scales, or a shorter timing.duration",
+                    variants * n_seeds,
+                    cfg.timing.n_steps
                 ),
             );
         }
