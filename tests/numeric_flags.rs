@@ -163,3 +163,19 @@ fn a_very_long_simulation_is_refused_before_memory_is_taken() {
     assert!(took < Duration::from_secs(10), "{took:?}");
     assert!(!d.path().join("trace.csv").exists());
 }
+
+#[test]
+fn a_sweep_of_a_very_long_problem_is_refused_by_its_memory() {
+    let d = tempfile::tempdir().unwrap();
+    let t = std::fs::read_to_string(LEVEL)
+        .unwrap()
+        .replace("duration = 1800.0", "duration = 1e8");
+    std::fs::write(d.path().join("long.toml"), t).unwrap();
+    let (code, e, took) = knockopt_in(
+        d.path(),
+        &["sweep", "long.toml", "--a", "1", "--tau", "2", "--hk", "5", "--out", "o"],
+    );
+    assert_eq!(code, Some(1), "{e}");
+    assert!(e.contains("--max-memory"), "{e}");
+    assert!(took < Duration::from_secs(10), "{took:?}");
+}

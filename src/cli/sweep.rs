@@ -154,9 +154,13 @@ pub fn run_cli(a: Args) -> Result<(), String> {
             a.max_rollouts
         ));
     }
-    // Per (point, seed) the metrics of one rollout; per point its averages and output rows.
+    // Per (point, seed) the metrics of one rollout; per point its averages and output rows;
+    // per seed its input signals (and prepared knocker-off state) for the whole run.
     let bytes = total as f64 * std::mem::size_of::<knockopt::metrics::Metrics>() as f64
-        + n_points as f64 * (std::mem::size_of::<knockopt::sweep::SweepPoint>() as f64 + 1024.0);
+        + n_points as f64 * (std::mem::size_of::<knockopt::sweep::SweepPoint>() as f64 + 1024.0)
+        + seeds.len() as f64
+            * cfg.timing.n_steps as f64
+            * knockopt::optimize::SCENARIO_BYTES_PER_SAMPLE as f64;
     knockopt::report::memory_guard(
         &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
         bytes,
