@@ -187,6 +187,38 @@ pub enum AntiWindup {
     BackCalculation,
 }
 
+/// How the PI's integral term is discretised (the choices of a discrete PID block in common
+/// simulation tools), with `I` the integral term in % of span, `e` the error and `h` the
+/// sampling time; the output is `u_k = bias + Kc e_k + I_k` with
+/// - `forward` (forward Euler, the default): `I_k = I_{k-1} + Kc (h/Ti) e_{k-1}` (the
+///   integral seen at step `k` holds the errors up to `k - 1`),
+/// - `backward` (backward Euler): `I_k = I_{k-1} + Kc (h/Ti) e_k`,
+/// - `trapezoidal` (Tustin): `I_k = I_{k-1} + Kc (h/Ti) (e_k + e_{k-1}) / 2`.
+///
+/// All three tend to the continuous PI as `h/Ti -> 0`; at `h/Ti` near 1 they differ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Integration {
+    /// Forward Euler (the form used before this option existed).
+    #[default]
+    Forward,
+    /// Backward Euler.
+    Backward,
+    /// Trapezoidal (Tustin).
+    Trapezoidal,
+}
+
+impl Integration {
+    /// The name used in problem files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integration::Forward => "forward",
+            Integration::Backward => "backward",
+            Integration::Trapezoidal => "trapezoidal",
+        }
+    }
+}
+
 /// PI controller section (position form).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -214,6 +246,10 @@ pub struct RawController {
     /// Tracking time for back-calculation (time units); default `ti`.
     #[serde(default)]
     pub tt: Option<f64>,
+    /// Discretisation of the integral: `forward` (default), `backward` or `trapezoidal`
+    /// (see [`Integration`]).
+    #[serde(default)]
+    pub integration: Integration,
 }
 
 /// Valve section: the stiction model between compensated output and process.
@@ -487,6 +523,8 @@ pub struct PiConfig {
     pub anti_windup: AntiWindup,
     /// Tracking time (time units) for back-calculation.
     pub tt: f64,
+    /// Discretisation of the integral.
+    pub integration: Integration,
 }
 
 /// Validated valve model.
@@ -1089,6 +1127,7 @@ impl ProblemFile {
             op_max,
             anti_windup: k.anti_windup,
             tt,
+            integration: k.integration,
         };
 
         // --- valve

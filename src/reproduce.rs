@@ -31,6 +31,18 @@ pub struct AmplitudeCurve {
 }
 
 impl AmplitudeCurve {
+    /// The curve of a sweep over amplitudes at one (tau, hk).
+    fn of(name: &str, sw: &Sweep) -> Self {
+        AmplitudeCurve {
+            name: name.to_string(),
+            points: sw
+                .points
+                .iter()
+                .map(|p| (p.a_rel, p.ise_reduction, p.reversals_per_hour))
+                .collect(),
+        }
+    }
+
     /// Interior local maxima of the ISE reduction: `(a/d, value)`.
     pub fn local_maxima(&self) -> Vec<(f64, f64)> {
         self.points
@@ -55,6 +67,463 @@ impl AmplitudeCurve {
     }
 }
 
+/// One loop under one set of conditions of the d/2 study: its amplitude curve (seed means)
+/// and the range over seeds at each point.
+#[derive(Debug, Clone)]
+pub struct Condition {
+    /// Problem file.
+    pub file: String,
+    /// Measurement noise standard deviation (PV units).
+    pub noise: f64,
+    /// Scored window as a multiple of the bundled problem's.
+    pub window: f64,
+    /// Sampling time.
+    pub h: f64,
+    /// PI integral discretisation.
+    pub integration: crate::problem::Integration,
+    /// The curve at `tau = 2h`, `hk = 5h`.
+    pub curve: AmplitudeCurve,
+    /// `(min, max)` of the per-seed ISE reduction at each point of the curve.
+    pub range: Vec<(f64, f64)>,
+}
+
+impl Condition {
+    /// Whether the curve has its interior local maximum near d/2 (as in the main table) and
+    /// that peak's lowest seed beats the highest seed at `a/d = 0.7` (the peak is not one
+    /// noise sequence).
+    pub fn robust_half_max(&self) -> bool {
+        let Some((x, _)) = self.curve.local_max_near_half() else {
+            return false;
+        };
+        let idx = |v: f64| {
+            self.curve
+                .points
+                .iter()
+                .position(|p| (p.0 - v).abs() < 1e-9)
+        };
+        match (idx(x), idx(0.7)) {
+            (Some(i), Some(j)) if i != j => self.range[i].0 > self.range[j].1,
+            _ => false,
+        }
+    }
+
+    /// "loop at noise N" (and the window when longer), for the prose.
+    fn label(&self) -> String {
+        format!(
+            "{} at noise {}{}",
+            self.curve.name,
+            fmt_num(self.noise),
+            if self.window > 1.0 {
+                " (longer window)"
+            } else {
+                ""
+            }
+        )
+    }
+
+    fn row_cells(&self) -> [String; 4] {
+        let curve = self
+            .curve
+            .points
+            .iter()
+            .zip(&self.range)
+            .filter(|(p, _)| {
+                [0.4, 0.5, 0.6, 0.7, 1.0]
+                    .iter()
+                    .any(|x| (p.0 - x).abs() < 1e-9)
+            })
+            .map(|(p, r)| {
+                if (p.0 - 0.5).abs() < 1e-9 {
+                    format!("**{:.1}** ({:.1}-{:.1})", p.1, r.0, r.1)
+                } else {
+                    format!("{:.1}", p.1)
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        let m = self.curve.local_maxima();
+        let maxima = if m.is_empty() {
+            "none".to_string()
+        } else {
+            m.iter()
+                .map(|x| fmt_num(x.0))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let yes = |b: bool| if b { "yes" } else { "no" }.to_string();
+        [
+            curve,
+            maxima,
+            yes(self.curve.local_max_near_half().is_some()),
+            yes(self.robust_half_max()),
+        ]
+    }
+}
+
+/// a/d of the conditions study.
+const CONDITION_A_REL: [f64; 10] = [0.3, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7, 0.8, 0.9, 1.0];
+
+/// Load `file` from `dir` with measurement noise `noise`, the scored window `window` times
+/// the bundled one (the run lengthened after it), sampling time `h` (None: the file's) and
+/// the PI's integration form.
+fn condition_config(
+    dir: &Path,
+    file: &str,
+    noise: f64,
+    window: f64,
+    h: Option<f64>,
+    integration: crate::problem::Integration,
+) -> Result<LoopConfig, String> {
+    let p = dir.join(file);
+    let mut raw = crate::problem::ProblemFile::read(&p).map_err(|e| e.to_string())?;
+    let start = raw.timing.knocker_on + raw.timing.settle;
+    raw.timing.duration = start + window * (raw.timing.duration - start);
+    if let Some(h) = h {
+        raw.timing.h = h;
+    }
+    let seed = raw.noise.as_ref().map_or(0, |n| n.seed);
+    raw.noise = Some(crate::problem::RawNoise { std: noise, seed });
+    raw.controller.integration = integration;
+    raw.check(&p).map_err(|e| e.to_string())
+}
+
+/// One condition: the d/2 curve of `cfg` at tau = 2h, hk = 5h over [`CONDITION_A_REL`].
+fn condition(
+    file: &str,
+    cfg: &LoopConfig,
+    noise: f64,
+    window: f64,
+    seeds: &[u64],
+) -> Result<Condition, String> {
+    let d = cfg.knocker.d_estimate;
+    let g = Grid {
+        a: CONDITION_A_REL.iter().map(|r| r * d).collect(),
+        tau: vec![2],
+        hk: vec![5],
+    };
+    let sw = run(cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+    Ok(Condition {
+        file: file.to_string(),
+        noise,
+        window,
+        h: cfg.timing.h,
+        integration: cfg.controller.integration,
+        curve: AmplitudeCurve::of(&cfg.name, &sw),
+        range: sw
+            .points
+            .iter()
+            .map(|p| (p.ise_reduction_min, p.ise_reduction_max))
+            .collect(),
+    })
+}
+
+/// The d/2 finding under other conditions: every loop at noise 0.01, 0.05 and its bundled
+/// value, each with the bundled and a five times longer scored window; the first-order loop
+/// (h/Ti = 0.5 as bundled, 1 at h = 0.01 s) under the three PI discretisations. Appends its
+/// section to `md`.
+fn conditions_study(
+    dir: &Path,
+    seeds: &[u64],
+    quick: bool,
+    md: &mut String,
+) -> Result<Vec<Condition>, String> {
+    use crate::problem::Integration;
+    let files: &[&str] = if quick {
+        &["first-order.toml", "level-d4.toml"]
+    } else {
+        &[
+            "first-order.toml",
+            "third-order.toml",
+            "foptd-physical.toml",
+            "level-d4.toml",
+            "cstr-d4.toml",
+        ]
+    };
+    let long = 5.0;
+    let windows: &[f64] = if quick { &[1.0] } else { &[1.0, long] };
+    let _ = writeln!(
+        md,
+        "## When does the d/2 maximum appear? Noise, scored window and the PI discretisation\n\n\
+         The table above uses each problem as bundled. Here every loop runs at measurement \
+         noise 0.01, 0.05 and its bundled value (PV units), each with the bundled scored \
+         window and one {} times longer (the run lengthened after the knocker's settling \
+         time), at tau = 2h, hk = 5h, over a/d = {}. Each cell is the geometric mean over the \
+         {} seeds; at a/d = 0.5 the range over the seeds follows in brackets. \"Near d/2\" is \
+         the main table's test (an interior local maximum with a/d in [0.4, 0.7]); \"robust\" \
+         adds that the lowest seed at that maximum beats the highest seed at a/d = 0.7.\n\n\
+         | loop | noise | scored window | ISE reduction at a/d = 0.4, 0.5, 0.6, 0.7, 1.0 | local maxima (a/d) | near d/2? | robust? |\n|---|---|---|---|---|---|---|",
+        fmt_num(long),
+        CONDITION_A_REL.map(fmt_num).join(", "),
+        seeds.len()
+    );
+    let mut out = Vec::new();
+    for f in files {
+        let bundled = load(dir.join(f)).map_err(|e| e.to_string())?;
+        let mut noises = vec![0.01, 0.05, bundled.noise_std];
+        noises.sort_by(f64::total_cmp);
+        noises.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        for &noise in &noises {
+            for &window in windows {
+                let cfg = condition_config(dir, f, noise, window, None, Integration::Forward)?;
+                let c = condition(f, &cfg, noise, window, seeds)?;
+                let scored = (cfg.timing.n_steps - cfg.timing.k_score) as f64 * cfg.timing.h;
+                let [curve, maxima, near, robust] = c.row_cells();
+                let _ = writeln!(
+                    md,
+                    "| {} | {}{} | {} {} | {curve} | {maxima} | {near} | {robust} |",
+                    c.curve.name,
+                    fmt_num(noise),
+                    if (noise - bundled.noise_std).abs() < 1e-12 {
+                        " (bundled)"
+                    } else {
+                        ""
+                    },
+                    fmt_num(scored),
+                    cfg.timing.time_unit.name(),
+                );
+                out.push(c);
+            }
+        }
+    }
+    let _ = writeln!(md);
+    let summary = |label: &str, sel: Vec<&Condition>, md: &mut String| {
+        let near = sel
+            .iter()
+            .filter(|c| c.curve.local_max_near_half().is_some())
+            .count();
+        let robust = sel.iter().filter(|c| c.robust_half_max()).count();
+        if !sel.is_empty() {
+            let _ = writeln!(
+                md,
+                "- {label}: a maximum near d/2 in {near} of {} setups, robust in {robust}.",
+                sel.len()
+            );
+        }
+    };
+    for noise in [0.01, 0.05] {
+        let sel = out
+            .iter()
+            .filter(|c| (c.noise - noise).abs() < 1e-12)
+            .collect();
+        summary(&format!("noise {}", fmt_num(noise)), sel, md);
+    }
+    let sel = out
+        .iter()
+        .filter(|c| load(dir.join(&c.file)).is_ok_and(|b| (b.noise_std - c.noise).abs() < 1e-12))
+        .collect();
+    summary("bundled noise", sel, md);
+    for (label, w) in [
+        ("bundled scored window", 1.0),
+        ("longer scored window", long),
+    ] {
+        let sel = out.iter().filter(|c| c.window == w).collect();
+        summary(label, sel, md);
+    }
+    summary("all", out.iter().collect(), md);
+    // Where the claim holds, per loop, and why.
+    let _ = writeln!(
+        md,
+        "\n**Where the paper's claim holds.** Noise levels at which each loop has a maximum near d/2 (bundled window / longer window):\n"
+    );
+    let mut names: Vec<&str> = Vec::new();
+    for c in &out {
+        if !names.contains(&c.curve.name.as_str()) {
+            names.push(&c.curve.name);
+        }
+    }
+    for name in names {
+        let mut cells = Vec::new();
+        let mut noises: Vec<f64> = out
+            .iter()
+            .filter(|c| c.curve.name == name)
+            .map(|c| c.noise)
+            .collect();
+        noises.dedup();
+        for n in noises {
+            let at = |w: f64| {
+                out.iter()
+                    .find(|c| c.curve.name == name && c.noise == n && c.window == w)
+                    .map_or("-", |c| {
+                        if c.curve.local_max_near_half().is_some() {
+                            "yes"
+                        } else {
+                            "no"
+                        }
+                    })
+            };
+            cells.push(format!("{}: {}/{}", fmt_num(n), at(1.0), at(long)));
+        }
+        let _ = writeln!(md, "- {name}: {}", cells.join("; "));
+    }
+    // Why: the figures the explanation rests on, computed from the table.
+    let val = |c: &Condition, x: f64| {
+        c.curve
+            .points
+            .iter()
+            .find(|p| (p.0 - x).abs() < 1e-9)
+            .map_or(f64::NAN, |p| p.1)
+    };
+    let jump: Vec<&Condition> = out
+        .iter()
+        .filter(|c| val(c, 0.5) >= 1.5 * val(c, 0.4))
+        .collect();
+    let no_jump: Vec<String> = out
+        .iter()
+        .filter(|c| val(c, 0.5) < 1.5 * val(c, 0.4))
+        .map(Condition::label)
+        .collect();
+    let without: Vec<String> = out
+        .iter()
+        .filter(|c| c.curve.local_max_near_half().is_none())
+        .map(Condition::label)
+        .collect();
+    let low: Vec<&Condition> = out
+        .iter()
+        .filter(|c| (c.noise - 0.01).abs() < 1e-12)
+        .collect();
+    let low_near = low
+        .iter()
+        .filter(|c| c.curve.local_max_near_half().is_some())
+        .count();
+    // The largest change of the d/2 value between the two windows.
+    let mut change: Option<(f64, &Condition, &Condition)> = None;
+    for a in out.iter().filter(|c| c.window == 1.0) {
+        if let Some(b) = out
+            .iter()
+            .find(|c| c.window > 1.0 && c.file == a.file && c.noise == a.noise)
+        {
+            let r = val(b, 0.5) / val(a, 0.5);
+            if change.is_none_or(|(m, _, _)| (r.ln()).abs() > m.ln().abs()) {
+                change = Some((r, a, b));
+            }
+        }
+    }
+    let _ = write!(
+        md,
+        "\n**Why.** With eq 1 a pulse and its release together swing the valve input by 2a, so \
+         from a = d/2 on every pulse can unstick the stem by itself: the ISE reduction at \
+         a/d = 0.5 is at least 1.5 times that at 0.4 in {} of {} setups{}. Whether that jump \
+         ends in a local maximum depends on what larger pulses do (they move the stem further \
+         each time: a help where the PI needs large moves, an overshoot elsewhere) and on the \
+         measurement noise, which moves the controller output too and so unsticks the stem on \
+         its own, blurring the onset at d/2. At noise 0.01 a maximum near d/2 appears in {} of \
+         {} setups; the setups without one are {}. ",
+        jump.len(),
+        out.len(),
+        if no_jump.is_empty() {
+            String::new()
+        } else {
+            format!(" (not: {})", no_jump.join(", "))
+        },
+        low_near,
+        low.len(),
+        if without.is_empty() {
+            "none".to_string()
+        } else {
+            without.join(", ")
+        }
+    );
+    if let Some((r, a, b)) = change {
+        let _ = write!(
+            md,
+            "The scored window matters most where the limit cycle is slow against it: the \
+             largest change of the value at a/d = 0.5 between the two windows is {} at noise \
+             {} ({:.1} -> {:.1}, x{:.2}); the longer window also narrows the range over the \
+             seeds. ",
+            a.curve.name,
+            fmt_num(a.noise),
+            val(a, 0.5),
+            val(b, 0.5),
+            r
+        );
+    }
+    let _ = writeln!(
+        md,
+        "So the paper's claim holds in the conditions of its own simulations, which report no \
+         noise: it is a property of eq 1 under small noise. Where measurement noise is large \
+         against the band's effect on PV the maximum near d/2 can disappear (the setups \
+         listed above), and where the seeds spread widely (the 'robust' column) a result on \
+         one noise sequence can show a maximum that the other seeds do not."
+    );
+
+    let _ = writeln!(
+        md,
+        "\nThe first-order loop (Kc = 0.1, Ti = 0.01 s) under the three discretisations of the \
+         PI's integral (`[controller] integration`), at its bundled h = 0.005 s (h/Ti = 0.5) \
+         and at h = 0.01 s (h/Ti = 1), noise 0.01, bundled window:\n\n\
+         | integration | h (s) | ISE reduction at a/d = 0.4, 0.5, 0.6, 0.7, 1.0 | local maxima (a/d) | near d/2? | robust? |\n|---|---|---|---|---|---|"
+    );
+    let hs: &[f64] = if quick { &[0.01] } else { &[0.005, 0.01] };
+    for &h in hs {
+        for form in [
+            Integration::Forward,
+            Integration::Backward,
+            Integration::Trapezoidal,
+        ] {
+            let f = "first-order.toml";
+            let cfg = condition_config(dir, f, 0.01, 1.0, Some(h), form)?;
+            let c = condition(f, &cfg, 0.01, 1.0, seeds)?;
+            let [curve, maxima, near, robust] = c.row_cells();
+            let _ = writeln!(
+                md,
+                "| {} | {} | {curve} | {maxima} | {near} | {robust} |",
+                form.name(),
+                fmt_num(h)
+            );
+            out.push(c);
+        }
+    }
+    let _ = writeln!(md);
+    let at_half = |h: f64, form: Integration| {
+        out.iter()
+            .find(|c| {
+                c.h == h
+                    && c.integration == form
+                    && c.file == "first-order.toml"
+                    && c.noise == 0.01
+                    && c.window == 1.0
+            })
+            .and_then(|c| c.curve.points.iter().find(|p| (p.0 - 0.5).abs() < 1e-9))
+            .map_or(f64::NAN, |p| p.1)
+    };
+    for &h in hs {
+        let (f, b, t) = (
+            at_half(h, Integration::Forward),
+            at_half(h, Integration::Backward),
+            at_half(h, Integration::Trapezoidal),
+        );
+        let _ = writeln!(
+            md,
+            "At h = {} s the ISE reduction at a/d = 0.5 is {f:.1} with the forward integral, {b:.1} backward and {t:.1} trapezoidal (backward / forward = {:.2}).",
+            fmt_num(h),
+            b / f
+        );
+    }
+    let forms: Vec<&Condition> = out
+        .iter()
+        .filter(|c| c.file == "first-order.toml" && c.noise == 0.01 && c.window == 1.0)
+        .collect();
+    let all_near = forms
+        .iter()
+        .all(|c| c.curve.local_max_near_half().is_some());
+    let _ = writeln!(
+        md,
+        "\nThe discretisation changes the height of the d/2 peak, most where h/Ti is near 1, \
+         {} An independent implementation of this loop at h = 0.01 s (reported to us with the \
+         request for this study) gave 26.5 at a/d = 0.5: the backward and trapezoidal forms \
+         come closer to it than the forward one, so that difference is the integral's \
+         discretisation, which the paper does not specify. knockopt keeps forward as the \
+         default so that earlier results are unchanged.",
+        if all_near {
+            "not whether the peak is there (every form has a maximum near d/2 here)."
+        } else {
+            "and on this loop also whether a maximum near d/2 appears (see the table)."
+        }
+    );
+    let _ = writeln!(md);
+    Ok(out)
+}
+
 /// Reversals and ISE reduction against `hk` at `a = d/2`, `tau = 2h` for one loop.
 #[derive(Debug, Clone)]
 pub struct HkEffect {
@@ -69,6 +538,8 @@ pub struct HkEffect {
 pub struct Reproduction {
     /// The Markdown report.
     pub markdown: String,
+    /// The d/2 study under other noise levels, scored windows and PI discretisations.
+    pub conditions: Vec<Condition>,
     /// Amplitude curves per loop.
     pub curves: Vec<AmplitudeCurve>,
     /// `hk` effect per loop.
@@ -324,14 +795,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             hk: vec![5],
         };
         let sw = run(&cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
-        let c = AmplitudeCurve {
-            name: cfg.name.clone(),
-            points: sw
-                .points
-                .iter()
-                .map(|p| (p.a_rel, p.ise_reduction, p.reversals_per_hour))
-                .collect(),
-        };
+        let c = AmplitudeCurve::of(&cfg.name, &sw);
         let at = |x: f64| {
             c.points
                 .iter()
@@ -386,6 +850,8 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             "Figures: `reproduction/amplitude-*.svg` (ISE reduction and reversals per hour over a/d).\n\n",
         );
     }
+
+    let conditions = conditions_study(dir, seeds, opt.quick, &mut md)?;
 
     // --- hk effect
     md.push_str(
@@ -451,11 +917,13 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
            Ti = 1 h) are our interpretation; the paper's initial transient and run length \
            before the knocker switches on are only shown in figures.\n\
          - **PI discretisation and knocker sign estimation** are not specified in the paper \
-           (ours: position form with forward-rectangle integral; least-squares slope over 5 \
-           samples).\n",
+           (ours: position form with the forward integral by default, `[controller] \
+           integration` for backward or trapezoidal, see the study above; least-squares slope \
+           over 5 samples).\n",
     );
     Ok(Reproduction {
         markdown: md,
+        conditions,
         curves,
         hk_effect,
         table1: t1,

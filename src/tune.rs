@@ -131,10 +131,19 @@ pub fn pi_fits(data: &LoopData) -> Vec<PiFit> {
     v
 }
 
+/// The simulator's integral form for an identified PI form (given PIs: the default).
+fn pi_integration(form: Option<(PiForm, usize)>) -> crate::problem::Integration {
+    match form {
+        Some((PiForm::Backward, _)) => crate::problem::Integration::Backward,
+        _ => crate::problem::Integration::Forward,
+    }
+}
+
 /// Identify a PI law from the data (see [`pi_fits`]): the forward form at the data's rate
 /// when it reaches `R² >= 0.9`, else the best-fitting other form that does (a slower
-/// controller or a backward integral; the simulator then runs the PI at the data's rate
-/// with the forward integral, an approximation recorded in the assumptions). `Err` carries
+/// controller or a backward integral; the built problem then uses the identified integral
+/// form, run every sample of the data: for a slower controller an approximation recorded in
+/// the assumptions). `Err` carries
 /// the best fit found when none reaches 0.9: the data's controller is then not a plain PI
 /// (or is saturated, in manual, or has a filter) and the user must give it.
 pub fn identify_pi(data: &LoopData) -> Result<PiEstimate, Option<PiFit>> {
@@ -620,8 +629,12 @@ pub fn build_problem(
             })?;
             let how = match p.form {
                 Some((PiForm::Forward, 1)) | None => String::new(),
+                Some((PiForm::Backward, 1)) => {
+                    " in the backward-integral form (simulated with [controller] integration = \"backward\")".into()
+                }
                 Some((f, m)) => format!(
-                    " in the {f:?}-integral form executing every {m} sample(s) of the data (the simulator runs it every sample with the forward integral: an approximation)"
+                    " in the {f:?}-integral form executing every {m} sample(s) of the data (the simulator runs it every sample with the {} integral: an approximation)",
+                    pi_integration(Some((f, m))).name()
                 ),
             };
             assumptions.push(format!(
@@ -745,6 +758,7 @@ pub fn build_problem(
             op_min: None,
             op_max: None,
             anti_windup: AntiWindup::default(),
+            integration: pi_integration(pi.form),
             tt: None,
         },
         valve: RawValve::OneParameter { d },

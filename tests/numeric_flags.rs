@@ -173,7 +173,18 @@ fn a_sweep_of_a_very_long_problem_is_refused_by_its_memory() {
     std::fs::write(d.path().join("long.toml"), t).unwrap();
     let (code, e, took) = knockopt_in(
         d.path(),
-        &["sweep", "long.toml", "--a", "1", "--tau", "2", "--hk", "5", "--out", "o"],
+        &[
+            "sweep",
+            "long.toml",
+            "--a",
+            "1",
+            "--tau",
+            "2",
+            "--hk",
+            "5",
+            "--out",
+            "o",
+        ],
     );
     assert_eq!(code, Some(1), "{e}");
     assert!(e.contains("--max-memory"), "{e}");

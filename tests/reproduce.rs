@@ -74,3 +74,65 @@ fn committed_report_is_the_full_run() {
     assert!(!text.contains("Quick mode"));
     assert!(text.contains("405 valid points"));
 }
+
+#[test]
+fn the_conditions_study_covers_noise_windows_and_integration_forms() {
+    use knockopt::problem::Integration;
+    let r = quick();
+    let c = &r.conditions;
+    // Quick mode: first-order and level at noise 0.01, 0.05 and bundled (0.01 / 0.15).
+    let first: Vec<_> = c
+        .iter()
+        .filter(|x| x.file == "first-order.toml" && x.integration == Integration::Forward)
+        .collect();
+    assert!(first.iter().any(|x| x.noise == 0.05));
+    let level: Vec<f64> = c
+        .iter()
+        .filter(|x| x.file == "level-d4.toml")
+        .map(|x| x.noise)
+        .collect();
+    assert_eq!(level, vec![0.01, 0.05, 0.15]);
+    // Every curve spans the study's a/d grid, with a seed range around each mean.
+    for x in c {
+        assert_eq!(x.curve.points.len(), 10);
+        for (p, r) in x.curve.points.iter().zip(&x.range) {
+            assert!(
+                r.0 <= p.1 * (1.0 + 1e-9) && p.1 <= r.1 * (1.0 + 1e-9),
+                "{p:?} {r:?}"
+            );
+        }
+    }
+    // The three forms at h = 0.01 s (h/Ti = 1) are different loops: the d/2 values differ.
+    let half = |form: Integration| {
+        c.iter()
+            .find(|x| x.integration == form && x.h == 0.01)
+            .unwrap()
+            .curve
+            .points
+            .iter()
+            .find(|p| (p.0 - 0.5).abs() < 1e-9)
+            .unwrap()
+            .1
+    };
+    let (f, b, t) = (
+        half(Integration::Forward),
+        half(Integration::Backward),
+        half(Integration::Trapezoidal),
+    );
+    assert!(f != b && b != t && f != t, "{f} {b} {t}");
+    assert!(r.markdown.contains("## When does the d/2 maximum appear?"));
+    assert!(r.markdown.contains("| trapezoidal | 0.01 |"));
+}
+
+#[test]
+fn a_longer_scored_window_lengthens_the_run_after_the_settling_time() {
+    // The full run's table lists both windows; the committed report shows 5x the bundled.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("REPRODUCTION.md");
+    let text = std::fs::read_to_string(&p).unwrap();
+    // level-d4: scored 1800 - 950 = 850 s bundled, 4250 s five times longer.
+    assert!(
+        text.contains("| level-pilot-plant-d4 | 0.15 (bundled) | 850 s |"),
+        "{text}"
+    );
+    assert!(text.contains("| level-pilot-plant-d4 | 0.15 (bundled) | 4250 s |"));
+}

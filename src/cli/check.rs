@@ -54,14 +54,15 @@ pub fn describe(cfg: &LoopConfig) -> String {
     }
     let c = &cfg.controller;
     s += &format!(
-        "controller: PI, Kc = {}, Ti = {}, {:?} action, bias {}%, output limits [{}, {}]%, anti-windup {:?}\n",
+        "controller: PI, Kc = {}, Ti = {}, {:?} action, bias {}%, output limits [{}, {}]%, anti-windup {:?}, {} integral\n",
         c.kc,
         c.ti.map_or("none (P only)".to_string(), |v| format!("{v} {u}")),
         c.action,
         c.bias,
         c.op_min,
         c.op_max,
-        c.anti_windup
+        c.anti_windup,
+        c.integration.name()
     );
     s += &format!("valve: {}\n", cfg.valve.describe());
     let k = &cfg.knocker;

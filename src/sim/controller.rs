@@ -1,12 +1,19 @@
-//! PI controller, position form, with output limits, bias, action and anti-windup.
+//! PI controller, position form, with output limits, bias, action, anti-windup and the
+//! integral discretised forward, backward or trapezoidally.
 
-use crate::problem::{Action, AntiWindup, PiConfig};
+use crate::problem::{Action, AntiWindup, Integration, PiConfig};
 
-/// PI state, position form: `v_k = bias + Kc e_k + I_{k-1}`, `u_k = clamp(v_k, op_min,
-/// op_max)`, `I_k = I_{k-1} + Kc (h/Ti) e_k` (the integral term in % of span, forward
-/// rectangle), with `e = sp - pv` (reverse action) or `pv - sp` (direct action).
-/// Anti-windup: conditional integration skips the update while `v` is beyond a limit and
-/// the error pushes it further; back-calculation adds `(h/Tt)(u - v)` to `I`.
+/// PI state, position form, with `e = sp - pv` (reverse action) or `pv - sp` (direct
+/// action) and the integral term `I` in % of span:
+/// - forward (default): `v_k = bias + Kc e_k + I_{k-1}`, then `I_k = I_{k-1} + Kc (h/Ti) e_k`
+///   (the output sees the errors up to `k - 1` in its integral);
+/// - backward: `v_k = bias + Kc e_k + I_{k-1} + Kc (h/Ti) e_k`, `I_k` the same sum;
+/// - trapezoidal: the increment is `Kc (h/Ti) (e_k + e_{k-1}) / 2`, in the output at once.
+///
+/// `u_k = clamp(v_k, op_min, op_max)`. Anti-windup: conditional integration drops the
+/// increment while `v` is beyond a limit and the error pushes it further (for the backward
+/// and trapezoidal forms the output is then formed without it); back-calculation adds
+/// `(h/Tt)(u - v)` to `I`.
 ///
 /// For speed the rollout feeds the controller `Kc e` split into a reference part
 /// `kref = Kc sign (sp - y0 - disturbance - noise)` and the plant's scaled output
@@ -14,27 +21,47 @@ use crate::problem::{Action, AntiWindup, PiConfig};
 #[derive(Debug, Clone)]
 pub struct Pi {
     kcs: f64,
-    ki_h: f64,
     bias: f64,
     lo: f64,
     hi: f64,
     integ: f64,
     back_calc: bool,
     h_tt: f64,
+    /// The step's integral increment is `c_now Kc e_k + c_prev Kc e_{k-1}` (both `h/Ti` or
+    /// `h/(2 Ti)`), in the output at once when `in_output` is 1 (backward, trapezoidal) and
+    /// from the next step when 0 (forward): the form resolved once, no branch per step.
+    c_now: f64,
+    c_prev: f64,
+    in_output: f64,
+    /// `Kc sign e` of the previous step.
+    ke_prev: f64,
 }
 
 impl Pi {
     /// From configuration and sampling time; integral starts at zero.
     pub fn new(c: &PiConfig, h: f64) -> Self {
+        let ki_h = c.ti.map_or(0.0, |ti| h / ti);
         Pi {
             kcs: c.kc * action_sign(c.action),
-            ki_h: c.ti.map_or(0.0, |ti| h / ti),
             bias: c.bias,
             lo: c.op_min,
             hi: c.op_max,
             integ: 0.0,
             back_calc: c.anti_windup == AntiWindup::BackCalculation,
             h_tt: h / c.tt,
+            c_now: match c.integration {
+                Integration::Trapezoidal => 0.5 * ki_h,
+                _ => ki_h,
+            },
+            c_prev: match c.integration {
+                Integration::Trapezoidal => 0.5 * ki_h,
+                _ => 0.0,
+            },
+            in_output: match c.integration {
+                Integration::Forward => 0.0,
+                _ => 1.0,
+            },
+            ke_prev: 0.0,
         }
     }
 
@@ -46,17 +73,21 @@ impl Pi {
     /// Controller output from `kref = Kc sign (sp - y0 - d - n)` and `w = Kc sign (y - y0)`.
     #[inline(always)]
     pub fn step_scaled(&mut self, kref: f64, w: f64) -> f64 {
-        let g = self.bias + self.integ + kref;
-        let v = g - w;
-        let u = v.clamp(self.lo, self.hi);
         let ke = kref - w;
+        let inc = self.c_now * ke + self.c_prev * self.ke_prev;
+        self.ke_prev = ke;
+        let v0 = self.bias + self.integ + kref - w;
+        let v = v0 + self.in_output * inc;
         if self.back_calc {
-            self.integ += self.ki_h * ke + self.h_tt * (u - v);
+            let u = v.clamp(self.lo, self.hi);
+            self.integ += inc + self.h_tt * (u - v);
+            u
         } else {
+            // Winding: the increment is dropped, from the integral and from the output.
             let wind = (v > self.hi && ke > 0.0) || (v < self.lo && ke < 0.0);
-            self.integ += if wind { 0.0 } else { self.ki_h * ke };
+            self.integ += if wind { 0.0 } else { inc };
+            (if wind { v0 } else { v }).clamp(self.lo, self.hi)
         }
-        u
     }
 
     /// Controller output for set point `sp` and measurement `y` (convenience form).
