@@ -452,7 +452,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
             from: None,
             to: None,
             missing: knockopt::estimate::data::Missing::Reject,
-            cutoff: 0.5,
+            cutoff: knockopt::problem::DEFAULT_CUTOFF,
             max_samples: 200_000,
             max_memory: 4096.0,
             quick: false,

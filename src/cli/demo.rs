@@ -52,7 +52,7 @@ pub fn run(a: Args) -> Result<(), String> {
             from: None,
             to: None,
             missing: knockopt::estimate::data::Missing::Reject,
-            cutoff: 0.5,
+            cutoff: knockopt::problem::DEFAULT_CUTOFF,
             max_samples: 200_000,
             max_memory: 4096.0,
             quick: false,

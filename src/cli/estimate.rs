@@ -35,7 +35,7 @@ pub struct DataArgs {
     #[arg(long, value_enum, default_value = "reject")]
     pub missing: Missing,
     /// Stiction bands below this (% of span) get no compensation (the paper's 0.5%).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = knockopt::problem::DEFAULT_CUTOFF)]
     pub cutoff: f64,
     /// Analyse at most the last this many samples of the window (the whole file is still
     /// read and checked, streamed).
