@@ -153,3 +153,54 @@ fn estimate_prints_the_fraction_warning_in_text_and_json() {
         "{v}"
     );
 }
+
+#[test]
+fn repeated_time_stamps_are_merged_by_the_chosen_policy_and_said() {
+    use knockopt::estimate::data::DuplicateTimes;
+    // 300 rows at 1 s, the stamp of rows 100 and 200 repeated (each repeat carries other
+    // values), as a historian export that truncates sub-second changes.
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..300 {
+        let x = (k as f64 * 0.1).sin();
+        text += &format!("{k},50,{},{}\n", 50.0 + x, 40.0 + x);
+        if k == 100 || k == 200 {
+            text += &format!("{k},50,{},{}\n", 60.0, 45.0);
+        }
+    }
+    let load = |p: DuplicateTimes| {
+        let o = LoadOptions {
+            duplicate_times: p,
+            ..LoadOptions::default()
+        };
+        parse_lines(lines(&text), Path::new("x.csv"), &o)
+    };
+    let last = load(DuplicateTimes::Last).unwrap();
+    assert_eq!(last.pv.len(), 300);
+    assert_eq!(last.ts, 1.0);
+    assert_eq!((last.pv[100], last.op[200]), (60.0, 45.0));
+    assert!(
+        last.notes
+            .iter()
+            .any(|n| n.contains("2 row(s) repeated") && n.contains("last")),
+        "{:?}",
+        last.notes
+    );
+    let first = load(DuplicateTimes::First).unwrap();
+    assert_eq!(first.pv[100], 50.0 + 10.0f64.sin());
+    let mean = load(DuplicateTimes::Mean).unwrap();
+    assert!((mean.pv[100] - 0.5 * (60.0 + 50.0 + 10.0f64.sin())).abs() < 1e-12);
+    // Rows after the repeats keep their places (no shift).
+    assert_eq!(first.pv[150], 50.0 + 15.0f64.sin());
+    let e = load(DuplicateTimes::Reject).unwrap_err().to_string();
+    // Line 103: header, rows 0..=100, then the repeat.
+    assert!(
+        e.contains("x.csv:103") && e.contains("--duplicate-times"),
+        "{e}"
+    );
+    // A stamp going backwards is still refused.
+    let back = text.replacen("\n150,50", "\n148,50", 1);
+    let e = parse_lines(lines(&back), Path::new("x.csv"), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not after the previous"), "{e}");
+}

@@ -457,6 +457,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &Args) -> 
             max_memory: 4096.0,
             quick: false,
             op_scale: job.op_scale.unwrap_or(1.0),
+            duplicate_times: Default::default(),
         },
         kc: job.kc,
         ti: job.ti,

@@ -57,6 +57,7 @@ pub fn run(a: Args) -> Result<(), String> {
             max_memory: 4096.0,
             quick: false,
             op_scale: 1.0,
+            duplicate_times: Default::default(),
         },
         kc: None,
         ti: None,

@@ -54,6 +54,10 @@ pub struct DataArgs {
     /// (a 0-1 looking OP is warned about; it is not rescaled unasked).
     #[arg(long, default_value_t = 1.0)]
     pub op_scale: f64,
+    /// Rows repeating the previous row's time stamp: keep the last (default, with a note),
+    /// the first, their mean, or reject the file.
+    #[arg(long, value_enum, default_value = "last")]
+    pub duplicate_times: knockopt::estimate::data::DuplicateTimes,
 }
 
 impl DataArgs {
@@ -83,6 +87,7 @@ impl DataArgs {
             to: self.to,
             missing: self.missing,
             op_scale: self.op_scale,
+            duplicate_times: self.duplicate_times,
             ..LoadOptions::default()
         })
     }

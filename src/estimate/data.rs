@@ -15,6 +15,22 @@ pub enum Missing {
     Drop,
 }
 
+/// What to do with rows whose time stamp equals the previous row's (historian exports
+/// that truncate sub-second changes to one stamp, or repeat a row on compression).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+pub enum DuplicateTimes {
+    /// Keep the last row of each repeated stamp (the state at the end of that stamp), and
+    /// say how many rows were merged.
+    #[default]
+    Last,
+    /// Keep the first row of each repeated stamp.
+    First,
+    /// Average the rows of each repeated stamp.
+    Mean,
+    /// Refuse the file, naming the line.
+    Reject,
+}
+
 /// Options for reading a data file.
 #[derive(Debug, Clone)]
 pub struct LoadOptions {
@@ -33,6 +49,8 @@ pub struct LoadOptions {
     /// Factor applied to the OP column after reading (1 for OP in % of span, 100 for an
     /// export in 0-1). Must be finite and > 0.
     pub op_scale: f64,
+    /// Rows repeating the previous row's time stamp.
+    pub duplicate_times: DuplicateTimes,
 }
 
 impl Default for LoadOptions {
@@ -45,6 +63,7 @@ impl Default for LoadOptions {
             missing: Missing::Reject,
             min_samples: 200,
             op_scale: 1.0,
+            duplicate_times: DuplicateTimes::Last,
         }
     }
 }
@@ -241,6 +260,32 @@ where
         pv.push(p.unwrap_or(f64::NAN));
         op.push(u.unwrap_or(f64::NAN));
     }
+    let mut notes = Vec::new();
+    if o.ts.is_none() && t.len() > 1 {
+        let merged = merge_repeated_stamps(
+            &mut t,
+            [&mut sp, &mut pv, &mut op],
+            &mut lineno,
+            o.duplicate_times,
+        )
+        .map_err(|line| {
+            err(
+                path,
+                Some(line as usize),
+                "time repeats the previous row's stamp (--duplicate-times last|first|mean merges such rows)",
+            )
+        })?;
+        if merged > 0 {
+            notes.push(format!(
+                "{merged} row(s) repeated an earlier row's time stamp: kept the {} of each (--duplicate-times last|first|mean|reject)",
+                match o.duplicate_times {
+                    DuplicateTimes::First => "first",
+                    DuplicateTimes::Mean => "mean",
+                    DuplicateTimes::Last | DuplicateTimes::Reject => "last",
+                }
+            ));
+        }
+    }
     let n0 = pv.len();
     // Sampling time and time checks.
     let ts = match o.ts {
@@ -400,7 +445,6 @@ where
     if tv.is_empty() {
         tv = (0..n).map(|k| k as f64 * ts).collect();
     }
-    let mut notes = Vec::new();
     let (lo, hi) = opv
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
@@ -420,6 +464,51 @@ where
         repaired,
         notes,
     })
+}
+
+/// Merge runs of rows with equal time stamps in place by `policy`; returns how many rows
+/// were merged away, or the line of the first repeat when the policy is `Reject`.
+fn merge_repeated_stamps(
+    t: &mut Vec<f64>,
+    cols: [&mut Vec<f64>; 3],
+    lineno: &mut Vec<u32>,
+    policy: DuplicateTimes,
+) -> Result<usize, u32> {
+    let n = t.len();
+    let [sp, pv, op] = cols;
+    let mut w = 0; // write index
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && t[j] == t[i] {
+            j += 1;
+        }
+        if j - i > 1 && policy == DuplicateTimes::Reject {
+            return Err(lineno[i + 1]);
+        }
+        let pick = |v: &[f64]| match policy {
+            DuplicateTimes::First | DuplicateTimes::Reject => v[i],
+            DuplicateTimes::Last => v[j - 1],
+            DuplicateTimes::Mean => v[i..j].iter().sum::<f64>() / (j - i) as f64,
+        };
+        let (a, b, c) = (pick(sp), pick(pv), pick(op));
+        t[w] = t[i];
+        sp[w] = a;
+        pv[w] = b;
+        op[w] = c;
+        lineno[w] = lineno[if policy == DuplicateTimes::Last {
+            j - 1
+        } else {
+            i
+        }];
+        w += 1;
+        i = j;
+    }
+    for v in [&mut *t, &mut *sp, &mut *pv, &mut *op] {
+        v.truncate(w);
+    }
+    lineno.truncate(w);
+    Ok(n - w)
 }
 
 /// Read and parse a data file.
