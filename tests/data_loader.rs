@@ -204,3 +204,54 @@ fn repeated_time_stamps_are_merged_by_the_chosen_policy_and_said() {
         .to_string();
     assert!(e.contains("not after the previous"), "{e}");
 }
+
+#[test]
+fn denormal_numbers_of_unset_tags_are_named_and_never_analysed() {
+    let rows = |sp: &dyn Fn(usize) -> String, pv: &dyn Fn(usize) -> String| {
+        let mut t = String::from("t,sp,pv,op\n");
+        for k in 0..300 {
+            let x = (k as f64 * 0.1).sin();
+            t += &format!("{k},{},{},{}\n", sp(k), pv(k), 40.0 + x);
+        }
+        t
+    };
+    let good_pv = |k: usize| format!("{}", 50.0 + (k as f64 * 0.1).sin());
+    // A set point of denormals: treated as absent, said.
+    let text = rows(&|k| format!("{:e}", 5e-324 * (k % 3) as f64), &good_pv);
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default()).unwrap();
+    assert!(d.sp.is_none());
+    assert!(
+        d.notes
+            .iter()
+            .any(|n| n.contains("sp column") && n.contains("denormal")),
+        "{:?}",
+        d.notes
+    );
+    // A set point of exact zeros is a set point (deviation variables), kept.
+    let text = rows(&|_| "0".into(), &good_pv);
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default()).unwrap();
+    assert_eq!(d.sp.as_ref().map(|s| s[0]), Some(0.0));
+    // A PV of nothing but denormals: refused, naming the column.
+    let text = rows(&|_| "50".into(), &|k| {
+        format!("{:e}", 5e-324 * (1 + k % 5) as f64)
+    });
+    let e = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("pv column") && e.contains("denormal"), "{e}");
+    // Stray denormals in a real signal are read as 0, counted.
+    let text = rows(&|_| "50".into(), &|k| {
+        if k % 100 == 7 {
+            "1e-310".into()
+        } else {
+            good_pv(k)
+        }
+    });
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default()).unwrap();
+    assert_eq!(d.pv[7], 0.0);
+    assert!(
+        d.notes.iter().any(|n| n.starts_with("3 denormal")),
+        "{:?}",
+        d.notes
+    );
+}

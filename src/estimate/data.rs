@@ -423,6 +423,43 @@ where
             format!("{n} usable samples: at least {} needed", o.min_samples),
         ));
     }
+    // Denormal numbers: an unset historian tag often exports as values like 4.9e-324. A
+    // set-point column of them is treated as absent; a PV or OP column of nothing but zeros
+    // and denormals is refused; elsewhere they are flushed to zero (they mean "unset", and
+    // they slow every computation that touches them).
+    let denormal = |x: &f64| *x != 0.0 && x.abs() < f64::MIN_POSITIVE;
+    let unset = |v: &[f64]| v.iter().all(|x| x.abs() < f64::MIN_POSITIVE);
+    for (name, v) in [("pv", &pvv), ("op", &opv)] {
+        if unset(v) && v.iter().any(denormal) {
+            return Err(err(
+                path,
+                None,
+                format!(
+                    "the {name} column holds only zeros and denormal numbers (such as 4.9e-324): an unset tag? (check the column names)"
+                ),
+            ));
+        }
+    }
+    if !spv.is_empty() && unset(&spv) && spv.iter().any(denormal) {
+        notes.push(format!(
+            "the {} column holds only zeros and denormal numbers (an unset tag): treated as absent, the mean-removed PV is used",
+            o.columns[1]
+        ));
+        spv.iter_mut().for_each(|x| *x = f64::NAN);
+    }
+    let mut flushed = 0usize;
+    for v in [&mut pvv, &mut opv, &mut spv] {
+        for x in v.iter_mut().filter(|x| denormal(x)) {
+            *x = 0.0;
+            flushed += 1;
+        }
+    }
+    if flushed > 0 {
+        notes.push(format!(
+            "{flushed} denormal number(s) (below {:e} in magnitude) read as 0",
+            f64::MIN_POSITIVE
+        ));
+    }
     let spread = |v: &[f64]| {
         v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
     };
