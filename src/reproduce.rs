@@ -75,6 +75,8 @@ pub struct Condition {
     pub file: String,
     /// Measurement noise standard deviation (PV units).
     pub noise: f64,
+    /// Whether `noise` is the bundled problem's own.
+    pub bundled_noise: bool,
     /// Scored window as a multiple of the bundled problem's.
     pub window: f64,
     /// Sampling time.
@@ -192,6 +194,7 @@ fn condition(
     file: &str,
     cfg: &LoopConfig,
     noise: f64,
+    bundled_noise: bool,
     window: f64,
     seeds: &[u64],
 ) -> Result<Condition, String> {
@@ -205,6 +208,7 @@ fn condition(
     Ok(Condition {
         file: file.to_string(),
         noise,
+        bundled_noise,
         window,
         h: cfg.timing.h,
         integration: cfg.controller.integration,
@@ -265,7 +269,8 @@ fn conditions_study(
         for &noise in &noises {
             for &window in windows {
                 let cfg = condition_config(dir, f, noise, window, None, Integration::Forward)?;
-                let c = condition(f, &cfg, noise, window, seeds)?;
+                let is_bundled = (noise - bundled.noise_std).abs() < 1e-12;
+                let c = condition(f, &cfg, noise, is_bundled, window, seeds)?;
                 let scored = (cfg.timing.n_steps - cfg.timing.k_score) as f64 * cfg.timing.h;
                 let [curve, maxima, near, robust] = c.row_cells();
                 let _ = writeln!(
@@ -273,11 +278,7 @@ fn conditions_study(
                     "| {} | {}{} | {} {} | {curve} | {maxima} | {near} | {robust} |",
                     c.curve.name,
                     fmt_num(noise),
-                    if (noise - bundled.noise_std).abs() < 1e-12 {
-                        " (bundled)"
-                    } else {
-                        ""
-                    },
+                    if c.bundled_noise { " (bundled)" } else { "" },
                     fmt_num(scored),
                     cfg.timing.time_unit.name(),
                 );
@@ -307,10 +308,7 @@ fn conditions_study(
             .collect();
         summary(&format!("noise {}", fmt_num(noise)), sel, md);
     }
-    let sel = out
-        .iter()
-        .filter(|c| load(dir.join(&c.file)).is_ok_and(|b| (b.noise_std - c.noise).abs() < 1e-12))
-        .collect();
+    let sel = out.iter().filter(|c| c.bundled_noise).collect();
     summary("bundled noise", sel, md);
     for (label, w) in [
         ("bundled scored window", 1.0),
@@ -454,6 +452,9 @@ fn conditions_study(
          | integration | h (s) | ISE reduction at a/d = 0.4, 0.5, 0.6, 0.7, 1.0 | local maxima (a/d) | near d/2? | robust? |\n|---|---|---|---|---|---|"
     );
     let hs: &[f64] = if quick { &[0.01] } else { &[0.005, 0.01] };
+    let first_noise = load(dir.join("first-order.toml"))
+        .map_err(|e| e.to_string())?
+        .noise_std;
     for &h in hs {
         for form in [
             Integration::Forward,
@@ -462,7 +463,7 @@ fn conditions_study(
         ] {
             let f = "first-order.toml";
             let cfg = condition_config(dir, f, 0.01, 1.0, Some(h), form)?;
-            let c = condition(f, &cfg, 0.01, 1.0, seeds)?;
+            let c = condition(f, &cfg, 0.01, first_noise == 0.01, 1.0, seeds)?;
             let [curve, maxima, near, robust] = c.row_cells();
             let _ = writeln!(
                 md,

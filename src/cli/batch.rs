@@ -766,13 +766,6 @@ pub fn run(a: Args) -> Result<(), String> {
             .collect(),
         None => files,
     };
-    if let Some(t) = a.time_limit
-        && !(t.is_finite() && t > 0.0)
-    {
-        return Err(format!(
-            "--time-limit must be a finite number of seconds > 0, got {t}"
-        ));
-    }
     // Loops in flight (one per thread) each hold their evaluations (budget x scenarios of
     // them, 16 scenarios assumed at most) and every loop its summary row.
     let threads = rayon::current_num_threads() as f64;
