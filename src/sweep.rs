@@ -25,24 +25,35 @@ impl Grid {
     /// proportional to the valid settings (plus sorting), not to all combinations, so a grid
     /// whose [`Grid::count_valid`] passed the limits is built quickly however long its lists.
     pub fn settings(&self) -> (Vec<KnockerSetting>, usize) {
+        if !self.a.iter().any(|&a| amplitude_valid(a)) {
+            // Nothing valid; the per-tau lists below would otherwise be built for nothing.
+            return (Vec::new(), self.len());
+        }
         // hk indices by value: the valid hk of a tau are a suffix, put back in list order.
         let mut by_value: Vec<usize> = (0..self.hk.len()).collect();
         by_value.sort_by_key(|&i| self.hk[i]);
-        let valid_hk: Vec<Vec<u32>> = self
+        // Only the taus with at least one valid hk, and only valid amplitudes, are walked,
+        // so the time is proportional to the settings built, not to the lists' product.
+        let valid_hk: Vec<(u32, Vec<u32>)> = self
             .tau
             .iter()
+            .filter(|&&tau| tau >= 1)
             .map(|&tau| {
                 let start = by_value.partition_point(|&i| self.hk[i] <= tau);
                 let mut idx = by_value[start..].to_vec();
                 idx.sort_unstable();
-                idx.into_iter().map(|i| self.hk[i]).collect()
+                (
+                    tau,
+                    idx.into_iter().map(|i| self.hk[i]).collect::<Vec<u32>>(),
+                )
             })
+            .filter(|(_, hks)| !hks.is_empty())
             .collect();
         let mut v = Vec::new();
-        for &a in &self.a {
-            for (&tau, hks) in self.tau.iter().zip(&valid_hk) {
+        for &a in self.a.iter().filter(|&&a| amplitude_valid(a)) {
+            for (tau, hks) in &valid_hk {
                 for &hk in hks {
-                    if let Ok(s) = KnockerSetting::new(a, tau, hk) {
+                    if let Ok(s) = KnockerSetting::new(a, *tau, hk) {
                         v.push(s);
                     }
                 }
@@ -62,7 +73,7 @@ impl Grid {
 
     /// Number of valid settings ([`Grid::settings`]'s length) counted without building them
     /// (sorting `hk` once), so a grid too large for the limits is refused before its memory is
-    /// taken. Assumes the amplitudes are in range (as `knockopt sweep` checks first).
+    /// taken. Amplitudes outside [0, 100] % count as invalid, as in [`Grid::settings`].
     pub fn count_valid(&self) -> u128 {
         let mut hk = self.hk.clone();
         hk.sort_unstable();
@@ -72,13 +83,18 @@ impl Grid {
             .filter(|&&t| t >= 1)
             .map(|&t| (hk.len() - hk.partition_point(|&h| h <= t)) as u128)
             .sum();
-        per_a * self.a.len() as u128
+        per_a * self.a.iter().filter(|&&a| amplitude_valid(a)).count() as u128
     }
 
     /// True when a dimension is empty.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// The amplitude range [`KnockerSetting::new`] accepts: finite, in [0, 100] % of span.
+fn amplitude_valid(a: f64) -> bool {
+    a.is_finite() && (0.0..=100.0).contains(&a)
 }
 
 /// Most seeds a seed list may select.

@@ -241,7 +241,7 @@ fn grid_settings_match_a_plain_triple_loop_and_their_count() {
     use knockopt::sweep::Grid;
     // Unsorted lists with repeats, zeros and tau >= hk combinations.
     let g = Grid {
-        a: vec![0.5, 2.0, 0.0],
+        a: vec![0.5, -1.0, 2.0, f64::NAN, 0.0, 101.0],
         tau: vec![3, 1, 0, 7, 3],
         hk: vec![5, 2, 9, 3, 1, 5],
     };
@@ -276,4 +276,28 @@ fn a_long_grid_with_few_valid_settings_is_built_from_those_only() {
     assert_eq!(v.len(), 12_000);
     assert_eq!(skipped, 600_000_000 - 12_000);
     assert_eq!((v[0].tau, v[0].hk, v[1].hk, v[2].hk), (1, 4, 2, 3));
+}
+
+#[test]
+fn a_grid_whose_widths_or_amplitudes_are_all_invalid_is_refused_at_once() {
+    use knockopt::sweep::Grid;
+    // The input libFuzzer's `flags` target timed out on (9 minutes before the fix):
+    // 100,000 amplitudes x tau 0 x 100,000 periods, no valid setting, 1e10 combinations.
+    let g = Grid {
+        a: (0..100_000).map(|i| i as f64 * 0.001).collect(),
+        tau: vec![0],
+        hk: (1..=100_000).collect(),
+    };
+    assert_eq!(g.count_valid(), 0);
+    let (v, skipped) = g.settings();
+    assert!(v.is_empty());
+    assert_eq!(skipped, 10_000_000_000usize);
+    // All amplitudes out of range: nothing valid either, and no per-width lists are built.
+    let g = Grid {
+        a: vec![f64::NAN, 150.0],
+        tau: (1..=100_000).collect(),
+        hk: (2..=100_001).collect(),
+    };
+    assert_eq!(g.count_valid(), 0);
+    assert!(g.settings().0.is_empty());
 }
