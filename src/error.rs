@@ -159,3 +159,145 @@ pub enum LockError {
         source: std::io::Error,
     },
 }
+
+/// A value handed to a library call (a setting, or text parsed into one, such as a seed
+/// list) outside what is allowed. `field` names the setting the way the library's settings
+/// structs spell it (`seeds`, `max_samples`, `shard`); the command line shows it as its flag.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ValueError {
+    /// The setting, e.g. `seeds` or `cutoff`.
+    pub field: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl ValueError {
+    /// A value error of `field`.
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        ValueError {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Work refused before its memory is taken: the estimate is above the limit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "{what} would take about {mb:.0} MB of memory, more than --max-memory {limit_mb} MB; narrow it or raise the limit"
+)]
+pub struct MemoryError {
+    /// The work refused.
+    pub what: String,
+    /// Its estimated memory (MB).
+    pub mb: f64,
+    /// The limit (MB): the `max_memory` setting, `--max-memory` on the command line.
+    pub limit_mb: f64,
+}
+
+/// Stiction estimation from a data file that could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EstimateError {
+    /// A setting out of range.
+    #[error(transparent)]
+    Value(#[from] ValueError),
+    /// The file would take too much memory.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The data file could not be read or is malformed.
+    #[error(transparent)]
+    Data(#[from] crate::estimate::data::DataError),
+}
+
+/// A tuning run (data file to knocker setting) that could not finish.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// A setting out of range.
+    #[error(transparent)]
+    Value(#[from] ValueError),
+    /// The data could not be read or estimated.
+    #[error(transparent)]
+    Estimate(#[from] EstimateError),
+    /// The data support no loop model (e.g. no identifiable process); `evidence` is the
+    /// estimate's account, which the command line prints before the error.
+    #[error("{file}: {reason}")]
+    Unsupported {
+        /// The data file.
+        file: PathBuf,
+        /// Why.
+        reason: String,
+        /// The estimate's account of the data.
+        evidence: String,
+    },
+    /// The loop problem built from the data did not pass validation (a bug if it happens).
+    #[error("the problem built from the data is not valid: {0}")]
+    Problem(#[from] ProblemError),
+    /// The optimisation of the built problem failed.
+    #[error("{path}: {source}")]
+    Optimize {
+        /// The built problem file.
+        path: PathBuf,
+        /// Underlying error.
+        source: OptimizeError,
+    },
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// A batch (or a merge of batch shards) that could not run. Errors of single loops are not
+/// batch errors: they become the loop's row.
+#[derive(Debug, thiserror::Error)]
+pub enum BatchError {
+    /// A setting out of range.
+    #[error(transparent)]
+    Value(#[from] ValueError),
+    /// The loops in flight would take too much memory.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The cost or run options are invalid.
+    #[error(transparent)]
+    Optimize(#[from] OptimizeError),
+    /// An input (file, directory, manifest or summary) is missing or malformed.
+    #[error("{0}")]
+    Input(String),
+    /// The output directory is held by another batch or not writable.
+    #[error(transparent)]
+    Lock(#[from] LockError),
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// A time that is not a whole number of samples (or too many of them); the caller names
+/// the field or flag it came from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SampleTimeError(pub String);
+
+impl From<SampleTimeError> for String {
+    fn from(e: SampleTimeError) -> String {
+        e.0
+    }
+}
+
+/// `reproduce` could not regenerate the report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReproduceError {
+    /// A bundled problem file could not be read or is invalid.
+    #[error(transparent)]
+    Problem(#[from] ProblemError),
+    /// A setting of the paper's tables is not valid on its loop.
+    #[error("a setting of the paper's tables: {0}")]
+    Setting(#[from] ValueError),
+    /// A time of the paper's tables is not a whole number of samples on its loop.
+    #[error("a time of the paper's tables: {0}")]
+    Time(#[from] SampleTimeError),
+    /// A sweep diverged.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}

@@ -46,6 +46,7 @@
 pub mod batch;
 pub mod error;
 pub mod estimate;
+pub mod fmt;
 pub mod heuristic;
 pub mod metrics;
 pub mod optimize;

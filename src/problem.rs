@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{FieldIssue, ProblemError};
+use crate::error::{FieldIssue, ProblemError, SampleTimeError, ValueError};
 use crate::sim::process::{CstrParams, Lti};
 
 /// Default stiction cutoff (% of span) below which the paper's logic switch applies no pulses.
@@ -697,18 +697,27 @@ pub struct KnockerSetting {
 
 impl KnockerSetting {
     /// Check a setting: finite `a` in `[0, 100]` (% of span), `1 <= tau < hk`.
-    pub fn new(a: f64, tau: u32, hk: u32) -> Result<Self, String> {
+    pub fn new(a: f64, tau: u32, hk: u32) -> Result<Self, ValueError> {
         if !a.is_finite() || !(0.0..=100.0).contains(&a) {
-            return Err(format!(
-                "a must be a finite amplitude in [0, 100] (% of span; larger pulses are clipped to the output range, so their energy would be misreported), got {a}"
+            return Err(ValueError::new(
+                "a",
+                format!(
+                    "must be a finite amplitude in [0, 100] (% of span; larger pulses are clipped to the output range, so their energy would be misreported), got {a}"
+                ),
             ));
         }
         if tau < 1 {
-            return Err(format!("tau must be at least 1 sample, got {tau}"));
+            return Err(ValueError::new(
+                "tau",
+                format!("must be at least 1 sample, got {tau}"),
+            ));
         }
         if tau >= hk {
-            return Err(format!(
-                "tau must be shorter than hk (tau < hk), got tau = {tau} samples, hk = {hk} samples"
+            return Err(ValueError::new(
+                "tau",
+                format!(
+                    "must be shorter than hk (tau < hk), got tau = {tau} samples, hk = {hk} samples"
+                ),
             ));
         }
         Ok(KnockerSetting { a, tau, hk })
@@ -819,9 +828,10 @@ pub struct LoopConfig {
 
 impl LoopConfig {
     /// Convert a time in the problem's unit to whole samples, if it is a whole multiple of h.
-    pub fn samples_of(&self, t: f64) -> Result<u32, String> {
+    pub fn samples_of(&self, t: f64) -> Result<u32, SampleTimeError> {
         whole_samples(t, self.timing.h).and_then(|n| {
-            u32::try_from(n).map_err(|_| format!("{t} is {n} samples, more than 2^32"))
+            u32::try_from(n)
+                .map_err(|_| SampleTimeError(format!("{t} is {n} samples, more than 2^32")))
         })
     }
 }
@@ -878,19 +888,21 @@ impl Checker {
 }
 
 /// `t / h` as a whole number of samples, or an error saying it is not one.
-pub fn whole_samples(t: f64, h: f64) -> Result<u64, String> {
+pub fn whole_samples(t: f64, h: f64) -> Result<u64, SampleTimeError> {
     if !t.is_finite() || t < 0.0 {
-        return Err(format!("must be a finite time >= 0, got {t}"));
+        return Err(SampleTimeError(format!(
+            "must be a finite time >= 0, got {t}"
+        )));
     }
     let n = t / h;
     let r = n.round();
     if (n - r).abs() > 1e-6 * r.max(1.0) {
-        return Err(format!(
+        return Err(SampleTimeError(format!(
             "must be a whole multiple of the sampling time h = {h}, got {t} ({n:.4} samples)"
-        ));
+        )));
     }
     if r > 1e12 {
-        return Err(format!("{t} is {r} samples, too many"));
+        return Err(SampleTimeError(format!("{t} is {r} samples, too many")));
     }
     Ok(r as u64)
 }
@@ -1269,7 +1281,7 @@ impl ProblemFile {
                         })
                     }
                     Ok(_) => {}
-                    Err(e) => c.push("knocker.tau", e),
+                    Err(e) => c.push(format!("knocker.{}", e.field), e.message),
                 }
             }
         }

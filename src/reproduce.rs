@@ -5,6 +5,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::error::{ReproduceError, SampleTimeError};
 use crate::problem::{KnockerSetting, LoopConfig, load};
 use crate::report::figures::{SweepMetric, fmt_num, sweep_amplitude_line, sweep_heatmaps};
 use crate::report::plot::save;
@@ -175,9 +176,9 @@ fn condition_config(
     window: f64,
     h: Option<f64>,
     integration: crate::problem::Integration,
-) -> Result<LoopConfig, String> {
+) -> Result<LoopConfig, ReproduceError> {
     let p = dir.join(file);
-    let mut raw = crate::problem::ProblemFile::read(&p).map_err(|e| e.to_string())?;
+    let mut raw = crate::problem::ProblemFile::read(&p)?;
     let start = raw.timing.knocker_on + raw.timing.settle;
     raw.timing.duration = start + window * (raw.timing.duration - start);
     if let Some(h) = h {
@@ -186,7 +187,7 @@ fn condition_config(
     let seed = raw.noise.as_ref().map_or(0, |n| n.seed);
     raw.noise = Some(crate::problem::RawNoise { std: noise, seed });
     raw.controller.integration = integration;
-    raw.check(&p).map_err(|e| e.to_string())
+    Ok(raw.check(&p)?)
 }
 
 /// One condition: the d/2 curve of `cfg` at tau = 2h, hk = 5h over [`CONDITION_A_REL`].
@@ -197,14 +198,14 @@ fn condition(
     bundled_noise: bool,
     window: f64,
     seeds: &[u64],
-) -> Result<Condition, String> {
+) -> Result<Condition, ReproduceError> {
     let d = cfg.knocker.d_estimate;
     let g = Grid {
         a: CONDITION_A_REL.iter().map(|r| r * d).collect(),
         tau: vec![2],
         hk: vec![5],
     };
-    let sw = run(cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+    let sw = run(cfg, &g, seeds, &|| {})?;
     Ok(Condition {
         file: file.to_string(),
         noise,
@@ -230,7 +231,7 @@ fn conditions_study(
     seeds: &[u64],
     quick: bool,
     md: &mut String,
-) -> Result<Vec<Condition>, String> {
+) -> Result<Vec<Condition>, ReproduceError> {
     use crate::problem::Integration;
     let files: &[&str] = if quick {
         &["first-order.toml", "level-d4.toml"]
@@ -262,7 +263,7 @@ fn conditions_study(
     );
     let mut out = Vec::new();
     for f in files {
-        let bundled = load(dir.join(f)).map_err(|e| e.to_string())?;
+        let bundled = load(dir.join(f))?;
         let mut noises = vec![0.01, 0.05, bundled.noise_std];
         noises.sort_by(f64::total_cmp);
         noises.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
@@ -452,9 +453,7 @@ fn conditions_study(
          | integration | h (s) | ISE reduction at a/d = 0.4, 0.5, 0.6, 0.7, 1.0 | local maxima (a/d) | near d/2? | robust? |\n|---|---|---|---|---|---|"
     );
     let hs: &[f64] = if quick { &[0.01] } else { &[0.005, 0.01] };
-    let first_noise = load(dir.join("first-order.toml"))
-        .map_err(|e| e.to_string())?
-        .noise_std;
+    let first_noise = load(dir.join("first-order.toml"))?.noise_std;
     for &h in hs {
         for form in [
             Integration::Forward,
@@ -577,20 +576,22 @@ fn table_rows(
     cfg: &LoopConfig,
     rows: &[(f64, f64, f64, f64)],
     seeds: &[u64],
-) -> Result<Vec<(KnockerSetting, f64, f64)>, String> {
+) -> Result<Vec<(KnockerSetting, f64, f64)>, ReproduceError> {
     let mut out = Vec::new();
     for &(a, hk, tau, paper) in rows {
         let s = KnockerSetting::new(
             a,
-            cfg.samples_of(tau).map_err(|e| format!("tau {tau}: {e}"))?,
-            cfg.samples_of(hk).map_err(|e| format!("hk {hk}: {e}"))?,
+            cfg.samples_of(tau)
+                .map_err(|e| SampleTimeError(format!("tau {tau}: {e}")))?,
+            cfg.samples_of(hk)
+                .map_err(|e| SampleTimeError(format!("hk {hk}: {e}")))?,
         )?;
         let g = Grid {
             a: vec![a],
             tau: vec![s.tau],
             hk: vec![s.hk],
         };
-        let sw = run(cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+        let sw = run(cfg, &g, seeds, &|| {})?;
         out.push((s, paper, point(&sw, &s).ise_reduction));
     }
     Ok(out)
@@ -631,8 +632,8 @@ fn write_table(md: &mut String, cfg: &LoopConfig, rows: &[(KnockerSetting, f64, 
 }
 
 /// Run the reproduction on the problems in `dir`.
-pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
-    let ld = |f: &str| load(dir.join(f)).map_err(|e| e.to_string());
+pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceError> {
+    let ld = |f: &str| load(dir.join(f));
     let seeds = &opt.seeds;
     let mut md = String::new();
     let _ = writeln!(
@@ -687,7 +688,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             hk: (2..=10).collect(),
         }
     };
-    let sw = run(&cstr, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+    let sw = run(&cstr, &g, seeds, &|| {})?;
     let best = sw.best().cloned();
     let _ = writeln!(
         md,
@@ -735,8 +736,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
         save(
             &sweep_heatmaps(&sw, &cstr.name, "h", SweepMetric::IseReduction),
             &fig.join("cstr-sweep-ise.svg"),
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         let _ = writeln!(md, "![CSTR sweep](reproduction/cstr-sweep-ise.svg)\n");
     }
 
@@ -795,7 +795,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             tau: vec![2],
             hk: vec![5],
         };
-        let sw = run(&cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+        let sw = run(&cfg, &g, seeds, &|| {})?;
         let c = AmplitudeCurve::of(&cfg.name, &sw);
         let at = |x: f64| {
             c.points
@@ -829,7 +829,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             && let Some(lp) = sweep_amplitude_line(&sw, &cfg.name)
         {
             let name = format!("amplitude-{}.svg", f.trim_end_matches(".toml"));
-            save(&lp, &fig.join(&name)).map_err(|e| e.to_string())?;
+            save(&lp, &fig.join(&name))?;
         }
         curves.push(c);
     }
@@ -874,7 +874,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, String> {
             tau: vec![2],
             hk: hks.clone(),
         };
-        let sw = run(&cfg, &g, seeds, &|| {}).map_err(|e| e.to_string())?;
+        let sw = run(&cfg, &g, seeds, &|| {})?;
         let e = HkEffect {
             name: cfg.name.clone(),
             points: sw

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::error::SimError;
+use crate::error::{SimError, ValueError};
 use crate::metrics::{Metrics, compare};
 use crate::problem::{KnockerSetting, LoopConfig};
 use crate::sim::{Exogenous, NoTrace, rollout, rollout_many_with_progress};
@@ -102,13 +102,14 @@ pub const MAX_SEEDS: u64 = 10_000;
 
 /// Parse a seed list (`--seeds`): `a..b` (end excluded), `a..=b`, or `s1,s2,...`; at most
 /// [`MAX_SEEDS`], counted before anything is allocated.
-pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>, ValueError> {
     const MAX: u64 = MAX_SEEDS;
-    let bad = |t: &str| format!("--seeds: '{t}' is not a whole number >= 0");
+    let e = |m: String| ValueError::new("seeds", m);
+    let bad = |t: &str| e(format!("'{t}' is not a whole number >= 0"));
     let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad(t));
-    let too_many = |n: u128| format!("--seeds '{s}' selects {n} seeds, at most {MAX}");
+    let too_many = |n: u128| e(format!("'{s}' selects {n} seeds, at most {MAX}"));
     // Ranges are counted before anything is allocated.
-    let range = |a: u64, end_excl: u128| -> Result<Vec<u64>, String> {
+    let range = |a: u64, end_excl: u128| -> Result<Vec<u64>, ValueError> {
         let n = end_excl.saturating_sub(a as u128);
         if n > MAX as u128 {
             return Err(too_many(n));
@@ -127,13 +128,17 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
         s.split(',').map(num).collect::<Result<_, _>>()?
     };
     if v.is_empty() {
-        return Err(format!("--seeds '{s}' selects no seed"));
+        return Err(e(format!("'{s}' selects no seed")));
     }
     Ok(v)
 }
 
 /// Parse `start:stop:count` (inclusive, evenly spaced) or a comma list into numbers.
-pub fn parse_range(s: &str) -> Result<Vec<f64>, String> {
+pub fn parse_range(s: &str) -> Result<Vec<f64>, ValueError> {
+    parse_range_text(s).map_err(|m| ValueError::new("range", m))
+}
+
+fn parse_range_text(s: &str) -> Result<Vec<f64>, String> {
     let s = s.trim();
     let num = |t: &str| -> Result<f64, String> {
         t.trim()

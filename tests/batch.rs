@@ -1,4 +1,6 @@
-//! `knockopt batch` and `knockopt merge`: failures isolated, resume, shards, locking.
+//! Batch studies through the library (`knockopt::batch::{run, merge}`: failures isolated,
+//! resume, shards) and through `knockopt batch` / `knockopt merge` where a process is the
+//! point (signals, locks held by another process, the printed summary).
 
 mod common;
 
@@ -38,6 +40,34 @@ fn study(dir: &Path) -> PathBuf {
     inp
 }
 
+/// A library batch of `inp` into `out` with the defaults, `edit`ed.
+fn lib_batch(
+    inp: &Path,
+    out: &Path,
+    edit: impl FnOnce(&mut knockopt::batch::BatchSettings),
+) -> Result<knockopt::batch::BatchSummary, knockopt::error::BatchError> {
+    let mut s = knockopt::batch::BatchSettings::new(vec![inp.to_path_buf()], out);
+    edit(&mut s);
+    knockopt::batch::run(&s, &knockopt::batch::NoObserver)
+}
+
+/// Counts what a batch reports to its observer.
+#[derive(Default)]
+struct Counting {
+    started: std::sync::atomic::AtomicUsize,
+    done: std::sync::atomic::AtomicUsize,
+}
+
+impl knockopt::batch::Observer for Counting {
+    fn start(&self, loops: usize) {
+        self.started
+            .store(loops, std::sync::atomic::Ordering::SeqCst);
+    }
+    fn loop_done(&self) {
+        self.done.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
 fn batch(inp: &Path, out: &Path, extra: &[&str]) -> (bool, String, String) {
     let o = knockopt()
         .arg("batch")
@@ -59,24 +89,36 @@ fn broken_loop_gets_an_error_row_and_the_rest_finish() {
     let d = tempfile::tempdir().unwrap();
     let inp = study(d.path());
     let out = d.path().join("out");
-    let (ok, s, e) = batch(&inp, &out, &[]);
-    assert!(ok, "{e}");
+    let obs = Counting::default();
+    let s = knockopt::batch::BatchSettings::new(vec![inp.clone()], &out);
+    let r = knockopt::batch::run(&s, &obs).unwrap();
+    assert_eq!((r.rows.len(), r.skipped, r.failed()), (9, 0, 1));
+    assert_eq!(obs.started.into_inner(), 9);
+    assert_eq!(obs.done.into_inner(), 9);
+    assert_eq!(r.name, "summary");
+    let broken = r.rows.iter().find(|x| x.id.contains("broken")).unwrap();
     assert!(
-        s.contains("9 loop(s), 0 already complete (skipped), 1 failed"),
-        "{s}"
+        broken.status.contains("error:") && broken.status.contains("timing.h"),
+        "{broken:?}"
     );
     let sum = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(sum.lines().count(), 10);
-    let broken = sum.lines().find(|l| l.contains("broken")).unwrap();
-    assert!(
-        broken.contains("error:") && broken.contains("timing.h"),
-        "{broken}"
-    );
     assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
     assert!(out.join("summary.md").exists() && out.join("summary.svg").exists());
     assert!(
         !out.join(".knockopt-batch.lock").exists(),
         "lock left behind"
+    );
+    // The command line prints the library's summary.
+    let (ok, text, e) = batch(&inp, &d.path().join("cli"), &[]);
+    assert!(ok, "{e}");
+    assert!(
+        text.contains("9 loop(s), 0 already complete (skipped), 1 failed"),
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("cli/summary.csv")).unwrap(),
+        sum
     );
 }
 
@@ -85,7 +127,7 @@ fn rerun_skips_complete_loops_and_redoes_missing_ones() {
     let d = tempfile::tempdir().unwrap();
     let inp = study(d.path());
     let out = d.path().join("out");
-    assert!(batch(&inp, &out, &[]).0);
+    lib_batch(&inp, &out, |_| {}).unwrap();
     let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     // As if killed before one loop finished: its completion marker is missing and a
     // temporary file is left over.
@@ -94,17 +136,16 @@ fn rerun_skips_complete_loops_and_redoes_missing_ones() {
     assert!(first.contains("\nin_level-integrating-d3,"), "{first}");
     std::fs::remove_file(victim.join("result.json")).unwrap();
     std::fs::write(victim.join(".result.json.tmp-1"), "{ half").unwrap();
-    let (ok, s, _) = batch(&inp, &out, &[]);
-    assert!(ok);
-    assert!(s.contains("7 already complete (skipped)"), "{s}");
+    let r = lib_batch(&inp, &out, |_| {}).unwrap();
+    assert_eq!(r.skipped, 7);
     assert!(victim.join("result.json").exists());
     assert_eq!(
         std::fs::read_to_string(out.join("summary.csv")).unwrap(),
         first
     );
-    // --force redoes everything and gives the same results.
-    let (ok, s, _) = batch(&inp, &out, &["--force"]);
-    assert!(ok && s.contains("0 already complete"), "{s}");
+    // force redoes everything and gives the same results.
+    let r = lib_batch(&inp, &out, |s| s.force = true).unwrap();
+    assert_eq!(r.skipped, 0);
     assert_eq!(
         std::fs::read_to_string(out.join("summary.csv")).unwrap(),
         first
@@ -115,8 +156,7 @@ fn rerun_skips_complete_loops_and_redoes_missing_ones() {
         .unwrap()
         .replace("budget = 40", "budget = 41");
     std::fs::write(&f, t).unwrap();
-    let (_, s, _) = batch(&inp, &out, &[]);
-    assert!(s.contains("7 already complete"), "{s}");
+    assert_eq!(lib_batch(&inp, &out, |_| {}).unwrap().skipped, 7);
 }
 
 #[test]
@@ -175,35 +215,52 @@ fn shards_merged_equal_the_unsharded_run() {
     let d = tempfile::tempdir().unwrap();
     let inp = study(d.path());
     let all = d.path().join("all");
-    assert!(batch(&inp, &all, &[]).0);
+    lib_batch(&inp, &all, |_| {}).unwrap();
     let mut dirs = Vec::new();
     for k in 1..=3 {
         let o = d.path().join(format!("s{k}"));
-        let (ok, s, e) = batch(&inp, &o, &["--shard", &format!("{k}/3")]);
-        assert!(ok, "{e}");
-        assert!(
-            o.join(format!("summary-shard-{k}-of-3.csv")).exists(),
-            "{s}"
-        );
+        let r = lib_batch(&inp, &o, |s| s.shard = Some((k, 3))).unwrap();
+        assert_eq!(r.name, format!("summary-shard-{k}-of-3"));
+        assert!(o.join(format!("summary-shard-{k}-of-3.csv")).exists());
         dirs.push(o);
     }
     let merged = d.path().join("merged");
-    let o = knockopt()
-        .arg("merge")
-        .args(&dirs)
-        .arg("--out")
-        .arg(&merged)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = knockopt::batch::merge(&knockopt::batch::MergeSettings {
+        dirs: dirs.clone(),
+        out: merged.clone(),
+        format: knockopt::report::plot::Format::Svg,
+    })
+    .unwrap();
+    assert_eq!(m.rows.len(), 9);
+    assert!(m.warnings.is_empty());
     assert_eq!(
         std::fs::read_to_string(merged.join("summary.csv")).unwrap(),
         std::fs::read_to_string(all.join("summary.csv")).unwrap()
     );
+    // The command line merges the same.
+    let o = knockopt()
+        .arg("merge")
+        .args(&dirs)
+        .arg("--out")
+        .arg(d.path().join("cli-merged"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("cli-merged/summary.csv")).unwrap(),
+        std::fs::read_to_string(all.join("summary.csv")).unwrap()
+    );
     for bad in ["0/3", "4/3", "1/0", "x"] {
         let (ok, _, e) = batch(&inp, &d.path().join("bad"), &["--shard", bad]);
-        assert!(!ok && e.contains("K/N"), "{bad}: {e}");
+        assert!(
+            !ok && e.contains("K/N") && e.contains("--shard"),
+            "{bad}: {e}"
+        );
+        assert!(knockopt::batch::parse_shard(bad).is_err(), "{bad}");
     }
+    // A shard set in the settings is checked too.
+    let e = lib_batch(&inp, &d.path().join("bad"), |s| s.shard = Some((4, 3))).unwrap_err();
+    assert!(e.to_string().starts_with("shard:"), "{e}");
 }
 
 #[test]

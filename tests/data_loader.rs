@@ -69,7 +69,9 @@ fn a_manifest_naming_one_file_twice_is_refused_with_both_lines() {
     let m = dir.path().join("m.csv");
     let text = "file,loop_type\na.csv,flow\na.csv,level\n";
     std::fs::write(&m, text).unwrap();
-    let e = knockopt::batch::parse_manifest_text(text, &m).unwrap_err();
+    let e = knockopt::batch::parse_manifest_text(text, &m)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("m.csv:3") && e.contains("already named on line 2"),
         "{e}"

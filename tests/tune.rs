@@ -3,6 +3,10 @@
 mod common;
 
 use common::plant_data;
+use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::workflow::DataSettings;
+use knockopt::optimize::search::Costs;
+use knockopt::tune::TuneSettings;
 use std::path::Path;
 use std::process::Command;
 
@@ -52,21 +56,30 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
         ],
         "",
     );
+    // Through the library: the settings `knockopt tune --loop-type level
+    // --variability-cost 10 --cost-per-1000-reversals 0.5` makes.
     let out_dir = dir.path().join("tune");
-    let out = knockopt()
-        .arg("tune")
-        .arg(&csv)
-        .args(["--loop-type", "level", "--variability-cost", "10"])
-        .args(["--cost-per-1000-reversals", "0.5", "--out"])
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    let s = String::from_utf8_lossy(&out.stdout);
+    let settings = TuneSettings {
+        data: DataSettings {
+            loop_type: LoopType::Level,
+            ..DataSettings::new(&csv)
+        },
+        costs: Costs {
+            per_1000_reversals: 0.5,
+            variability_per_hour: Some(10.0),
+            max_reversals_per_hour: None,
+        },
+        out: out_dir.clone(),
+        ..TuneSettings::new(&csv)
+    };
+    let tuned = knockopt::tune::run(&settings).unwrap();
     assert!(
-        out.status.success(),
-        "{s}{}",
-        String::from_utf8_lossy(&out.stderr)
+        tuned.basis.starts_with("validated: cost-weighted pick"),
+        "{}",
+        tuned.basis
     );
+    assert!(tuned.to_string().contains("assumptions:"), "{tuned}");
+    let lib_pick = tuned.pick.clone().expect("a pick at these costs");
     let t = json(&out_dir.join("tune.json"));
     assert_eq!(t["outcome"], "compensate");
     // Band within 15% of the true 6%.
@@ -114,6 +127,15 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
     );
     let (ise_true, rev_true) = resimulate("level-d6.toml", &knocker, dir.path());
     let ise_pred = pick["ise_ratio"].as_f64().unwrap();
+    // tune.json holds what the library returned.
+    assert_eq!(
+        (lib_pick.a, lib_pick.tau_samples, lib_pick.ise_ratio),
+        (
+            pick["a"].as_f64().unwrap(),
+            pick["tau_samples"].as_u64().unwrap() as u32,
+            ise_pred
+        )
+    );
     let rev_pred = pick["reversals_per_hour"].as_f64().unwrap();
     // Stated factors (README): the true ISE ratio within 3x of the prediction and below 1
     // (the setting helps the real loop), the reversal rate within 1.5x.

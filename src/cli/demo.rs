@@ -2,10 +2,16 @@
 
 use std::path::{Path, PathBuf};
 
+use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::workflow::DataSettings;
 use knockopt::metrics::evaluate;
+use knockopt::optimize::search::Costs;
 use knockopt::problem::{KnockerSetting, ProblemFile};
 use knockopt::report::{trace_csv, write_atomic};
 use knockopt::sim::{Exogenous, Trace, rollout};
+use knockopt::tune::TuneSettings;
+
+use super::common::tune_error;
 
 /// The bundled plant: the paper's level pilot plant with a 6% band.
 const PLANT: &str = include_str!("../../problems/level-d6.toml");
@@ -43,40 +49,26 @@ pub fn run(a: Args) -> Result<(), String> {
         csv.display()
     );
     // 2-3. Estimate, build the loop from the estimate, optimise: `knockopt tune`.
-    let ta = super::tune::Args {
-        data: super::estimate::DataArgs {
-            file: csv.clone(),
-            loop_type: knockopt::estimate::shape::LoopType::Level,
-            columns: "t,sp,pv,op".into(),
-            ts: None,
-            from: None,
-            to: None,
-            missing: knockopt::estimate::data::Missing::Reject,
-            cutoff: knockopt::problem::DEFAULT_CUTOFF,
-            max_samples: 200_000,
-            max_memory: 4096.0,
-            quick: false,
-            op_scale: 1.0,
-            duplicate_times: Default::default(),
+    let ts = TuneSettings {
+        data: DataSettings {
+            loop_type: LoopType::Level,
+            ..DataSettings::new(&csv)
         },
-        kc: None,
-        ti: None,
-        action: None,
+        costs: Costs {
+            per_1000_reversals: 0.5,
+            variability_per_hour: Some(10.0),
+            max_reversals_per_hour: None,
+        },
         budget: a.budget,
-        seeds: "0..3".into(),
-        cost: super::optimize::CostArgs {
-            cost_per_1000_reversals: 0.5,
-            variability_cost: Some(10.0),
-            reversal_budget: None,
-        },
         out: a.out.clone(),
-        format: super::sweep::PlotFormat::Svg,
+        ..TuneSettings::new(&csv)
     };
     println!(
         "$ knockopt tune {} --loop-type level --variability-cost 10 --cost-per-1000-reversals 0.5\n",
         csv.display()
     );
-    let t = super::tune::tune(&ta, true)?;
+    let t = knockopt::tune::run(&ts).map_err(tune_error)?;
+    print!("{t}");
     // 4. The check a simulation allows and a plant does not: the pick on the true loop.
     let true_cfg = ProblemFile::from_toml(PLANT, src)
         .and_then(|p| p.check(src))

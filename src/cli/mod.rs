@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod batch;
 mod check;
+mod common;
 mod demo;
 mod estimate;
 mod heuristic;

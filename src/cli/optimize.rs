@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use knockopt::optimize::RawOptimize;
 use knockopt::optimize::run::{OptimizeRun, OptimizeSettings, run_with_progress};
-use knockopt::optimize::search::Costs;
 use knockopt::problem::load;
+
+use super::common::{CostArgs, PlotFormat, flag, flag_error, progress_bar};
 
 /// Arguments (each overrides the problem file's `[optimize]` section).
 #[derive(Debug, Clone, clap::Args)]
@@ -71,25 +72,10 @@ pub struct Args {
     pub out: PathBuf,
     /// Plot format.
     #[arg(long, value_enum, default_value = "svg")]
-    pub format: super::sweep::PlotFormat,
+    pub format: PlotFormat,
     /// Print every front member (default: at most 25 rows).
     #[arg(long)]
     pub full: bool,
-}
-
-/// The cost options of the cost-weighted pick (shared by optimize, tune and batch).
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct CostArgs {
-    /// Cost of 1000 stem reversals (currency), for the cost-weighted pick.
-    #[arg(long, default_value_t = 0.0)]
-    pub cost_per_1000_reversals: f64,
-    /// Cost per hour of the knocker-off output variability (currency per hour); a setting
-    /// costs this times its ISE ratio.
-    #[arg(long)]
-    pub variability_cost: Option<f64>,
-    /// Instead of costs: pick the best ISE ratio within this reversal rate (per hour).
-    #[arg(long)]
-    pub reversal_budget: Option<f64>,
 }
 
 fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
@@ -119,13 +105,13 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
         ..RawOptimize::default()
     };
     if let Some(s) = &a.seeds {
-        raw.seeds = Some(knockopt::sweep::parse_seeds(s)?);
+        raw.seeds = Some(knockopt::sweep::parse_seeds(s).map_err(flag)?);
     }
     if let Some(s) = &a.validation_seeds {
-        raw.validation_seeds = Some(
-            knockopt::sweep::parse_seeds(s)
-                .map_err(|e| e.replace("--seeds", "--validation-seeds"))?,
-        );
+        raw.validation_seeds = Some(knockopt::sweep::parse_seeds(s).map_err(|mut e| {
+            e.field = "validation_seeds".into();
+            flag(e)
+        })?);
     }
     if let Some(s) = &a.band_scale {
         raw.band_scale = Some(parse_list(s, "--band-scale")?);
@@ -136,7 +122,9 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
     if let Some(spec) = &a.scenarios {
         for part in spec.split(';').map(str::trim).filter(|p| !p.is_empty()) {
             match part.split_once('=') {
-                Some(("seeds", v)) => raw.seeds = Some(knockopt::sweep::parse_seeds(v)?),
+                Some(("seeds", v)) => {
+                    raw.seeds = Some(knockopt::sweep::parse_seeds(v).map_err(flag)?)
+                }
                 Some(("band", v)) => raw.band_scale = Some(parse_list(v, "--scenarios band")?),
                 None if part == "asymmetric" => raw.asymmetric = Some(true),
                 _ => {
@@ -159,45 +147,18 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
     Ok(raw)
 }
 
-/// The cost options as the library's costs (checked by the run).
-pub fn costs(a: &CostArgs) -> Costs {
-    Costs {
-        per_1000_reversals: a.cost_per_1000_reversals,
-        variability_per_hour: a.variability_cost,
-        max_reversals_per_hour: a.reversal_budget,
-    }
-}
-
-/// A library error as the command line shows it: option names as flags.
-pub fn flag_error(source: &std::path::Path, e: knockopt::error::OptimizeError) -> String {
-    use knockopt::error::OptimizeError as E;
-    match e {
-        E::Option { field, message } => format!("--{}: {message}", field.replace('_', "-")),
-        E::Invalid(issues) => format!(
-            "{}: invalid optimiser settings (the problem's [optimize] section or the matching --flag):\n{}",
-            source.display(),
-            issues
-                .iter()
-                .map(|i| i.to_string())
-                .collect::<Vec<_>>()
-                .join("\n")
-        ),
-        e => format!("{}: {e}", source.display()),
-    }
-}
-
 /// Run.
 pub fn run(a: Args) -> Result<(), String> {
     let cfg = load(&a.file).map_err(|e| e.to_string())?;
     let s = OptimizeSettings {
         overrides: overrides(&a)?,
-        costs: costs(&a.cost),
+        costs: a.cost.costs(),
         time_limit: a.time_limit,
         source: a.file.display().to_string(),
         ..OptimizeSettings::default()
     };
     let budget = s.check(&cfg).map_err(|e| flag_error(&a.file, e))?.budget;
-    let pb = super::sweep::progress_bar(budget as u64, "evaluations");
+    let pb = progress_bar(budget as u64, "evaluations");
     let r = run_with_progress(&cfg, &s, &|n| pb.set_position(n as u64));
     pb.finish_and_clear();
     let mut r: OptimizeRun = r.map_err(|e| flag_error(&a.file, e))?;

@@ -24,7 +24,7 @@ pub struct Args {
 
 /// Run.
 pub fn run(a: Args) -> Result<(), String> {
-    let seeds = knockopt::sweep::parse_seeds(&a.seeds)?;
+    let seeds = knockopt::sweep::parse_seeds(&a.seeds).map_err(super::common::flag)?;
     let fig = a.out.join("reproduction");
     std::fs::create_dir_all(&fig).map_err(|e| format!("{}: cannot create: {e}", fig.display()))?;
     let t0 = std::time::Instant::now();
@@ -35,7 +35,8 @@ pub fn run(a: Args) -> Result<(), String> {
             quick: a.quick,
             figures: Some(fig),
         },
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let p = a.out.join("REPRODUCTION.md");
     write_atomic(&p, r.markdown.as_bytes()).map_err(|e| e.to_string())?;
     println!(

@@ -186,7 +186,8 @@ pub fn run(a: Args) -> Result<(), String> {
         ),
         bytes,
         a.max_memory,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let exo = Exogenous::new(&cfg, seed);
     let base = rollout(&cfg, &exo, None, &mut NoTrace).map_err(|e| format!("knocker off: {e}"))?;
     let mut trace = keep.then(|| Trace::for_config(&cfg));

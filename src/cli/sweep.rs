@@ -1,6 +1,5 @@
 //! `knockopt sweep FILE`.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use knockopt::problem::{LoopConfig, load};
@@ -8,6 +7,8 @@ use knockopt::report::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmap
 use knockopt::report::plot::{Format, save};
 use knockopt::report::{write_atomic, write_json};
 use knockopt::sweep::{Grid, parse_range, parse_seeds, run};
+
+use super::common::{PlotFormat, flag, progress_bar};
 
 /// Arguments.
 #[derive(Debug, clap::Args)]
@@ -47,31 +48,6 @@ pub struct Args {
     pub max_memory: f64,
 }
 
-/// Plot format option.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum PlotFormat {
-    /// SVG.
-    Svg,
-    /// PNG.
-    Png,
-}
-
-impl PlotFormat {
-    /// File extension.
-    pub fn ext(self) -> &'static str {
-        Format::from(self).ext()
-    }
-}
-
-impl From<PlotFormat> for Format {
-    fn from(p: PlotFormat) -> Format {
-        match p {
-            PlotFormat::Svg => Format::Svg,
-            PlotFormat::Png => Format::Png,
-        }
-    }
-}
-
 fn samples(cfg: &LoopConfig, name: &str, v: &[f64], time: bool) -> Result<Vec<u32>, String> {
     v.iter()
         .map(|&x| {
@@ -91,7 +67,7 @@ fn samples(cfg: &LoopConfig, name: &str, v: &[f64], time: bool) -> Result<Vec<u3
 
 /// Build the grid from the arguments.
 pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
-    let mut av = parse_range(&a.a).map_err(|e| format!("--a: {e}"))?;
+    let mut av = parse_range(&a.a).map_err(|e| format!("--a: {}", e.message))?;
     if a.a_rel {
         av.iter_mut().for_each(|x| *x *= cfg.knocker.d_estimate);
     }
@@ -101,13 +77,13 @@ pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
     let tau = samples(
         cfg,
         "tau",
-        &parse_range(&a.tau).map_err(|e| format!("--tau: {e}"))?,
+        &parse_range(&a.tau).map_err(|e| format!("--tau: {}", e.message))?,
         a.time,
     )?;
     let hk = samples(
         cfg,
         "hk",
-        &parse_range(&a.hk).map_err(|e| format!("--hk: {e}"))?,
+        &parse_range(&a.hk).map_err(|e| format!("--hk: {}", e.message))?,
         a.time,
     )?;
     let g = Grid { a: av, tau, hk };
@@ -119,28 +95,12 @@ pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
     Ok(g)
 }
 
-/// A progress bar on stderr counting `what`, hidden when stderr is not a terminal.
-pub fn progress_bar(n: u64, what: &str) -> indicatif::ProgressBar {
-    if std::io::stderr().is_terminal() {
-        let pb = indicatif::ProgressBar::new(n);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(&format!(
-                "{{bar:40}} {{pos}}/{{len}} {what}, {{eta}} left"
-            ))
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        indicatif::ProgressBar::hidden()
-    }
-}
-
 /// Run.
 pub fn run_cli(a: Args) -> Result<(), String> {
     let cfg = load(&a.file).map_err(|e| e.to_string())?;
     let g = grid(&a, &cfg)?;
     let seeds = match &a.seeds {
-        Some(s) => parse_seeds(s)?,
+        Some(s) => parse_seeds(s).map_err(flag)?,
         None => vec![cfg.seed],
     };
     // Counted, not built: a grid over the limit is refused before its settings take memory.
@@ -165,7 +125,8 @@ pub fn run_cli(a: Args) -> Result<(), String> {
         &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
         bytes,
         a.max_memory,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
     let pb = progress_bar(total as u64, "rollouts");

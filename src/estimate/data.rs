@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 /// What to do with empty or non-numeric cells in `pv`/`op`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub enum Missing {
     /// Refuse the file, naming the first bad line.
     #[default]
@@ -17,7 +17,7 @@ pub enum Missing {
 
 /// What to do with rows whose time stamp equals the previous row's (historian exports
 /// that truncate sub-second changes to one stamp, or repeat a row on compression).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub enum DuplicateTimes {
     /// Keep the last row of each repeated stamp (the state at the end of that stamp), and
     /// say how many rows were merged.

@@ -21,9 +21,7 @@ pub fn stem_from(op: &[f64], d: f64, x0: f64) -> Vec<f64> {
     let mut x = x0;
     op.iter()
         .map(|&u| {
-            if (u - x).abs() > d {
-                x = u;
-            }
+            x = crate::sim::valve::eq1(x, u, d);
             x
         })
         .collect()

@@ -8,6 +8,7 @@ pub mod moments;
 pub mod oscillation;
 pub mod shape;
 pub mod valve_fit;
+pub mod workflow;
 
 use serde::Serialize;
 

@@ -35,7 +35,7 @@ pub const SHAPES: [Shape; 6] = [
 ];
 
 /// Loop types of Table 3.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LoopType {
     /// Fast process (flow).
@@ -51,6 +51,33 @@ pub enum LoopType {
 }
 
 impl LoopType {
+    /// Every loop type, in the order of Table 3.
+    pub const ALL: [LoopType; 5] = [
+        LoopType::Flow,
+        LoopType::Pressure,
+        LoopType::Temperature,
+        LoopType::Level,
+        LoopType::Other,
+    ];
+
+    /// The name (`flow`, `pressure`, `temperature`, `level`, `other`).
+    pub fn name(self) -> &'static str {
+        match self {
+            LoopType::Flow => "flow",
+            LoopType::Pressure => "pressure",
+            LoopType::Temperature => "temperature",
+            LoopType::Level => "level",
+            LoopType::Other => "other",
+        }
+    }
+
+    /// From its name, ignoring case.
+    pub fn parse(name: &str) -> Option<LoopType> {
+        LoopType::ALL
+            .into_iter()
+            .find(|t| t.name().eq_ignore_ascii_case(name.trim()))
+    }
+
     /// From the one-letter codes of the ISDB metadata (F, P, T, L, Q, A).
     pub fn from_code(c: &str) -> LoopType {
         match c.trim().to_ascii_uppercase().as_str() {

@@ -319,6 +319,33 @@ fn oc_seeds_rounds(w: &WindowReport, seeds: usize) -> usize {
 }
 
 impl OptimizeRun {
+    /// What the recommendation rests on, in words for summaries: "validated: ..." with
+    /// the rule and the hold-out seeds, or "none: ..." with the reason.
+    pub fn basis(&self) -> String {
+        match (self.recommended(), self.rule) {
+            (Some(_), Rule::CostWeightedPick) => format!(
+                "validated: cost-weighted pick, figures on {} hold-out seeds",
+                self.optimizer.holdout_seeds.len()
+            ),
+            (Some(_), Rule::Knee) => format!(
+                "validated: knee (no quality value given), figures on {} hold-out seeds",
+                self.optimizer.holdout_seeds.len()
+            ),
+            (None, _) if self.validation.front.is_empty() => format!(
+                "none: no setting beats the knocker-off loop on validation{}",
+                if self.window.problem_reversals == 0 {
+                    " (the loop model shows no knocker-off limit cycle)"
+                } else {
+                    ""
+                }
+            ),
+            (None, _) => {
+                "none: knocker off is cheaper than every validated setting at the given costs"
+                    .into()
+            }
+        }
+    }
+
     /// The recommended setting (position in `validation.candidates`): the cost-weighted
     /// pick when a quality value or a reversal budget was given, else the knee of the
     /// validated front. None: no knocker.

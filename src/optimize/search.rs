@@ -693,8 +693,9 @@ pub enum Pick {
     Off,
 }
 
-/// The user's trade: the cost of valve wear and the value of output quality.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// The user's trade: the cost of valve wear and the value of output quality. Default: no
+/// costs (wear free, no quality value): the knee is the recommendation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Costs {
     /// Cost of 1000 stem reversals (currency).
     pub per_1000_reversals: f64,

@@ -230,16 +230,7 @@ pub fn time_series(tr: &Trace, cfg: &LoopConfig, setting: Option<KnockerSetting>
     }
 }
 
-/// Compact number formatting for titles.
-pub fn fmt_num(x: f64) -> String {
-    let s = format!("{x:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s.is_empty() || s == "-" {
-        "0".into()
-    } else {
-        s.to_string()
-    }
-}
+pub use crate::fmt::fmt_num;
 
 /// The Pareto front of a search: ISE ratio against reversal rate (colour = pulse energy)
 /// with the baselines marked, and its two projections on the energy axis.

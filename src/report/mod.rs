@@ -86,14 +86,32 @@ pub fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
+/// Check a memory limit setting (`max_memory`, MB): finite and > 0.
+pub(crate) fn check_memory_limit(limit_mb: f64) -> Result<(), crate::error::ValueError> {
+    if limit_mb.is_finite() && limit_mb > 0.0 {
+        Ok(())
+    } else {
+        Err(crate::error::ValueError::new(
+            "max_memory",
+            format!("must be a finite number of MB > 0, got {limit_mb}"),
+        ))
+    }
+}
+
 /// Refuse work whose estimated memory exceeds `limit_mb`: `what` names the work and
 /// `bytes` is the estimate (stated in the message, with the option that raises the limit).
-pub fn memory_guard(what: &str, bytes: f64, limit_mb: f64) -> Result<(), String> {
+pub fn memory_guard(
+    what: &str,
+    bytes: f64,
+    limit_mb: f64,
+) -> Result<(), crate::error::MemoryError> {
     let mb = bytes / (1024.0 * 1024.0);
     if mb > limit_mb {
-        Err(format!(
-            "{what} would take about {mb:.0} MB of memory, more than --max-memory {limit_mb} MB; narrow it or raise the limit"
-        ))
+        Err(crate::error::MemoryError {
+            what: what.to_string(),
+            mb,
+            limit_mb,
+        })
     } else {
         Ok(())
     }

@@ -35,7 +35,24 @@ impl Valve for LinearValve {
     }
 }
 
-/// Eq 1: `x_t = x_{t-1}` if `|u_t - x_{t-1}| <= d`, else `u_t`.
+/// Eq 1, the one update every eq 1 stem in the crate uses (the simulator's
+/// [`OneParameter`] and [`TimeVarying`] valves, the estimators' stem reconstruction
+/// [`crate::estimate::hammerstein::stem_from`], and tune's fits through it): the stem `x`
+/// holds while the controller output `u` is within the band `d` of it, else jumps to `u`.
+///
+/// ```
+/// use knockopt::sim::valve::eq1;
+/// assert_eq!(eq1(50.0, 51.0, 2.0), 50.0); // inside the band: stuck
+/// assert_eq!(eq1(50.0, 52.0, 2.0), 50.0); // on its edge: still stuck
+/// assert_eq!(eq1(50.0, 52.5, 2.0), 52.5); // outside: slips to u
+/// ```
+#[inline(always)]
+pub fn eq1(x: f64, u: f64, d: f64) -> f64 {
+    // Branch-free select: the stem jumps to u only outside the band.
+    if (u - x).abs() <= d { x } else { u }
+}
+
+/// Eq 1: `x_t = x_{t-1}` if `|u_t - x_{t-1}| <= d`, else `u_t` ([`eq1`]).
 #[derive(Debug, Clone)]
 pub struct OneParameter {
     d: f64,
@@ -52,12 +69,7 @@ impl OneParameter {
 impl Valve for OneParameter {
     #[inline(always)]
     fn step(&mut self, u: f64) -> f64 {
-        // Branch-free select: the stem jumps to u only outside the band.
-        self.x = if (u - self.x).abs() <= self.d {
-            self.x
-        } else {
-            u
-        };
+        self.x = eq1(self.x, u, self.d);
         self.x
     }
     fn position(&self) -> f64 {
@@ -169,7 +181,7 @@ impl Valve for TimeVarying {
     fn step(&mut self, u: f64) -> f64 {
         let d = self.band(self.k, self.x);
         self.k += 1;
-        self.x = if (u - self.x).abs() <= d { self.x } else { u };
+        self.x = eq1(self.x, u, d);
         self.x
     }
     fn position(&self) -> f64 {

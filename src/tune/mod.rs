@@ -6,6 +6,10 @@
 //! Every step that is an assumption about the plant is recorded in
 //! [`TuneProblem::assumptions`] and printed with the result.
 
+pub mod run;
+
+pub use run::{Setting, TuneSettings, Tuned, run};
+
 use serde::Serialize;
 
 use crate::estimate::data::LoopData;
@@ -401,7 +405,10 @@ pub fn stem_tracking(op: &[f64], d: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Solve a 3x3 system by Gaussian elimination with partial pivoting.
+/// Solve a 3x3 system by Gaussian elimination with partial pivoting. Kept by hand rather
+/// than nalgebra's LU: the LU's different operation order changes the FOPTD fit in its last
+/// bits, which flips the bundled temperature loop's recommendation (measured: a 0.7985 ->
+/// 0.8188 %, hk 4 -> 3 samples), and outputs are kept byte-identical.
 fn solve3(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> Option<[f64; 3]> {
     for c in 0..3 {
         let p = (c..3).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;

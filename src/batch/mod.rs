@@ -1,7 +1,15 @@
 //! Batch studies: the manifest of data loops and the summary row of each loop, shared by
 //! `knockopt batch` and `knockopt merge` (and reachable by the fuzz targets).
 
+pub mod merge;
+pub mod run;
+
+pub use merge::{MergeSettings, MergeSummary, merge};
+pub use run::{BatchSettings, BatchSummary, NoObserver, Observer, parse_shard, run};
+
 use std::path::{Path, PathBuf};
+
+use crate::error::BatchError;
 
 /// A data CSV to tune, with its per-loop options (from a manifest row or the defaults).
 #[derive(Debug, Clone, Default)]
@@ -53,15 +61,19 @@ pub fn is_manifest(p: &Path) -> bool {
 
 /// Parse a manifest: one loop per row, `file` relative to the manifest's directory (a
 /// problem file or a data CSV), other columns optional and empty for "default".
-pub fn parse_manifest(p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String> {
-    let text =
-        std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
+pub fn parse_manifest(p: &Path) -> Result<Vec<(PathBuf, DataJob)>, BatchError> {
+    let text = std::fs::read_to_string(p)
+        .map_err(|e| BatchError::Input(format!("{}: cannot read: {e}", p.display())))?;
     parse_manifest_text(&text, p)
 }
 
 /// [`parse_manifest`] on the text of the manifest at `p` (the files it names are checked
 /// relative to `p`'s directory).
-pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String> {
+pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, BatchError> {
+    manifest_rows(text, p).map_err(BatchError::Input)
+}
+
+fn manifest_rows(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String> {
     let mut lines = text.lines().enumerate();
     let (_, header) = lines
         .next()
@@ -120,13 +132,11 @@ pub fn parse_manifest_text(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob
         }
         seen.insert(file.clone(), i + 1);
         if let Some(lt) = get("loop_type") {
-            <crate::estimate::shape::LoopType as clap::ValueEnum>::from_str(&lt, true).map_err(
-                |_| {
-                    at(format!(
-                        "loop_type '{lt}' is not one of flow, pressure, temperature, level, other"
-                    ))
-                },
-            )?;
+            crate::estimate::shape::LoopType::parse(&lt).ok_or_else(|| {
+                at(format!(
+                    "loop_type '{lt}' is not one of flow, pressure, temperature, level, other"
+                ))
+            })?;
         }
         if let Some(act) = get("action")
             && act != "direct"

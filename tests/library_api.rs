@@ -1,0 +1,104 @@
+//! The workflows' settings through the public API: defaults, and `check()` naming the
+//! field of each bad value (the command line shows the field as its flag).
+
+use knockopt::batch::{BatchSettings, parse_shard};
+use knockopt::estimate::shape::LoopType;
+use knockopt::estimate::workflow::{DataSettings, parse_columns};
+use knockopt::sweep::parse_seeds;
+use knockopt::tune::TuneSettings;
+
+fn field<T: std::fmt::Debug>(r: Result<T, knockopt::error::ValueError>) -> String {
+    r.unwrap_err().field
+}
+
+#[test]
+fn data_settings_defaults_and_checks() {
+    let s = DataSettings::new("x.csv");
+    assert_eq!(s.cutoff, knockopt::problem::DEFAULT_CUTOFF);
+    assert_eq!(s.loop_type, LoopType::Other);
+    assert_eq!(s.columns, ["t", "sp", "pv", "op"].map(String::from));
+    assert!(s.check().is_ok());
+    let bad = |edit: fn(&mut DataSettings)| {
+        let mut s = DataSettings::new("x.csv");
+        edit(&mut s);
+        field(s.check())
+    };
+    assert_eq!(bad(|s| s.cutoff = -0.1), "cutoff");
+    assert_eq!(bad(|s| s.cutoff = f64::NAN), "cutoff");
+    assert_eq!(bad(|s| s.max_samples = 199), "max_samples");
+    assert_eq!(bad(|s| s.max_memory_mb = 0.0), "max_memory");
+    assert_eq!(bad(|s| s.max_memory_mb = f64::INFINITY), "max_memory");
+    // run() checks first: no file is opened for a bad setting.
+    let mut s = DataSettings::new("/nonexistent/x.csv");
+    s.cutoff = -1.0;
+    let e = s.run().unwrap_err().to_string();
+    assert!(e.starts_with("cutoff:"), "{e}");
+}
+
+#[test]
+fn tune_settings_defaults_and_checks() {
+    let s = TuneSettings::new("x.csv");
+    assert_eq!(s.budget, 300);
+    assert_eq!(s.seeds, vec![0, 1, 2]);
+    assert!(s.check().is_ok());
+    for (kc, ti, want) in [
+        (Some(0.0), None, "kc"),
+        (Some(f64::NAN), None, "kc"),
+        (None, Some(-1.0), "ti"),
+    ] {
+        let s = TuneSettings {
+            kc,
+            ti,
+            ..TuneSettings::new("x.csv")
+        };
+        assert_eq!(field(s.check()), want);
+    }
+    let s = TuneSettings {
+        seeds: vec![],
+        ..TuneSettings::new("x.csv")
+    };
+    assert_eq!(field(s.check()), "seeds");
+}
+
+#[test]
+fn batch_settings_checks_and_shards() {
+    let ok = BatchSettings::new(vec![], "out");
+    assert!(ok.check().is_ok());
+    let e = |edit: fn(&mut BatchSettings)| {
+        let mut s = BatchSettings::new(vec![], "out");
+        edit(&mut s);
+        s.check().unwrap_err().to_string()
+    };
+    assert!(e(|s| s.time_limit = Some(0.0)).starts_with("time_limit:"));
+    assert!(e(|s| s.time_limit = Some(1e20)).starts_with("time_limit:"));
+    assert!(e(|s| s.shard = Some((0, 2))).starts_with("shard:"));
+    assert!(e(|s| s.max_memory_mb = -1.0).starts_with("max_memory:"));
+    assert!(e(|s| s.costs.per_1000_reversals = -1.0).contains("per_1000_reversals"));
+    assert_eq!(parse_shard("2/8").unwrap(), (2, 8));
+    for bad in ["0/3", "4/3", "1/0", "x", "1/", "/2"] {
+        assert_eq!(field(parse_shard(bad)), "shard", "{bad}");
+    }
+}
+
+#[test]
+fn text_values_parse_or_name_their_field() {
+    assert_eq!(
+        parse_columns("time, SP ,pv,op").unwrap(),
+        ["time", "SP", "pv", "op"].map(String::from)
+    );
+    assert_eq!(field(parse_columns("t,sp,pv")), "columns");
+    assert_eq!(LoopType::parse(" Level "), Some(LoopType::Level));
+    assert_eq!(LoopType::parse("FLOW"), Some(LoopType::Flow));
+    assert_eq!(LoopType::parse("valve"), None);
+    for t in LoopType::ALL {
+        assert_eq!(LoopType::parse(t.name()), Some(t));
+    }
+    assert_eq!(parse_seeds("3..6").unwrap(), vec![3, 4, 5]);
+    assert_eq!(field(parse_seeds("5..5")), "seeds");
+    assert!(
+        parse_seeds("0..100000000000")
+            .unwrap_err()
+            .message
+            .contains("at most 10000")
+    );
+}
