@@ -13,7 +13,7 @@ use knockopt::estimate::workflow::{DataSettings, describe};
 use knockopt::optimize::RawOptimize;
 use knockopt::optimize::run::{OptimizeSettings, run};
 use knockopt::optimize::search::Costs;
-use knockopt::report::plot::Format;
+use knockopt::output::plot::Format;
 use knockopt::tune::TuneSettings;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

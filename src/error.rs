@@ -138,7 +138,7 @@ pub enum LockError {
     /// Another process holds the lock.
     #[error(
         "{dir}: another batch ({owner}) is writing to this directory (lock file {lock}); \
-         wait for it to finish or use another --out"
+         wait for it to finish or use another output directory (--out)"
     )]
     Held {
         /// The output directory.
@@ -185,7 +185,7 @@ impl ValueError {
 /// Work refused before its memory is taken: the estimate is above the limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "{what} would take about {mb:.0} MB of memory, more than --max-memory {limit_mb} MB; narrow it or raise the limit"
+    "{what} would take about {mb:.0} MB of memory, more than the limit of {limit_mb} MB (max_memory, --max-memory); narrow it or raise the limit"
 )]
 pub struct MemoryError {
     /// The work refused.
@@ -207,7 +207,7 @@ pub enum EstimateError {
     Memory(#[from] MemoryError),
     /// The data file could not be read or is malformed.
     #[error(transparent)]
-    Data(#[from] crate::estimate::data::DataError),
+    Data(#[from] DataError),
 }
 
 /// A tuning run (data file to knocker setting) that could not finish.
@@ -300,4 +300,26 @@ pub enum ReproduceError {
     /// An output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
+}
+
+/// A data file that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}{}: {message}", line.map_or(String::new(), |l| format!(":{l}")))]
+pub struct DataError {
+    /// File.
+    pub path: String,
+    /// 1-based line, where it applies.
+    pub line: Option<usize>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+/// A setting that could not be simulated on one scenario of an optimisation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{scenario}: {source}")]
+pub struct ScenarioError {
+    /// The scenario's label (seed, band scale, valve).
+    pub scenario: String,
+    /// The simulation's error.
+    pub source: SimError,
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{FieldIssue, ProblemError, SampleTimeError, ValueError};
-use crate::sim::process::{CstrParams, Lti};
+use crate::linear::Lti;
 
 /// Default stiction cutoff (% of span) below which the paper's logic switch applies no pulses.
 pub const DEFAULT_CUTOFF: f64 = 0.5;
@@ -86,7 +86,7 @@ pub struct ProblemFile {
     pub metrics: Option<RawMetrics>,
     /// Optimiser bounds, limits, scenarios and budget (see `knockopt optimize`).
     #[serde(default)]
-    pub optimize: Option<crate::optimize::RawOptimize>,
+    pub optimize: Option<RawOptimize>,
 }
 
 /// Timing section.
@@ -789,7 +789,7 @@ pub enum Disturbance {
 #[derive(Debug, Clone)]
 pub struct LoopConfig {
     /// The `[optimize]` section as written (checked by `optimize::OptimizeConfig::check`).
-    pub optimize: Option<crate::optimize::RawOptimize>,
+    pub optimize: Option<RawOptimize>,
     /// Name.
     pub name: String,
     /// Description.
@@ -1473,4 +1473,143 @@ pub fn load(path: impl AsRef<Path>) -> Result<LoopConfig, ProblemError> {
 pub fn parse_str(text: &str) -> Result<LoopConfig, ProblemError> {
     let p = PathBuf::from("<memory>");
     ProblemFile::from_toml(text, &p)?.check(&p)
+}
+
+/// Parameters of Luyben's jacketed CSTR (paper Table 4), with the level P controller
+/// `F = Fs - Kv (Vs - V)` and the coolant valve mapping `Fj = coolant_span * stem / 100`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CstrParams {
+    /// Steady holdup (ft3).
+    pub vs: f64,
+    /// Jacket volume (ft3).
+    pub vj: f64,
+    /// Steady concentration (mol/ft3).
+    pub cas: f64,
+    /// Feed concentration (mol/ft3).
+    pub ca0: f64,
+    /// Feed temperature (°R).
+    pub t0: f64,
+    /// Steady reactor temperature (°R).
+    pub ts: f64,
+    /// Coolant inlet temperature (°R).
+    pub tj0: f64,
+    /// Steady jacket temperature (°R).
+    pub tjs: f64,
+    /// Feed flow (ft3/h).
+    pub f0: f64,
+    /// Steady coolant flow (ft3/h).
+    pub fjs: f64,
+    /// Activation energy (Btu/mol).
+    pub e: f64,
+    /// Pre-exponential factor (1/h).
+    pub k0: f64,
+    /// Heat of reaction -dH (Btu/mol).
+    pub neg_dh: f64,
+    /// Gas constant (Btu/mol/°R).
+    pub r: f64,
+    /// Heat transfer coefficient (Btu/h/ft2/°R).
+    pub u: f64,
+    /// Area (ft2).
+    pub area: f64,
+    /// Reactor heat capacity (Btu/lbm/°R).
+    pub cp: f64,
+    /// Coolant heat capacity (Btu/lbm/°R).
+    pub cj: f64,
+    /// Coolant density (lbm/ft3).
+    pub rhoj: f64,
+    /// Reactor density (lbm/ft3).
+    pub rho: f64,
+    /// Level controller gain (1/h).
+    pub kv: f64,
+    /// Coolant flow at 100% stem (ft3/h).
+    pub coolant_span: f64,
+    /// RK4 sub-steps per sample.
+    pub substeps: u32,
+    /// Sampling time in hours.
+    pub dt_h: f64,
+}
+
+impl CstrParams {
+    /// Table 4 of the paper (Luyben's values), span 100 ft3/h, Kv = 10, 10 sub-steps, h = 0.01 h.
+    pub fn luyben() -> Self {
+        CstrParams {
+            vs: 48.0,
+            vj: 3.85,
+            cas: 0.245,
+            ca0: 0.5,
+            t0: 530.0,
+            ts: 600.0,
+            tj0: 530.0,
+            tjs: 594.6,
+            f0: 40.0,
+            fjs: 49.9,
+            e: 30000.0,
+            k0: 7.08e10,
+            neg_dh: 30000.0,
+            r: 1.99,
+            u: 150.0,
+            area: 250.0,
+            cp: 0.75,
+            cj: 1.0,
+            rhoj: 62.3,
+            rho: 50.0,
+            kv: 10.0,
+            coolant_span: 100.0,
+            substeps: 10,
+            dt_h: 0.01,
+        }
+    }
+}
+
+/// The `[optimize]` section of a problem file, as written (all optional).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawOptimize {
+    /// Smallest amplitude (%); default `0.05 d`.
+    pub a_min: Option<f64>,
+    /// Largest amplitude (%); default `2 d` (large pulses can evacuate the actuator).
+    pub a_max: Option<f64>,
+    /// Smallest pulse width (samples); default 1.
+    pub tau_min: Option<u32>,
+    /// Largest pulse width (samples); default 10.
+    pub tau_max: Option<u32>,
+    /// Smallest period (samples); default 2.
+    pub hk_min: Option<u32>,
+    /// Largest period (samples); default 20.
+    pub hk_max: Option<u32>,
+    /// Largest pulse energy `a * tau` (% x time units); default none.
+    pub max_energy: Option<f64>,
+    /// Largest acceptable stem reversal rate (per hour); default none.
+    pub max_reversals_per_hour: Option<f64>,
+    /// Noise seeds of the training scenarios (the search sees only these); default 4 seeds
+    /// from the problem's seed on (`seed, seed + 1, seed + 2, seed + 3`).
+    pub seeds: Option<Vec<u64>>,
+    /// Noise seeds of the validation scenarios, disjoint from the training seeds (never seen
+    /// by the search; every reported figure comes from them); default the 16 smallest seeds
+    /// above the largest training seed.
+    pub validation_seeds: Option<Vec<u64>>,
+    /// Noise seeds of the hold-out scenarios, disjoint from both: the settings chosen on
+    /// validation figures (knee, pick) and the baselines are re-simulated on them, so their
+    /// reported figures carry no selection bias; default the 32 seeds above the largest
+    /// validation seed.
+    pub holdout_seeds: Option<Vec<u64>>,
+    /// Smallest number of knocker-off limit-cycle periods the scored window must hold; the
+    /// run is lengthened (after the problem's scored window) to reach it. Default 30; 0
+    /// keeps the problem's duration (with a warning when it holds fewer than 30).
+    pub min_periods: Option<f64>,
+    /// Largest scored window in samples when lengthening (default 200,000).
+    pub max_window_samples: Option<usize>,
+    /// Band scale factors of the scenarios (e.g. `[0.8, 1.0, 1.2]`); default `[1.0]`.
+    pub band_scale: Option<Vec<f64>>,
+    /// Add the asymmetric variant (eq 4, `d_down = 0.9 d`) of an eq 1 valve.
+    pub asymmetric: Option<bool>,
+    /// Evaluation budget (settings scored on all scenarios); default 500.
+    pub budget: Option<usize>,
+    /// Seed of the optimiser's own random choices; default 0.
+    pub seed: Option<u64>,
+    /// Hypervolume reference point `[ise_ratio, reversals_per_hour, energy]`.
+    pub reference: Option<[f64; 3]>,
+    /// Share of scored samples at an output limit above which a setting is infeasible
+    /// (default 0.05).
+    pub max_saturation: Option<f64>,
 }

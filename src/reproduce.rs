@@ -2,13 +2,14 @@
 //! sweep's best setting, the local maximum of the ISE reduction near `a = d/2`, and the
 //! effect of `hk` on stem reversals. Produces the Markdown report `REPRODUCTION.md`.
 
+use crate::fmt::fmt_num;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{ReproduceError, SampleTimeError};
+use crate::output::plot::save;
 use crate::problem::{KnockerSetting, LoopConfig, load};
-use crate::report::figures::{SweepMetric, fmt_num, sweep_amplitude_line, sweep_heatmaps};
-use crate::report::plot::save;
+use crate::sweep::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
 use crate::sweep::{Grid, Sweep, SweepPoint, run};
 
 /// Options of a reproduction run.

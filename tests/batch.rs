@@ -228,7 +228,7 @@ fn shards_merged_equal_the_unsharded_run() {
     let m = knockopt::batch::merge(&knockopt::batch::MergeSettings {
         dirs: dirs.clone(),
         out: merged.clone(),
-        format: knockopt::report::plot::Format::Svg,
+        format: knockopt::output::plot::Format::Svg,
     })
     .unwrap();
     assert_eq!(m.rows.len(), 9);

@@ -4,10 +4,11 @@ mod common;
 
 use common::load_with;
 use knockopt::heuristic::{Recommendation, hagglund, paper, paper_setting};
+use knockopt::output::plot::save;
 use knockopt::problem::KnockerSetting;
-use knockopt::report::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps, time_series};
-use knockopt::report::plot::save;
+use knockopt::sim::figure::time_series;
 use knockopt::sim::{Exogenous, NoTrace, Trace, rollout, rollout_many};
+use knockopt::sweep::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
 use knockopt::sweep::{Grid, parse_range, run};
 
 #[test]

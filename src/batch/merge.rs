@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use super::run::{empty_row, mark_output, write_summary};
 use super::{HEADER, Row, row_from_json};
 use crate::error::BatchError;
-use crate::report::plot::Format;
+use crate::output::plot::Format;
 
 /// What to merge and where.
 #[derive(Debug, Clone)]

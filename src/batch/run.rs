@@ -12,9 +12,9 @@ use crate::error::{BatchError, ValueError};
 use crate::estimate::shape::LoopType;
 use crate::estimate::workflow::{DataSettings, parse_columns};
 use crate::optimize::search::Costs;
+use crate::output::plot::{Format, Scatter, ScatterPanel, save};
+use crate::output::{write_atomic, write_json};
 use crate::problem::{Action, LoopConfig, ProcessConfig, load};
-use crate::report::plot::{Format, Scatter, ScatterPanel, save};
-use crate::report::{write_atomic, write_json};
 use crate::tune::TuneSettings;
 
 /// Default of [`BatchSettings::max_memory_mb`].
@@ -84,7 +84,7 @@ impl BatchSettings {
                 ValueError::new("shard", format!("K/N needs 1 <= K <= N, got {k}/{n}")).into(),
             );
         }
-        crate::report::check_memory_limit(self.max_memory_mb)?;
+        crate::output::check_memory_limit(self.max_memory_mb)?;
         Ok(())
     }
 }
@@ -689,7 +689,7 @@ fn previous(file: &Path, job: Option<&DataJob>, dir: &Path, options: &str) -> Pr
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Previous::Redo,
         Err(e) => {
             return Previous::Unreadable(format!(
-                "error: {}: cannot read the previous result ({e}); left as it is and not redone: rerun when it is readable, or use --force",
+                "error: {}: cannot read the previous result ({e}); left as it is and not redone: rerun when it is readable, or force (--force)",
                 p.display()
             ));
         }
@@ -850,7 +850,7 @@ pub fn run(a: &BatchSettings, obs: &dyn Observer) -> Result<BatchSummary, BatchE
     // them, 16 scenarios assumed at most) and every loop its summary row.
     let threads = rayon::current_num_threads() as f64;
     let per_eval = std::mem::size_of::<crate::optimize::objective::Evaluation>() as f64;
-    crate::report::memory_guard(
+    crate::output::memory_guard(
         &format!("the batch of {} loops", files.len()),
         threads * a.budget.unwrap_or(500) as f64 * 16.0 * per_eval + files.len() as f64 * 4096.0,
         a.max_memory_mb,

@@ -10,8 +10,8 @@ use knockopt::estimate::data::{DuplicateTimes, Missing};
 use knockopt::estimate::shape::LoopType;
 use knockopt::estimate::workflow::{DataSettings, parse_columns};
 use knockopt::optimize::search::Costs;
+use knockopt::output::plot::Format;
 use knockopt::problem::Action;
-use knockopt::report::plot::Format;
 
 /// A library value error as the command line shows it: `--flag: message`.
 pub fn flag(e: ValueError) -> String {

@@ -6,8 +6,9 @@ use knockopt::estimate::shape::LoopType;
 use knockopt::estimate::workflow::DataSettings;
 use knockopt::metrics::evaluate;
 use knockopt::optimize::search::Costs;
+use knockopt::output::write_atomic;
 use knockopt::problem::{KnockerSetting, ProblemFile};
-use knockopt::report::{trace_csv, write_atomic};
+use knockopt::sim::figure::trace_csv;
 use knockopt::sim::{Exogenous, Trace, rollout};
 use knockopt::tune::TuneSettings;
 

@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
+use knockopt::estimate::figure::estimate_figure;
 use knockopt::estimate::workflow::describe;
-use knockopt::report::figures::estimate_figure;
-use knockopt::report::plot;
+use knockopt::output::plot;
 
 use super::common::{DataArgs, estimate_error, truncation_note};
 

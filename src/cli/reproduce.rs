@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use knockopt::report::write_atomic;
+use knockopt::output::write_atomic;
 use knockopt::reproduce::{Options, reproduce};
 
 /// Arguments.

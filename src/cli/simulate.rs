@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use knockopt::heuristic;
 use knockopt::metrics::{Comparison, Metrics, compare};
+use knockopt::output::{finite, write_atomic, write_json};
 use knockopt::problem::{KnockerSetting, LoopConfig, load};
-use knockopt::report::{finite, trace_csv, write_atomic, write_json};
+use knockopt::sim::figure::trace_csv;
 use knockopt::sim::{Exogenous, NoTrace, Trace, effective_setting, rollout};
 use serde::Serialize;
 
@@ -174,7 +175,7 @@ pub fn run(a: Args) -> Result<(), String> {
             } else {
                 0.0
             });
-    knockopt::report::memory_guard(
+    knockopt::output::memory_guard(
         &format!(
             "a run of {} samples (timing.duration / timing.h){}",
             cfg.timing.n_steps,
@@ -222,8 +223,8 @@ pub fn run(a: Args) -> Result<(), String> {
         println!("wrote {}", p.display());
     }
     if let (Some(p), Some(trace)) = (&a.plot, &trace) {
-        let fig = knockopt::report::figures::time_series(trace, &cfg, setting);
-        knockopt::report::plot::save(&fig, p).map_err(|e| e.to_string())?;
+        let fig = knockopt::sim::figure::time_series(trace, &cfg, setting);
+        knockopt::output::plot::save(&fig, p).map_err(|e| e.to_string())?;
         println!("wrote {}", p.display());
     }
     if let Some(p) = &a.json {

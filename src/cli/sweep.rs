@@ -2,10 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
+use knockopt::output::plot::{Format, save};
+use knockopt::output::{write_atomic, write_json};
 use knockopt::problem::{LoopConfig, load};
-use knockopt::report::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
-use knockopt::report::plot::{Format, save};
-use knockopt::report::{write_atomic, write_json};
+use knockopt::sweep::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
 use knockopt::sweep::{Grid, parse_range, parse_seeds, run};
 
 use super::common::{PlotFormat, flag, progress_bar};
@@ -121,7 +121,7 @@ pub fn run_cli(a: Args) -> Result<(), String> {
         + seeds.len() as f64
             * cfg.timing.n_steps as f64
             * knockopt::optimize::SCENARIO_BYTES_PER_SAMPLE as f64;
-    knockopt::report::memory_guard(
+    knockopt::output::memory_guard(
         &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
         bytes,
         a.max_memory,

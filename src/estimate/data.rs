@@ -94,17 +94,7 @@ pub struct LoopData {
 /// of its span is possible, so this is a warning, not a rescaling.
 pub const FRACTION_OP_RANGE: (f64, f64) = (-0.01, 1.01);
 
-/// A data file that cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{path}{}: {message}", line.map_or(String::new(), |l| format!(":{l}")))]
-pub struct DataError {
-    /// File.
-    pub path: String,
-    /// 1-based line, where it applies.
-    pub line: Option<usize>,
-    /// What is wrong and what is allowed.
-    pub message: String,
-}
+pub use crate::error::DataError;
 
 fn err(path: &Path, line: Option<usize>, m: impl Into<String>) -> DataError {
     DataError {
@@ -186,7 +176,9 @@ where
         return Err(err(
             path,
             Some(1),
-            format!("no '{ct}' time column in the header {names:?}: give the sampling time (--ts)"),
+            format!(
+                "no '{ct}' time column in the header {names:?}: give the sampling time (ts, --ts)"
+            ),
         ));
     }
     let dc = sep == ';';
@@ -252,7 +244,7 @@ where
                 path,
                 Some(line),
                 format!(
-                    "empty or non-numeric {} cell (choose --missing interpolate or drop to repair)",
+                    "empty or non-numeric {} cell (choose missing = interpolate or drop to repair: --missing)",
                     if p.is_none() { "pv" } else { "op" }
                 ),
             ));
@@ -272,12 +264,12 @@ where
             err(
                 path,
                 Some(line as usize),
-                "time repeats the previous row's stamp (--duplicate-times last|first|mean merges such rows)",
+                "time repeats the previous row's stamp (duplicate_times last|first|mean merges such rows: --duplicate-times)",
             )
         })?;
         if merged > 0 {
             notes.push(format!(
-                "{merged} row(s) repeated an earlier row's time stamp: kept the {} of each (--duplicate-times last|first|mean|reject)",
+                "{merged} row(s) repeated an earlier row's time stamp: kept the {} of each (duplicate_times last|first|mean|reject: --duplicate-times)",
                 match o.duplicate_times {
                     DuplicateTimes::First => "first",
                     DuplicateTimes::Mean => "mean",
@@ -331,7 +323,7 @@ where
                             path,
                             Some(lineno[k] as usize),
                             format!(
-                                "irregular sampling: step {dt} against the usual {med} (resample the data, or give --ts to ignore the time column)"
+                                "irregular sampling: step {dt} against the usual {med} (resample the data, or give ts (--ts) to ignore the time column)"
                             ),
                         ));
                     }
@@ -409,7 +401,10 @@ where
         return Err(err(
             path,
             None,
-            format!("--op-scale must be a finite factor > 0, got {}", o.op_scale),
+            format!(
+                "op_scale (--op-scale) must be a finite factor > 0, got {}",
+                o.op_scale
+            ),
         ));
     }
     if o.op_scale != 1.0 {
@@ -487,7 +482,7 @@ where
         .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
     if lo >= FRACTION_OP_RANGE.0 && hi <= FRACTION_OP_RANGE.1 {
         notes.push(format!(
-            "the {} column stays within [{lo:.4}, {hi:.4}]: it looks exported as a 0-1 fraction, not in % of span; bands and amplitudes would then read 100 times too small (pass --op-scale 100 if so)",
+            "the {} column stays within [{lo:.4}, {hi:.4}]: it looks exported as a 0-1 fraction, not in % of span; bands and amplitudes would then read 100 times too small (set op_scale 100 if so: --op-scale 100)",
             o.columns[3]
         ));
     }

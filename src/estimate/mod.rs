@@ -3,6 +3,7 @@
 //! and their combination.
 
 pub mod data;
+pub mod figure;
 pub mod hammerstein;
 pub mod moments;
 pub mod oscillation;

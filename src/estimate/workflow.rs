@@ -108,7 +108,7 @@ impl DataSettings {
                 ),
             ));
         }
-        crate::report::check_memory_limit(self.max_memory_mb)?;
+        crate::output::check_memory_limit(self.max_memory_mb)?;
         Ok(())
     }
 
@@ -138,7 +138,7 @@ impl DataSettings {
             .unwrap_or(0);
         let lines = head[..got].iter().filter(|&&b| b == b'\n').count().max(1);
         let rows = meta.len() as f64 * lines as f64 / got.max(1) as f64;
-        crate::report::memory_guard(
+        crate::output::memory_guard(
             &format!("{} (about {rows:.0} rows)", self.file.display()),
             rows * LOAD_BYTES_PER_SAMPLE,
             self.max_memory_mb,
@@ -203,7 +203,7 @@ impl Estimated {
             #[serde(flatten)]
             estimate: &'a Estimate,
         }
-        crate::report::write_json(
+        crate::output::write_json(
             out,
             &Doc {
                 file: file.display().to_string(),

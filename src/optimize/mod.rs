@@ -5,6 +5,7 @@
 //! `ISE_knocker / ISE_PI` (geometric mean), stem reversals per hour (mean), pulse energy
 //! `a * tau` (% x time units). See [`search::optimize`].
 
+pub mod figure;
 pub mod objective;
 pub mod pareto;
 pub mod run;
@@ -13,63 +14,12 @@ pub mod subproblem;
 pub mod validate;
 pub mod window;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::error::FieldIssue;
 use crate::problem::LoopConfig;
 
-/// The `[optimize]` section of a problem file, as written (all optional).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct RawOptimize {
-    /// Smallest amplitude (%); default `0.05 d`.
-    pub a_min: Option<f64>,
-    /// Largest amplitude (%); default `2 d` (large pulses can evacuate the actuator).
-    pub a_max: Option<f64>,
-    /// Smallest pulse width (samples); default 1.
-    pub tau_min: Option<u32>,
-    /// Largest pulse width (samples); default 10.
-    pub tau_max: Option<u32>,
-    /// Smallest period (samples); default 2.
-    pub hk_min: Option<u32>,
-    /// Largest period (samples); default 20.
-    pub hk_max: Option<u32>,
-    /// Largest pulse energy `a * tau` (% x time units); default none.
-    pub max_energy: Option<f64>,
-    /// Largest acceptable stem reversal rate (per hour); default none.
-    pub max_reversals_per_hour: Option<f64>,
-    /// Noise seeds of the training scenarios (the search sees only these); default 4 seeds
-    /// from the problem's seed on (`seed, seed + 1, seed + 2, seed + 3`).
-    pub seeds: Option<Vec<u64>>,
-    /// Noise seeds of the validation scenarios, disjoint from the training seeds (never seen
-    /// by the search; every reported figure comes from them); default the 16 smallest seeds
-    /// above the largest training seed.
-    pub validation_seeds: Option<Vec<u64>>,
-    /// Noise seeds of the hold-out scenarios, disjoint from both: the settings chosen on
-    /// validation figures (knee, pick) and the baselines are re-simulated on them, so their
-    /// reported figures carry no selection bias; default the 32 seeds above the largest
-    /// validation seed.
-    pub holdout_seeds: Option<Vec<u64>>,
-    /// Smallest number of knocker-off limit-cycle periods the scored window must hold; the
-    /// run is lengthened (after the problem's scored window) to reach it. Default 30; 0
-    /// keeps the problem's duration (with a warning when it holds fewer than 30).
-    pub min_periods: Option<f64>,
-    /// Largest scored window in samples when lengthening (default 200,000).
-    pub max_window_samples: Option<usize>,
-    /// Band scale factors of the scenarios (e.g. `[0.8, 1.0, 1.2]`); default `[1.0]`.
-    pub band_scale: Option<Vec<f64>>,
-    /// Add the asymmetric variant (eq 4, `d_down = 0.9 d`) of an eq 1 valve.
-    pub asymmetric: Option<bool>,
-    /// Evaluation budget (settings scored on all scenarios); default 500.
-    pub budget: Option<usize>,
-    /// Seed of the optimiser's own random choices; default 0.
-    pub seed: Option<u64>,
-    /// Hypervolume reference point `[ise_ratio, reversals_per_hour, energy]`.
-    pub reference: Option<[f64; 3]>,
-    /// Share of scored samples at an output limit above which a setting is infeasible
-    /// (default 0.05).
-    pub max_saturation: Option<f64>,
-}
+pub use crate::problem::RawOptimize;
 
 /// Default number of validation seeds.
 pub const DEFAULT_VALIDATION_SEEDS: usize = 16;

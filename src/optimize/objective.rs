@@ -7,7 +7,7 @@ use argmin::core::{CostFunction, Error as ArgminError};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::error::SimError;
+use crate::error::{ScenarioError, SimError};
 use crate::metrics::Metrics;
 use crate::optimize::OptimizeConfig;
 use crate::problem::{KnockerSetting, LoopConfig};
@@ -164,17 +164,20 @@ impl Evaluator {
     }
 
     /// Score `s` on scenario `i` alone.
-    pub fn run_one(&self, i: usize, s: KnockerSetting) -> Result<Metrics, String> {
+    pub fn run_one(&self, i: usize, s: KnockerSetting) -> Result<Metrics, ScenarioError> {
         let sc = &self.scenarios[i];
         sc.prepared
             .run(Some(s))
             .map(|st| Metrics::from_stats(&st, &sc.cfg, Some(s)))
-            .map_err(|e| format!("{}: {e}", sc.label))
+            .map_err(|e| ScenarioError {
+                scenario: sc.label.clone(),
+                source: e,
+            })
     }
 
     /// Score `s` on every scenario (in parallel), combine, and classify.
     pub fn evaluate(&self, s: KnockerSetting, index: usize) -> Evaluation {
-        let per: Vec<Result<Metrics, String>> = (0..self.scenarios.len())
+        let per: Vec<Result<Metrics, ScenarioError>> = (0..self.scenarios.len())
             .into_par_iter()
             .map(|i| self.run_one(i, s))
             .collect();
@@ -186,7 +189,7 @@ impl Evaluator {
         &self,
         s: KnockerSetting,
         index: usize,
-        per: &[Result<Metrics, String>],
+        per: &[Result<Metrics, ScenarioError>],
     ) -> Evaluation {
         let energy = s.energy(self.oc.h);
         let (mut ise_k, mut ise_b) = (0.0, 0.0);
@@ -203,7 +206,7 @@ impl Evaluator {
                 }
                 Err(e) => {
                     if status == Status::Ok {
-                        status = Status::Diverged(e.clone());
+                        status = Status::Diverged(e.to_string());
                     }
                 }
             }
@@ -252,7 +255,7 @@ impl Evaluator {
 /// `max_i w_i (f_i - z_i) / s_i` with `f_1 = ln(ISE ratio)`, `f_2` = reversals per hour,
 /// `f_3` = energy.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Chebyshev {
+pub(crate) struct Chebyshev {
     /// Weights.
     pub w: [f64; 3],
     /// Ideal point (in the transformed objectives).
@@ -262,7 +265,7 @@ pub struct Chebyshev {
 }
 
 /// Penalty of an infeasible evaluation in any scalarisation.
-pub const INFEASIBLE: f64 = 1e6;
+pub(crate) const INFEASIBLE: f64 = 1e6;
 
 impl Chebyshev {
     /// Transformed objective vector.
@@ -285,7 +288,7 @@ impl Chebyshev {
 
 /// Thread-safe log of the evaluations a solver made (with a read-only cache of earlier ones).
 #[derive(Debug)]
-pub struct EvalLog<'a> {
+pub(crate) struct EvalLog<'a> {
     ev: &'a Evaluator,
     known: &'a std::collections::BTreeMap<(u64, u32, u32), Evaluation>,
     /// New evaluations in order.
@@ -295,7 +298,7 @@ pub struct EvalLog<'a> {
 }
 
 /// Cache key of a setting.
-pub fn key(s: &KnockerSetting) -> (u64, u32, u32) {
+pub(crate) fn key(s: &KnockerSetting) -> (u64, u32, u32) {
     (s.a.to_bits(), s.tau, s.hk)
 }
 
@@ -341,7 +344,7 @@ impl<'a> EvalLog<'a> {
 /// argmin problem: the Chebyshev value as a function of `ln a` at fixed `tau`, `hk`
 /// (for Brent's method on the amplitude).
 #[derive(Debug)]
-pub struct AmplitudeProblem<'a> {
+pub(crate) struct AmplitudeProblem<'a> {
     /// Evaluations.
     pub log: &'a EvalLog<'a>,
     /// Scalarisation.
@@ -368,12 +371,12 @@ impl CostFunction for AmplitudeProblem<'_> {
 }
 
 /// Smooth map of an unconstrained `u` onto `[lo, hi]` (logistic).
-pub fn to_box(u: f64, lo: f64, hi: f64) -> f64 {
+pub(crate) fn to_box(u: f64, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) / (1.0 + (-u).exp())
 }
 
 /// Inverse of [`to_box`] (clamped inside the open interval).
-pub fn from_box(x: f64, lo: f64, hi: f64) -> f64 {
+pub(crate) fn from_box(x: f64, lo: f64, hi: f64) -> f64 {
     if hi <= lo {
         return 0.0;
     }
@@ -384,7 +387,7 @@ pub fn from_box(x: f64, lo: f64, hi: f64) -> f64 {
 /// Map unconstrained `u = (u_a, u_tau, u_hk)` to a setting in the box: `ln a`, `tau`, `hk`
 /// through logistic maps onto their ranges, `tau`, `hk` rounded, `hk > tau` repaired, `a`
 /// capped by the energy limit.
-pub fn decode(u: &[f64], oc: &OptimizeConfig) -> KnockerSetting {
+pub(crate) fn decode(u: &[f64], oc: &OptimizeConfig) -> KnockerSetting {
     let tau_f = to_box(u[1], oc.tau_min as f64 - 0.49, oc.tau_max as f64 + 0.49);
     let mut tau = (tau_f.round() as u32).clamp(oc.tau_min, oc.tau_max);
     let hk_f = to_box(u[2], oc.hk_min as f64 - 0.49, oc.hk_max as f64 + 0.49);
@@ -408,7 +411,7 @@ pub fn decode(u: &[f64], oc: &OptimizeConfig) -> KnockerSetting {
 /// argmin problem for Nelder-Mead: the Chebyshev value over the relaxed, unconstrained
 /// variables of [`decode`].
 #[derive(Debug)]
-pub struct RelaxedProblem<'a> {
+pub(crate) struct RelaxedProblem<'a> {
     /// Evaluations.
     pub log: &'a EvalLog<'a>,
     /// Scalarisation.

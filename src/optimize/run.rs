@@ -14,6 +14,7 @@
 //! }
 //! ```
 
+use crate::fmt::fmt_num;
 use std::fmt;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -21,15 +22,15 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 
 use crate::error::{OptimizeError, OutputError};
+use crate::optimize::figure::front_figure;
 use crate::optimize::objective::{Evaluation, Evaluator, Status};
 use crate::optimize::search::{Costs, SearchOptions, SearchResult, optimize};
 use crate::optimize::validate::{self, Candidate, ScenarioSummary, Validation};
 use crate::optimize::window::{WindowReport, size_window};
 use crate::optimize::{OptimizeConfig, RawOptimize};
+use crate::output::plot::{Format, save};
+use crate::output::{write_atomic, write_json};
 use crate::problem::LoopConfig;
-use crate::report::figures::{fmt_num, front_figure};
-use crate::report::plot::{Format, save};
-use crate::report::{write_atomic, write_json};
 
 /// Longest `time_limit` accepted (seconds; about 11.6 days).
 pub const MAX_TIME_LIMIT: f64 = 1e6;

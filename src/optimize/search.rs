@@ -165,7 +165,7 @@ impl<'a> Driver<'a> {
 }
 
 /// Clip a setting into the box (and the energy limit).
-pub fn clip(s: KnockerSetting, oc: &crate::optimize::OptimizeConfig) -> KnockerSetting {
+pub(crate) fn clip(s: KnockerSetting, oc: &crate::optimize::OptimizeConfig) -> KnockerSetting {
     let tau = s.tau.clamp(oc.tau_min, oc.tau_max.min(oc.hk_max - 1));
     let hk = s.hk.clamp(oc.hk_min.max(tau + 1), oc.hk_max);
     let a = s.a.clamp(oc.a_min, oc.a_cap(tau).max(oc.a_min));

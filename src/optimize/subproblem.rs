@@ -215,7 +215,7 @@ pub fn fit_quadratic(samples: &[(Vec<f64>, f64)], z0: &[f64]) -> Option<Quadrati
 }
 
 /// Project a symmetric matrix onto the positive semidefinite cone (eigenvalues clipped at `eps`).
-pub fn psd_projection(m: &DMatrix<f64>, eps: f64) -> DMatrix<f64> {
+pub(crate) fn psd_projection(m: &DMatrix<f64>, eps: f64) -> DMatrix<f64> {
     let sym = (m + m.transpose()) * 0.5;
     let e = sym.symmetric_eigen();
     let vals = e.eigenvalues.map(|v| v.max(eps));

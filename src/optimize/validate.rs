@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::error::ScenarioError;
 use crate::metrics::Metrics;
 use crate::optimize::objective::{Evaluation, Evaluator, Status};
 use crate::optimize::pareto::{dominates, hypervolume_3d, knee, non_dominated};
@@ -225,7 +226,11 @@ const BOOTSTRAP_SEED: u64 = 0x6b6e_6f63_6b6f_7074;
 const BOOTSTRAP_RESAMPLES: usize = 1000;
 
 /// Figures of setting `s` from its per-scenario results on `ev`.
-pub fn figures(ev: &Evaluator, s: KnockerSetting, per: &[Result<Metrics, String>]) -> Figures {
+pub fn figures(
+    ev: &Evaluator,
+    s: KnockerSetting,
+    per: &[Result<Metrics, ScenarioError>],
+) -> Figures {
     let e = ev.combine(s, 0, per);
     let ok: Vec<(&Metrics, f64)> = per
         .iter()
@@ -276,7 +281,7 @@ pub fn figures(ev: &Evaluator, s: KnockerSetting, per: &[Result<Metrics, String>
 /// the result does not depend on the thread count).
 pub fn evaluate_all(ev: &Evaluator, settings: &[KnockerSetting]) -> Vec<Figures> {
     let n = ev.scenarios.len();
-    let per: Vec<Result<Metrics, String>> = (0..settings.len() * n)
+    let per: Vec<Result<Metrics, ScenarioError>> = (0..settings.len() * n)
         .into_par_iter()
         .map(|k| ev.run_one(k % n, settings[k / n]))
         .collect();

@@ -3,6 +3,7 @@
 
 pub mod closed_loop;
 pub mod controller;
+pub mod figure;
 pub mod knocker;
 pub mod noise;
 pub mod process;

@@ -630,7 +630,7 @@ pub fn build_problem(
                 NoTune::HeuristicOnly {
                     d,
                     reason: format!(
-                        "the data's controller could not be identified as a PI (R² < {PI_MIN_R2} on the OP increments; {tried}): give kc and ti (in the manifest, or --kc and --ti) to optimise"
+                        "the data's controller could not be identified as a PI (R² < {PI_MIN_R2} on the OP increments; {tried}): give kc and ti (TuneSettings kc/ti, a manifest's kc/ti columns, or --kc and --ti) to optimise"
                     ),
                 }
             })?;
@@ -652,7 +652,7 @@ pub fn build_problem(
         }
         _ => {
             return Err(NoTune::Unsupported(
-                "give both --kc and --ti, or neither (then the PI is identified from the data)"
+                "give both kc and ti (--kc and --ti), or neither (then the PI is identified from the data)"
                     .into(),
             ));
         }

@@ -11,15 +11,15 @@ use serde::Serialize;
 use super::{NoTune, TuneOptions, TuneProblem, build_problem};
 use crate::error::{TuneError, ValueError};
 use crate::estimate::Estimate;
+use crate::estimate::figure::estimate_figure;
 use crate::estimate::workflow::{DataSettings, describe};
 use crate::fmt::fmt_num;
 use crate::optimize::run::{OptimizeSettings, Rule, run as run_optimizer};
 use crate::optimize::search::Costs;
 use crate::optimize::validate::Candidate;
+use crate::output::plot::{self, Format};
+use crate::output::{write_atomic, write_json};
 use crate::problem::Action;
-use crate::report::figures::estimate_figure;
-use crate::report::plot::{self, Format};
-use crate::report::{write_atomic, write_json};
 
 /// Default of [`TuneSettings::budget`].
 pub const DEFAULT_BUDGET: usize = 300;

@@ -1,13 +1,11 @@
 //! Writers: atomic file writes, the time-series CSV and JSON summaries, plots.
 
-pub mod figures;
 pub mod plot;
 
 use std::io::Write;
 use std::path::Path;
 
 use crate::error::OutputError;
-use crate::sim::Trace;
 
 /// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
 /// synced, then renamed over the target and the directory synced, so an interrupted run
@@ -66,19 +64,6 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Out
         message: e.to_string(),
     })?;
     write_atomic(path, (text + "\n").as_bytes())
-}
-
-/// The trace as CSV: `t,sp,pv,op,u_compensated,stem,pv_true`.
-pub fn trace_csv(tr: &Trace) -> String {
-    let mut s = String::with_capacity(tr.t.len() * 80);
-    s.push_str("t,sp,pv,op,u_compensated,stem,pv_true\n");
-    for i in 0..tr.t.len() {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
-            tr.t[i], tr.sp[i], tr.pv[i], tr.op[i], tr.u_compensated[i], tr.stem[i], tr.pv_true[i]
-        ));
-    }
-    s
 }
 
 /// A finite float, or `None` for JSON (JSON has no infinity).

@@ -1,6 +1,8 @@
 //! Sensitivity sweeps: a grid over the knocker's `a`, `tau`, `hk`, each point scored against
 //! the knocker-off loop and averaged over noise seeds.
 
+pub mod figures;
+
 use serde::Serialize;
 
 use crate::error::{SimError, ValueError};

@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::error::OutputError;
-use crate::report::write_atomic;
+use crate::output::write_atomic;
 
 static FONT: Once = Once::new();
 
