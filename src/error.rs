@@ -323,3 +323,33 @@ pub struct ScenarioError {
     /// The simulation's error.
     pub source: SimError,
 }
+
+/// A sweep refused before it runs, or that could not finish.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// More rollouts than the limit.
+    #[error(
+        "the sweep needs {points} points x {seeds} seeds = {rollouts} rollouts of {samples} samples, more than the limit of {limit} (max_rollouts, --max-rollouts); narrow the grid or raise the limit"
+    )]
+    TooManyRollouts {
+        /// Valid grid points.
+        points: usize,
+        /// Seeds.
+        seeds: usize,
+        /// Points x seeds.
+        rollouts: usize,
+        /// Samples per rollout.
+        samples: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// Its results would take more memory than the limit.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// A knocker-off loop diverged.
+    #[error("knocker-off loop: {0}")]
+    Sim(#[from] SimError),
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}

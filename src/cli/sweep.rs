@@ -1,11 +1,8 @@
 //! `knockopt sweep FILE`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use knockopt::output::plot::{Format, save};
-use knockopt::output::{write_atomic, write_json};
 use knockopt::problem::{LoopConfig, load};
-use knockopt::sweep::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
 use knockopt::sweep::{Grid, parse_range, parse_seeds, run};
 
 use super::common::{PlotFormat, flag, progress_bar};
@@ -104,29 +101,13 @@ pub fn run_cli(a: Args) -> Result<(), String> {
         None => vec![cfg.seed],
     };
     // Counted, not built: a grid over the limit is refused before its settings take memory.
-    let n_points = usize::try_from(g.count_valid()).unwrap_or(usize::MAX);
+    let limits = knockopt::sweep::Limits {
+        max_rollouts: a.max_rollouts,
+        max_memory_mb: a.max_memory,
+    };
+    let n_points =
+        knockopt::sweep::check_limits(&cfg, &g, &seeds, &limits).map_err(|e| e.to_string())?;
     let total = n_points.saturating_mul(seeds.len());
-    if total > a.max_rollouts {
-        return Err(format!(
-            "the sweep needs {n_points} points x {} seeds = {total} rollouts of {} samples, more than --max-rollouts {}; narrow the grid or raise the limit",
-            seeds.len(),
-            cfg.timing.n_steps,
-            a.max_rollouts
-        ));
-    }
-    // Per (point, seed) the metrics of one rollout; per point its averages and output rows;
-    // per seed its input signals (and prepared knocker-off state) for the whole run.
-    let bytes = total as f64 * std::mem::size_of::<knockopt::metrics::Metrics>() as f64
-        + n_points as f64 * (std::mem::size_of::<knockopt::sweep::SweepPoint>() as f64 + 1024.0)
-        + seeds.len() as f64
-            * cfg.timing.n_steps as f64
-            * knockopt::optimize::SCENARIO_BYTES_PER_SAMPLE as f64;
-    knockopt::output::memory_guard(
-        &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
-        bytes,
-        a.max_memory,
-    )
-    .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
     let pb = progress_bar(total as u64, "rollouts");
@@ -167,54 +148,9 @@ pub fn run_cli(a: Args) -> Result<(), String> {
     if failed > 0 {
         println!("{failed} point(s) diverged; their rows carry the error");
     }
-    write_outputs(&sw, &cfg, &a.file, &a.out, a.format.into())?;
-    Ok(())
-}
-
-/// Write CSV, JSON and plots of a sweep to `dir`.
-pub fn write_outputs(
-    sw: &knockopt::sweep::Sweep,
-    cfg: &LoopConfig,
-    file: &Path,
-    dir: &Path,
-    fmt: Format,
-) -> Result<(), String> {
-    let unit = cfg.timing.time_unit.name();
-    write_atomic(&dir.join("sweep.csv"), sw.to_csv().as_bytes()).map_err(|e| e.to_string())?;
-    #[derive(serde::Serialize)]
-    struct J<'a> {
-        software: String,
-        problem: String,
-        loop_name: &'a str,
-        time_unit: &'a str,
-        sweep: &'a knockopt::sweep::Sweep,
-    }
-    write_json(
-        &dir.join("sweep.json"),
-        &J {
-            software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
-            problem: file.display().to_string(),
-            loop_name: &cfg.name,
-            time_unit: unit,
-            sweep: sw,
-        },
-    )
-    .map_err(|e| e.to_string())?;
-    let ext = fmt.ext();
-    let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
-    for (m, name) in [
-        (SweepMetric::IseReduction, "ise-reduction"),
-        (SweepMetric::ReversalRate, "reversal-rate"),
-    ] {
-        let f = format!("heatmap-{name}.{ext}");
-        save(&sweep_heatmaps(sw, &cfg.name, unit, m), &dir.join(&f)).map_err(|e| e.to_string())?;
-        written.push(f);
-    }
-    if let Some(lp) = sweep_amplitude_line(sw, &cfg.name) {
-        let f = format!("amplitude-line.{ext}");
-        save(&lp, &dir.join(&f)).map_err(|e| e.to_string())?;
-        written.push(f);
-    }
-    println!("wrote {} in {}", written.join(", "), dir.display());
+    let written = sw
+        .write_dir(&cfg, &a.file, &a.out, a.format.into())
+        .map_err(|e| e.to_string())?;
+    println!("wrote {} in {}", written.join(", "), a.out.display());
     Ok(())
 }

@@ -5,7 +5,7 @@ pub mod figures;
 
 use serde::Serialize;
 
-use crate::error::{SimError, ValueError};
+use crate::error::{OutputError, SimError, SweepError, ValueError};
 use crate::metrics::{Metrics, compare};
 use crate::problem::{KnockerSetting, LoopConfig};
 use crate::sim::{Exogenous, NoTrace, rollout, rollout_many_with_progress};
@@ -366,5 +366,111 @@ impl Sweep {
             .iter()
             .filter(|p| p.error.is_none())
             .max_by(|a, b| a.ise_reduction.total_cmp(&b.ise_reduction))
+    }
+}
+
+/// The resource limits of a sweep, checked before its settings or results take memory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Most rollouts (valid grid points x seeds). Default 2,000,000.
+    pub max_rollouts: usize,
+    /// Most memory for the results and the seeds' input signals (MB). Default 4096.
+    pub max_memory_mb: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_rollouts: 2_000_000,
+            max_memory_mb: 4096.0,
+        }
+    }
+}
+
+/// Check a sweep of `grid` over `seeds` on `cfg` against `limits` (counting the grid, not
+/// building it); returns the number of valid points.
+pub fn check_limits(
+    cfg: &LoopConfig,
+    grid: &Grid,
+    seeds: &[u64],
+    limits: &Limits,
+) -> Result<usize, SweepError> {
+    let n_points = usize::try_from(grid.count_valid()).unwrap_or(usize::MAX);
+    let total = n_points.saturating_mul(seeds.len());
+    if total > limits.max_rollouts {
+        return Err(SweepError::TooManyRollouts {
+            points: n_points,
+            seeds: seeds.len(),
+            rollouts: total,
+            samples: cfg.timing.n_steps,
+            limit: limits.max_rollouts,
+        });
+    }
+    // Per (point, seed) the metrics of one rollout; per point its averages and output rows;
+    // per seed its input signals (and prepared knocker-off state) for the whole run.
+    let bytes = total as f64 * std::mem::size_of::<Metrics>() as f64
+        + n_points as f64 * (std::mem::size_of::<SweepPoint>() as f64 + 1024.0)
+        + seeds.len() as f64
+            * cfg.timing.n_steps as f64
+            * crate::optimize::SCENARIO_BYTES_PER_SAMPLE as f64;
+    crate::output::memory_guard(
+        &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
+        bytes,
+        limits.max_memory_mb,
+    )?;
+    Ok(n_points)
+}
+
+impl Sweep {
+    /// Write `sweep.csv`, `sweep.json` (with the problem file `problem` named) and the
+    /// figures into `dir`; returns the file names written.
+    pub fn write_dir(
+        &self,
+        cfg: &LoopConfig,
+        problem: &std::path::Path,
+        dir: &std::path::Path,
+        fmt: crate::output::plot::Format,
+    ) -> Result<Vec<String>, OutputError> {
+        use figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
+        let unit = cfg.timing.time_unit.name();
+        std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        crate::output::write_atomic(&dir.join("sweep.csv"), self.to_csv().as_bytes())?;
+        #[derive(serde::Serialize)]
+        struct J<'a> {
+            software: String,
+            problem: String,
+            loop_name: &'a str,
+            time_unit: &'a str,
+            sweep: &'a Sweep,
+        }
+        crate::output::write_json(
+            &dir.join("sweep.json"),
+            &J {
+                software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+                problem: problem.display().to_string(),
+                loop_name: &cfg.name,
+                time_unit: unit,
+                sweep: self,
+            },
+        )?;
+        let ext = fmt.ext();
+        let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
+        for (m, name) in [
+            (SweepMetric::IseReduction, "ise-reduction"),
+            (SweepMetric::ReversalRate, "reversal-rate"),
+        ] {
+            let f = format!("heatmap-{name}.{ext}");
+            crate::output::plot::save(&sweep_heatmaps(self, &cfg.name, unit, m), &dir.join(&f))?;
+            written.push(f);
+        }
+        if let Some(lp) = sweep_amplitude_line(self, &cfg.name) {
+            let f = format!("amplitude-line.{ext}");
+            crate::output::plot::save(&lp, &dir.join(&f))?;
+            written.push(f);
+        }
+        Ok(written)
     }
 }
