@@ -5,6 +5,7 @@
 pub mod data;
 pub mod figure;
 pub mod hammerstein;
+pub mod ident;
 pub mod moments;
 pub mod oscillation;
 pub mod shape;

@@ -35,9 +35,7 @@ pub const DEFAULT_TRAINING_SEEDS: u64 = 4;
 pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
 /// Default cap on a lengthened scored window (samples).
 pub const DEFAULT_MAX_WINDOW_SAMPLES: usize = 200_000;
-/// Bytes of input signals a scenario holds per sample (six `f64` series, see
-/// [`crate::sim::Exogenous`]).
-pub const SCENARIO_BYTES_PER_SAMPLE: usize = 48;
+pub use crate::sim::SCENARIO_BYTES_PER_SAMPLE;
 /// Largest memory the scenarios' input signals of one run may take (MB), checked with the
 /// settings.
 pub const MAX_SCENARIO_MEMORY_MB: f64 = 4096.0;

@@ -14,3 +14,6 @@ pub use closed_loop::{
     rollout_many_with_progress,
 };
 pub use noise::Exogenous;
+
+/// Bytes of input signals a scenario holds per sample (six `f64` series, see [`Exogenous`]).
+pub const SCENARIO_BYTES_PER_SAMPLE: usize = 48;

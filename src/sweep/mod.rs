@@ -412,7 +412,7 @@ pub fn check_limits(
         + n_points as f64 * (std::mem::size_of::<SweepPoint>() as f64 + 1024.0)
         + seeds.len() as f64
             * cfg.timing.n_steps as f64
-            * crate::optimize::SCENARIO_BYTES_PER_SAMPLE as f64;
+            * crate::sim::SCENARIO_BYTES_PER_SAMPLE as f64;
     crate::output::memory_guard(
         &format!("the sweep of {n_points} points x {} seeds", seeds.len()),
         bytes,
