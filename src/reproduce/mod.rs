@@ -6,6 +6,8 @@ use crate::fmt::fmt_num;
 use std::fmt::Write as _;
 use std::path::Path;
 
+pub mod paper;
+
 use crate::error::{ReproduceError, SampleTimeError};
 use crate::output::plot::save;
 use crate::problem::{KnockerSetting, LoopConfig, load};
@@ -577,7 +579,7 @@ fn table_rows(
     cfg: &LoopConfig,
     rows: &[(f64, f64, f64, f64)],
     seeds: &[u64],
-) -> Result<Vec<(KnockerSetting, f64, f64)>, ReproduceError> {
+) -> Result<Vec<TableRow>, ReproduceError> {
     let mut out = Vec::new();
     for &(a, hk, tau, paper) in rows {
         let s = KnockerSetting::new(
@@ -634,7 +636,6 @@ fn write_table(md: &mut String, cfg: &LoopConfig, rows: &[(KnockerSetting, f64, 
 
 /// Run the reproduction on the problems in `dir`.
 pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceError> {
-    let ld = |f: &str| load(dir.join(f));
     let seeds = &opt.seeds;
     let mut md = String::new();
     let _ = writeln!(
@@ -660,22 +661,38 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
         }
     );
 
-    // --- Table 1 (CSTR)
-    let cstr = ld("cstr-d4.toml")?;
-    let t1 = table_rows(
-        &cstr,
-        &[
-            (0.8, 0.03, 0.02, 1.7),
-            (0.8, 0.07, 0.06, 3.3),
-            (1.6, 0.03, 0.02, 5.0),
-            (4.0, 0.03, 0.02, 3.4),
-        ],
-        seeds,
-    )?;
-    md.push_str("## Table 1: CSTR, d = 4%, knocker on at 8 h\n\n");
-    write_table(&mut md, &cstr, &t1);
+    let (t1, best) = cstr_sections(dir, opt, &mut md)?;
+    let t2 = level_sections(dir, opt, &mut md)?;
+    let (curves, conditions) = d_half_sections(dir, opt, &mut md)?;
+    let hk_effect = hk_section(dir, opt, &mut md)?;
+    md.push_str(WHERE_WE_DIFFER);
+    Ok(Reproduction {
+        markdown: md,
+        conditions,
+        curves,
+        hk_effect,
+        table1: t1,
+        table2: t2,
+        cstr_best: best,
+    })
+}
 
-    // --- CSTR sweep
+/// A table row: our setting, our ISE reduction, the paper's.
+type TableRow = (KnockerSetting, f64, f64);
+
+/// Table 1 and the CSTR sweep.
+fn cstr_sections(
+    dir: &Path,
+    opt: &Options,
+    md: &mut String,
+) -> Result<(Vec<TableRow>, Option<SweepPoint>), ReproduceError> {
+    let ld = |f: &str| load(dir.join(f));
+    let seeds = &opt.seeds;
+    let cstr = ld("cstr-d4.toml")?;
+    let t1 = table_rows(&cstr, &paper::TABLE_1_CSTR, seeds)?;
+    md.push_str("## Table 1: CSTR, d = 4%, knocker on at 8 h\n\n");
+    write_table(md, &cstr, &t1);
+
     let g = if opt.quick {
         Grid {
             a: vec![0.8, 2.0, 3.6],
@@ -692,7 +709,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
     let sw = run(&cstr, &g, seeds, &|| {})?;
     let best = sw.best().cloned();
     let _ = writeln!(
-        md,
+        *md,
         "## CSTR sweep\n\nThe paper ran 288 simulations over a = 0.8-4%, tau = 0.01-0.09 h, \
          hk = 0.02-0.1 h and found the best ISE reduction **8.4 at a = 3.6%, hk = 0.07 h, \
          tau = 0.03 h**; its exact grid is not given. We sweep a = {} % x tau = {} samples x \
@@ -738,38 +755,46 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
             &sweep_heatmaps(&sw, &cstr.name, "h", SweepMetric::IseReduction),
             &fig.join("cstr-sweep-ise.svg"),
         )?;
-        let _ = writeln!(md, "![CSTR sweep](reproduction/cstr-sweep-ise.svg)\n");
+        let _ = writeln!(*md, "![CSTR sweep](reproduction/cstr-sweep-ise.svg)\n");
     }
+    Ok((t1, best))
+}
 
-    // --- Table 2 (level)
+/// Table 2 and the framework's setting on the 6 % level loop (section 3.2).
+fn level_sections(
+    dir: &Path,
+    opt: &Options,
+    md: &mut String,
+) -> Result<Vec<TableRow>, ReproduceError> {
+    let ld = |f: &str| load(dir.join(f));
+    let seeds = &opt.seeds;
     let level = ld("level-d4.toml")?;
-    let t2 = table_rows(
-        &level,
-        &[
-            (1.0, 2.5, 1.0, 2.51),
-            (2.5, 2.5, 1.0, 10.6),
-            (3.25, 2.5, 1.0, 5.2),
-            (3.5, 2.5, 1.0, 2.56),
-        ],
-        seeds,
-    )?;
+    let t2 = table_rows(&level, &paper::TABLE_2_LEVEL, seeds)?;
     md.push_str(
         "## Table 2: level loop, d = 4%, hk = 2.5 s, tau = 1 s\n\n\
          The paper's numbers are from the pilot plant (real valve dynamics, eq 1 stiction \
          added in software); ours from the first-order model of that plant.\n\n",
     );
-    write_table(&mut md, &level, &t2);
+    write_table(md, &level, &t2);
 
-    // --- framework run on the 6% level loop
     let l6 = ld("level-d6.toml")?;
-    let t6 = table_rows(&l6, &[(2.96, 2.5, 1.0, 6.4)], seeds)?;
+    let t6 = table_rows(&l6, &paper::SECTION_3_2_LEVEL_D6, seeds)?;
     md.push_str(
         "## Section 3.2: framework setting on the level loop, d = 6%\n\n\
          The paper estimated d = 5.92% and set a = 2.96%, tau = 1 s, hk = 2.5 s.\n\n",
     );
-    write_table(&mut md, &l6, &t6);
+    write_table(md, &l6, &t6);
+    Ok(t2)
+}
 
-    // --- local maximum near d/2
+/// The local maximum near a = d/2 on every loop, and the conditions study.
+fn d_half_sections(
+    dir: &Path,
+    opt: &Options,
+    md: &mut String,
+) -> Result<(Vec<AmplitudeCurve>, Vec<Condition>), ReproduceError> {
+    let ld = |f: &str| load(dir.join(f));
+    let seeds = &opt.seeds;
     let a_rel: Vec<f64> = if opt.quick {
         (1..=12).map(|i| 0.1 * i as f64).collect()
     } else {
@@ -839,7 +864,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
         .filter(|c| c.local_max_near_half().is_some())
         .count();
     let _ = writeln!(
-        md,
+        *md,
         "\n{n_near} of {} loops have a local maximum near d/2. On every loop the ISE reduction \
          rises steeply between a = 0.4d and 0.5d: with eq 1 a pulse and its release together \
          swing the input by 2a, so from a = d/2 on every pulse can unstick the stem by itself. \
@@ -853,9 +878,14 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
         );
     }
 
-    let conditions = conditions_study(dir, seeds, opt.quick, &mut md)?;
+    let conditions = conditions_study(dir, seeds, opt.quick, md)?;
+    Ok((curves, conditions))
+}
 
-    // --- hk effect
+/// The effect of hk on reversals and ISE reduction (section 3.3).
+fn hk_section(dir: &Path, opt: &Options, md: &mut String) -> Result<Vec<HkEffect>, ReproduceError> {
+    let ld = |f: &str| load(dir.join(f));
+    let seeds = &opt.seeds;
     md.push_str(
         "## Larger hk: fewer reversals, less ISE reduction (section 3.3)\n\n\
          At a = d/2, tau = 2h:\n\n| loop | hk (samples) | reversals per hour | ISE reduction |\n|---|---|---|---|\n",
@@ -885,7 +915,7 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
                 .collect(),
         };
         for (hk, r, i) in &e.points {
-            let _ = writeln!(md, "| {} | {} | {:.0} | {:.2} |", e.name, hk, r, i);
+            let _ = writeln!(*md, "| {} | {} | {:.0} | {:.2} |", e.name, hk, r, i);
         }
         hk_effect.push(e);
     }
@@ -898,15 +928,18 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
         .filter(|e| e.points.last().unwrap().2 < e.points.first().unwrap().2)
         .count();
     let _ = writeln!(
-        md,
+        *md,
         "\nFrom hk = 3 to 20 samples the reversal rate falls on {fewer} of {} loops and the ISE \
          reduction falls on {worse} of {}: the paper's trade-off between wear and quality.\n",
         hk_effect.len(),
         hk_effect.len()
     );
 
-    md.push_str(
-        "## Where we differ, and why\n\n\
+    Ok(hk_effect)
+}
+
+/// Where this reproduction differs from the paper, and why (prose of the report's end).
+const WHERE_WE_DIFFER: &str = "## Where we differ, and why\n\n\
          - **Absolute ratios.** The ISE reduction depends strongly on the measurement noise \
            and disturbances, which the paper does not report: with little noise the knocker \
            lets the loop settle almost exactly and the ratio grows without bound. Our noise \
@@ -921,15 +954,4 @@ pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceErr
          - **PI discretisation and knocker sign estimation** are not specified in the paper \
            (ours: position form with the forward integral by default, `[controller] \
            integration` for backward or trapezoidal, see the study above; least-squares slope \
-           over 5 samples).\n",
-    );
-    Ok(Reproduction {
-        markdown: md,
-        conditions,
-        curves,
-        hk_effect,
-        table1: t1,
-        table2: t2,
-        cstr_best: best,
-    })
-}
+           over 5 samples).\n";
