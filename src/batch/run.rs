@@ -911,3 +911,51 @@ pub fn run(a: &BatchSettings, obs: &dyn Observer) -> Result<BatchSummary, BatchE
         out: a.out.clone(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Loop ids are safe directory names: separators and odd characters become `_`, the
+    /// extension and a leading `./` are dropped.
+    #[test]
+    fn loop_ids_are_safe_directory_names() {
+        assert_eq!(
+            loop_id(Path::new("./plant/unit 3/FC101.csv")),
+            "plant_unit_3_FC101"
+        );
+        assert_eq!(loop_id(Path::new("batch/cstr-d2.toml")), "batch_cstr-d2");
+        assert_eq!(loop_id(Path::new("a.b_c-d")), "a.b_c-d");
+    }
+
+    /// Summary cells with commas, quotes or newlines are quoted as CSV requires.
+    #[test]
+    fn summary_cells_are_quoted_when_needed() {
+        assert_eq!(csv_cell("ok"), "ok");
+        assert_eq!(csv_cell("a, b"), "\"a, b\"");
+        assert_eq!(csv_cell("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(csv_cell("two\nlines"), "\"two lines\"");
+    }
+
+    /// The resume key names every option that changes a result, and the version.
+    #[test]
+    fn the_options_key_changes_with_every_result_option() {
+        let base = BatchSettings::new(vec![], "out");
+        let k = options_key(&base);
+        assert!(k.starts_with(&format!("knockopt {}", env!("CARGO_PKG_VERSION"))));
+        let mut s = base.clone();
+        s.budget = Some(41);
+        assert_ne!(options_key(&s), k);
+        let mut s = base.clone();
+        s.costs.variability_per_hour = Some(10.0);
+        assert_ne!(options_key(&s), k);
+        let mut s = base.clone();
+        s.format = Format::Png;
+        assert_ne!(options_key(&s), k);
+        // Which loops run is not part of it.
+        let mut s = base.clone();
+        s.shard = Some((1, 2));
+        s.force = true;
+        assert_eq!(options_key(&s), k);
+    }
+}

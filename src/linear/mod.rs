@@ -241,3 +241,45 @@ impl Lti {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// K/(T s + 1) sampled by ZOH has the closed form `Phi = e^{-h/T}`, and the output
+    /// `C Gamma = K (1 - e^{-h/T})` one sample after a unit step.
+    #[test]
+    fn first_order_zoh_matches_its_closed_form() {
+        let (k, t, h) = (2.0, 5.0, 0.5);
+        let l = Lti::from_tf(&[k], &[t, 1.0], 0.0, h).unwrap();
+        assert_eq!(l.n, 1);
+        let a = (-h / t).exp();
+        assert!((l.phi[0] - a).abs() < 1e-12, "{}", l.phi[0]);
+        let step = l.c[0] * l.gamma_b[0];
+        assert!((step - k * (1.0 - a)).abs() < 1e-12, "{step}");
+        assert!(l.gamma_a.iter().all(|&g| g == 0.0));
+        assert_eq!((l.delay_samples, l.fractional), (0, false));
+        assert!((l.dc_gain - k).abs() < 1e-12);
+    }
+
+    /// A dead time of 2.3 samples is 2 whole samples plus a fractional part split between
+    /// the two input matrices (their sum is the undelayed input matrix).
+    #[test]
+    fn fractional_dead_time_splits_the_input_over_two_samples() {
+        let h = 0.5;
+        let plain = Lti::from_tf(&[1.0], &[4.0, 1.0], 0.0, h).unwrap();
+        let l = Lti::from_tf(&[1.0], &[4.0, 1.0], 2.3 * h, h).unwrap();
+        assert_eq!((l.delay_samples, l.fractional), (2, true));
+        let sum = l.gamma_a[0] + l.gamma_b[0];
+        assert!((sum - plain.gamma_b[0]).abs() < 1e-12, "{sum}");
+        assert!(l.gamma_a[0] > 0.0 && l.gamma_b[0] > 0.0);
+    }
+
+    /// An integrator is counted and has an infinite steady-state gain.
+    #[test]
+    fn integrators_are_counted() {
+        let l = Lti::from_tf(&[1.0], &[2.0, 1.0, 0.0], 0.0, 0.1).unwrap();
+        assert_eq!(l.integrators, 1);
+        assert!(l.dc_gain.is_infinite());
+    }
+}

@@ -678,3 +678,37 @@ fn samples_field(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Times become whole samples within a relative 1e-6; anything else names the reason.
+    #[test]
+    fn times_are_whole_samples_or_refused() {
+        assert_eq!(whole_samples(1.5, 0.5).unwrap(), 3);
+        assert_eq!(whole_samples(0.3, 0.1).unwrap(), 3); // 2.9999999999999996 samples
+        assert!(
+            whole_samples(0.25, 0.5)
+                .unwrap_err()
+                .0
+                .contains("whole multiple")
+        );
+        assert!(whole_samples(-1.0, 0.5).unwrap_err().0.contains(">= 0"));
+        assert!(whole_samples(f64::NAN, 0.5).is_err());
+        assert!(whole_samples(1e13, 1.0).unwrap_err().0.contains("too many"));
+    }
+
+    /// Every rejected field of a section is collected, in order, with its dotted path.
+    #[test]
+    fn the_checker_collects_every_issue() {
+        let mut c = Checker { issues: Vec::new() };
+        assert!(c.band("valve.d", 4.0));
+        assert!(!c.band("valve.d", 101.0));
+        assert!(!c.positive("timing.h", 0.0, "sampling time"));
+        assert!(!c.nonneg("noise.std", -1.0, "PV units"));
+        let fields: Vec<&str> = c.issues.iter().map(|i| i.field.as_str()).collect();
+        assert_eq!(fields, ["valve.d", "timing.h", "noise.std"]);
+        assert!(c.issues[0].message.contains("[0, 100]"));
+    }
+}

@@ -189,32 +189,31 @@ pub enum NoTune {
     },
 }
 
-/// Build the tuning problem from the data and its estimate.
-pub fn build_problem(
+/// The band to compensate: the stiction verdict's `d`, or why there is nothing to do.
+fn band_to_compensate(est: &Estimate) -> Result<f64, NoTune> {
+    match est.verdict {
+        Verdict::Stiction { d } => Ok(d),
+        Verdict::StictionBelowCutoff { d } => Err(NoTune::NoCompensation(format!(
+            "stiction band {d:.3}% is below the cutoff {}%: no compensation (the paper's logic switch)",
+            est.cutoff
+        ))),
+        Verdict::NoStiction => Err(NoTune::NoCompensation(
+            "no stiction detected: no compensation recommended".into(),
+        )),
+        Verdict::NoOscillation => Err(NoTune::NoCompensation(
+            "no regular oscillation in the data: no stiction verdict, no compensation".into(),
+        )),
+    }
+}
+
+/// The reduced process fitted from the data at the band `d` (sharpened by the fit when it
+/// is sharp): the process, the band used, and the assumptions made.
+fn fit_process(
     data: &LoopData,
     est: &Estimate,
-    o: &TuneOptions,
-) -> Result<TuneProblem, NoTune> {
-    let d = match est.verdict {
-        Verdict::Stiction { d } => d,
-        Verdict::StictionBelowCutoff { d } => {
-            return Err(NoTune::NoCompensation(format!(
-                "stiction band {d:.3}% is below the cutoff {}%: no compensation (the paper's logic switch)",
-                est.cutoff
-            )));
-        }
-        Verdict::NoStiction => {
-            return Err(NoTune::NoCompensation(
-                "no stiction detected: no compensation recommended".into(),
-            ));
-        }
-        Verdict::NoOscillation => {
-            return Err(NoTune::NoCompensation(
-                "no regular oscillation in the data: no stiction verdict, no compensation".into(),
-            ));
-        }
-    };
-    let mut assumptions = Vec::new();
+    d: f64,
+    assumptions: &mut Vec<String>,
+) -> Result<(ReducedProcess, f64), NoTune> {
     // The process is fitted as the simulator will use it: FOPTD (or an integrator) from the
     // eq 1 stem of the estimated band to the PV, delays up to a quarter of the period.
     let period_samples = est.error_oscillation.period.max(est.op_oscillation.period) / data.ts;
@@ -225,7 +224,6 @@ pub fn build_problem(
     };
     // Two stems of the band: eq 1 itself (start searched) and the tracking stem that does
     // not depend on the start; the better simulated-PV fit is kept.
-    let d_estimated = d;
     let mut d = d;
     let mut refined = None;
     if let Some((dd, p, m)) = refine_band(&data.op, &data.pv, data.ts, d, max_delay) {
@@ -266,7 +264,19 @@ pub fn build_problem(
         mse,
         crate::estimate::oscillation::std(&data.pv).powi(2)
     ));
-    let (pi, pi_identified) = match (o.kc, o.ti) {
+    Ok((proc, d))
+}
+
+/// The controller: as given (`kc` and `ti`), or identified from the data; whether it was
+/// identified. `d` is the band, for the heuristic-only outcome when no PI is found.
+fn controller(
+    data: &LoopData,
+    o: &TuneOptions,
+    d: f64,
+    proc: &ReducedProcess,
+    assumptions: &mut Vec<String>,
+) -> Result<(PiEstimate, bool), NoTune> {
+    Ok(match (o.kc, o.ti) {
         (Some(kc), Some(ti)) => {
             let action = o.action.unwrap_or(if proc.gain >= 0.0 {
                 Action::Reverse
@@ -330,7 +340,20 @@ pub fn build_problem(
                     .into(),
             ));
         }
-    };
+    })
+}
+
+/// Build the tuning problem from the data and its estimate.
+pub fn build_problem(
+    data: &LoopData,
+    est: &Estimate,
+    o: &TuneOptions,
+) -> Result<TuneProblem, NoTune> {
+    let d = band_to_compensate(est)?;
+    let mut assumptions = Vec::new();
+    let d_estimated = d;
+    let (proc, d) = fit_process(data, est, d, &mut assumptions)?;
+    let (pi, pi_identified) = controller(data, o, d, &proc, &mut assumptions)?;
     // Negative feedback needs the process gain sign to match the action.
     let loop_sign = proc.gain
         * match pi.action {
