@@ -41,6 +41,13 @@
 //! assert!(c.ise_reduction > 3.0);                    // quality: ISE_PI / ISE_knocker
 //! assert!(c.knocker.reversals > c.baseline.reversals); // ... bought with valve wear
 //! ```
+//!
+//! Each command of the `knockopt` binary is one library call on a settings struct
+//! ([`DataSettings`], [`OptimizeSettings`], [`TuneSettings`], [`BatchSettings`],
+//! [`MergeSettings`]); see README "Use as a library" and `examples/library.rs`. Modules are
+//! layered, lowest first: `error`, `fmt`, `linear` -> `output`, `problem` -> `sim` ->
+//! `metrics`, `heuristic` -> `estimate`, `optimize`, `sweep` -> `tune`, `reproduce` ->
+//! `batch`; nothing imports upward (`tests/layout.rs` checks it).
 #![warn(missing_docs)]
 
 pub mod batch;
@@ -58,5 +65,12 @@ pub mod sim;
 pub mod sweep;
 pub mod tune;
 
-pub use error::{ProblemError, SimError};
+pub use batch::{BatchSettings, MergeSettings};
+pub use error::{
+    BatchError, EstimateError, OptimizeError, ProblemError, SimError, TuneError, ValueError,
+};
+pub use estimate::workflow::DataSettings;
+pub use optimize::run::{OptimizeRun, OptimizeSettings};
 pub use problem::{KnockerSetting, LoopConfig, load};
+pub use sweep::{Grid, Sweep};
+pub use tune::{TuneSettings, Tuned};

@@ -23,7 +23,7 @@ pub const DEFAULT_MAX_MEMORY_MB: f64 = 4096.0;
 /// A batch study: which loops, where the results go, and the options every loop shares.
 #[derive(Debug, Clone)]
 pub struct BatchSettings {
-    /// Problem files (TOML), data CSVs (`t,sp,pv,op`: tuned as by [`crate::tune::run`]),
+    /// Problem files (TOML), data CSVs (`t,sp,pv,op`: tuned as by [`crate::tune::run()`]),
     /// manifest CSVs (a `file` column and optional per-loop options), and directories
     /// (walked for `*.toml`, `*.csv`).
     pub inputs: Vec<PathBuf>,

@@ -1,6 +1,6 @@
 //! `knockopt tune DATA.csv --loop-type T`: estimate stiction from plant data, build the loop
 //! problem from the estimate, and search the Pareto front for a wear-aware setting
-//! ([`knockopt::tune::run`]).
+//! ([`knockopt::tune::run()`]).
 
 use std::path::PathBuf;
 

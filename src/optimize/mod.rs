@@ -8,6 +8,8 @@
 pub mod figure;
 pub mod objective;
 pub mod pareto;
+pub mod pick;
+pub mod report;
 pub mod run;
 pub mod search;
 pub mod subproblem;
