@@ -78,7 +78,7 @@ impl BatchSettings {
             .into());
         }
         if let Some((k, n)) = self.shard
-            && (n == 0 || k == 0 || k > n)
+            && !shard_valid(k, n)
         {
             return Err(
                 ValueError::new("shard", format!("K/N needs 1 <= K <= N, got {k}/{n}")).into(),
@@ -142,6 +142,11 @@ impl std::fmt::Display for BatchSummary {
     }
 }
 
+/// Whether shard K of N exists: 1 <= K <= N.
+fn shard_valid(k: usize, n: usize) -> bool {
+    (1..=n).contains(&k)
+}
+
 /// Parse a shard `K/N` (1 <= K <= N).
 pub fn parse_shard(s: &str) -> Result<(usize, usize), ValueError> {
     let bad = || {
@@ -153,7 +158,7 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), ValueError> {
     let (k, n) = s.split_once('/').ok_or_else(bad)?;
     let k: usize = k.trim().parse().map_err(|_| bad())?;
     let n: usize = n.trim().parse().map_err(|_| bad())?;
-    if n == 0 || k == 0 || k > n {
+    if !shard_valid(k, n) {
         return Err(bad());
     }
     Ok((k, n))

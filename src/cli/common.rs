@@ -269,8 +269,8 @@ pub fn estimate_error(e: knockopt::error::EstimateError) -> String {
 }
 
 /// The note printed when only the end of a long window is analysed.
-pub fn truncation_note(file: &Path, r: &knockopt::estimate::workflow::Estimated, max: usize) {
-    if let Some(n) = r.truncated_from {
+pub fn truncation_note(file: &Path, truncated_from: Option<usize>, max: usize) {
+    if let Some(n) = truncated_from {
         eprintln!(
             "note: {}: {n} samples; analysing the last {max} (--max-samples)",
             file.display()

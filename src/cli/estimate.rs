@@ -26,7 +26,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<(), String> {
     let s = a.data.settings()?;
     let r = s.run().map_err(estimate_error)?;
-    truncation_note(&s.file, &r, s.max_samples);
+    truncation_note(&s.file, r.truncated_from, s.max_samples);
     print!("{}", describe(&s.file, &r.data, &r.estimate));
     if let Some(p) = &a.json {
         r.write_json(&s.file, p).map_err(|e| e.to_string())?;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use knockopt::tune::TuneSettings;
 
-use super::common::{ActionArg, CostArgs, DataArgs, PlotFormat, flag, tune_error};
+use super::common::{ActionArg, CostArgs, DataArgs, PlotFormat, flag, truncation_note, tune_error};
 
 /// Arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -52,13 +52,7 @@ pub fn run(a: Args) -> Result<(), String> {
         format: a.format.into(),
     };
     let t = knockopt::tune::run(&s).map_err(tune_error)?;
-    if let Some(n) = t.truncated_from {
-        eprintln!(
-            "note: {}: {n} samples; analysing the last {} (--max-samples)",
-            s.data.file.display(),
-            s.data.max_samples
-        );
-    }
+    truncation_note(&s.data.file, t.truncated_from, s.data.max_samples);
     print!("{t}");
     println!(
         "wrote report.md, tune.json and plots in {}",

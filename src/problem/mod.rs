@@ -283,7 +283,7 @@ pub struct KnockerSetting {
 impl KnockerSetting {
     /// Check a setting: finite `a` in `[0, 100]` (% of span), `1 <= tau < hk`.
     pub fn new(a: f64, tau: u32, hk: u32) -> Result<Self, ValueError> {
-        if !a.is_finite() || !(0.0..=100.0).contains(&a) {
+        if !Self::amplitude_valid(a) {
             return Err(ValueError::new(
                 "a",
                 format!(
@@ -306,6 +306,12 @@ impl KnockerSetting {
             ));
         }
         Ok(KnockerSetting { a, tau, hk })
+    }
+
+    /// Whether `a` is an amplitude [`KnockerSetting::new`] accepts: finite, in [0, 100] %
+    /// of span.
+    pub fn amplitude_valid(a: f64) -> bool {
+        a.is_finite() && (0.0..=100.0).contains(&a)
     }
 
     /// Pulse energy `a * tau` in % x time units.

@@ -27,7 +27,7 @@ impl Grid {
     /// proportional to the valid settings (plus sorting), not to all combinations, so a grid
     /// whose [`Grid::count_valid`] passed the limits is built quickly however long its lists.
     pub fn settings(&self) -> (Vec<KnockerSetting>, usize) {
-        if !self.a.iter().any(|&a| amplitude_valid(a)) {
+        if !self.a.iter().any(|&a| KnockerSetting::amplitude_valid(a)) {
             // Nothing valid; the per-tau lists below would otherwise be built for nothing.
             return (Vec::new(), self.len());
         }
@@ -52,7 +52,11 @@ impl Grid {
             .filter(|(_, hks)| !hks.is_empty())
             .collect();
         let mut v = Vec::new();
-        for &a in self.a.iter().filter(|&&a| amplitude_valid(a)) {
+        for &a in self
+            .a
+            .iter()
+            .filter(|&&a| KnockerSetting::amplitude_valid(a))
+        {
             for (tau, hks) in &valid_hk {
                 for &hk in hks {
                     if let Ok(s) = KnockerSetting::new(a, *tau, hk) {
@@ -85,18 +89,18 @@ impl Grid {
             .filter(|&&t| t >= 1)
             .map(|&t| (hk.len() - hk.partition_point(|&h| h <= t)) as u128)
             .sum();
-        per_a * self.a.iter().filter(|&&a| amplitude_valid(a)).count() as u128
+        per_a
+            * self
+                .a
+                .iter()
+                .filter(|&&a| KnockerSetting::amplitude_valid(a))
+                .count() as u128
     }
 
     /// True when a dimension is empty.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-}
-
-/// The amplitude range [`KnockerSetting::new`] accepts: finite, in [0, 100] % of span.
-fn amplitude_valid(a: f64) -> bool {
-    a.is_finite() && (0.0..=100.0).contains(&a)
 }
 
 /// Most seeds a seed list may select.
