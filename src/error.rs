@@ -246,6 +246,26 @@ pub enum TuneError {
     Output(#[from] OutputError),
 }
 
+/// The demo could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// A setting out of range.
+    #[error(transparent)]
+    Value(#[from] ValueError),
+    /// The bundled plant did not load (a bug if it happens).
+    #[error(transparent)]
+    Problem(#[from] ProblemError),
+    /// The plant-data or true-loop simulation failed.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The plant data could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The tuning failed.
+    #[error(transparent)]
+    Tune(#[from] TuneError),
+}
+
 /// A batch (or a merge of batch shards) that could not run. Errors of single loops are not
 /// batch errors: they become the loop's row.
 #[derive(Debug, thiserror::Error)]

@@ -122,6 +122,43 @@ fn broken_loop_gets_an_error_row_and_the_rest_finish() {
     );
 }
 
+/// The keys of a loop's completion record and the folder it names, after checking that the
+/// folder holds the run's own `result.json`.
+fn completion(loop_dir: &Path) -> (Vec<String>, String) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(loop_dir.join("result.json")).unwrap())
+            .unwrap();
+    let files = v["files"].as_str().unwrap().to_string();
+    let own: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(loop_dir.join(&files).join("result.json")).unwrap(),
+    )
+    .unwrap();
+    // The optimisation's own record, as `optimize` writes it.
+    for k in [
+        "problem",
+        "optimizer",
+        "search",
+        "validation",
+        "rule",
+        "accounting",
+    ] {
+        assert!(!own[k].is_null(), "{files}/result.json has no {k}");
+    }
+    let mut keys: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+    keys.sort();
+    (keys, files)
+}
+
+/// One completion layout for problem and data loops.
+const COMPLETION_KEYS: &[&str] = &[
+    "complete",
+    "files",
+    "options",
+    "problem_hash",
+    "row",
+    "software",
+];
+
 #[test]
 fn rerun_skips_complete_loops_and_redoes_missing_ones() {
     let d = tempfile::tempdir().unwrap();
@@ -129,6 +166,14 @@ fn rerun_skips_complete_loops_and_redoes_missing_ones() {
     let out = d.path().join("out");
     lib_batch(&inp, &out, |_| {}).unwrap();
     let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let (keys, files) = completion(&out.join("loops/in_level-integrating-d3"));
+    assert_eq!(
+        (keys, files.as_str()),
+        (
+            COMPLETION_KEYS.iter().map(|k| k.to_string()).collect(),
+            "optimize"
+        )
+    );
     // As if killed before one loop finished: its completion marker is missing and a
     // temporary file is left over.
     // A loop that succeeded (named, so the broken loop, which has no result, is never picked).
@@ -323,6 +368,14 @@ fn data_csvs_and_a_manifest_are_tuned_and_a_broken_csv_is_reported() {
     }
     assert!(row("in_manifest.level,").contains("data (level)"));
     assert!(out.join("loops/in_manifest.level/tune/report.md").is_file());
+    let (keys, files) = completion(&out.join("loops/in_manifest.level"));
+    assert_eq!(
+        (keys, files.as_str()),
+        (
+            COMPLETION_KEYS.iter().map(|k| k.to_string()).collect(),
+            "tune"
+        )
+    );
     // A rerun redoes only the broken loop.
     let (ok, so, _) = batch(&inp, &out, &["--budget", "100"]);
     assert!(

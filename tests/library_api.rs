@@ -62,10 +62,10 @@ fn tune_settings_defaults_and_checks() {
 
 #[test]
 fn batch_settings_checks_and_shards() {
-    let ok = BatchSettings::new(vec![], "out");
+    let ok = BatchSettings::new(vec!["in".into()], "out");
     assert!(ok.check().is_ok());
     let e = |edit: fn(&mut BatchSettings)| {
-        let mut s = BatchSettings::new(vec![], "out");
+        let mut s = BatchSettings::new(vec!["in".into()], "out");
         edit(&mut s);
         s.check().unwrap_err().to_string()
     };
@@ -100,5 +100,36 @@ fn text_values_parse_or_name_their_field() {
             .unwrap_err()
             .message
             .contains("at most 10000")
+    );
+}
+
+#[test]
+fn default_settings_name_what_is_missing() {
+    // Every workflow's settings have a Default; what has no sensible default (the input)
+    // is refused by check() with its field.
+    assert_eq!(field(DataSettings::default().check()), "file");
+    assert_eq!(field(TuneSettings::default().check()), "file");
+    let t = TuneSettings::default();
+    assert_eq!(t.data, DataSettings::default());
+    assert_eq!(t.budget, knockopt::tune::run::DEFAULT_BUDGET);
+    match BatchSettings::default().check() {
+        Err(knockopt::error::BatchError::Value(v)) => assert_eq!(v.field, "inputs"),
+        r => panic!("{r:?}"),
+    }
+    match knockopt::batch::merge(&knockopt::batch::MergeSettings::default()) {
+        Err(knockopt::error::BatchError::Value(v)) => assert_eq!(v.field, "dirs"),
+        r => panic!("{r:?}"),
+    }
+    let d = knockopt::tune::DemoSettings::default();
+    assert_eq!((d.out.to_str(), d.budget), (Some("knockopt-demo"), 300));
+    let e = knockopt::tune::DemoSettings {
+        out: "".into(),
+        ..d
+    }
+    .check()
+    .unwrap_err();
+    assert!(
+        matches!(e, knockopt::error::DemoError::Value(ref v) if v.field == "out"),
+        "{e}"
     );
 }

@@ -1,5 +1,7 @@
 //! The reproduction at reduced size: the paper's qualitative claims that our model supports.
 
+mod common;
+
 use std::path::Path;
 
 use knockopt::reproduce::{Options, reproduce};
@@ -135,4 +137,42 @@ fn a_longer_scored_window_lengthens_the_run_after_the_settling_time() {
         "{text}"
     );
     assert!(text.contains("| level-pilot-plant-d4 | 0.15 (bundled) | 4250 s |"));
+}
+
+/// Issue 18's level setup (noise 0.01, set point 1 above the operating point from t = 0,
+/// knocker on from t = 0, 10,000 s scored after 1,000 s, tau = 2h, hk = 5h, seeds 0..10)
+/// against the values an independent implementation of the same loop reported with the
+/// issue. The chaotic a/d = 0.9 point is left out (81 here, 104 there).
+#[test]
+fn level_loop_at_low_noise_matches_an_independent_implementation() {
+    use knockopt::sweep::{Grid, run};
+    let cfg = common::load_with("level-d4.toml", |p| {
+        p.timing.duration = 10_000.0;
+        p.timing.knocker_on = 0.0;
+        p.timing.settle = 1_000.0;
+        let sp = p.setpoint.as_mut().unwrap();
+        sp.steps = vec![knockopt::problem::RawSetpointStep {
+            t: 0.0,
+            value: 51.0,
+        }];
+        p.noise.as_mut().unwrap().std = 0.01;
+    });
+    let d = cfg.knocker.d_estimate;
+    let rel = [0.4, 0.45, 0.5, 0.55, 0.6, 1.0, 2.0];
+    let independent = [20.3, 53.0, 203.0, 168.0, 141.0, 764.0, 39.0];
+    let grid = Grid {
+        a: rel.iter().map(|r| r * d).collect(),
+        tau: vec![2],
+        hk: vec![5],
+    };
+    let seeds: Vec<u64> = (0..10).collect();
+    let sw = run(&cfg, &grid, &seeds, &|| {}).unwrap();
+    for ((r, want), p) in rel.iter().zip(independent).zip(&sw.points) {
+        let got = p.ise_reduction;
+        let dev = (got / want - 1.0).abs();
+        assert!(dev < 0.06, "a/d = {r}: {got:.1} here, {want} independent");
+    }
+    // The maximum near d/2 is there: 0.5 beats both neighbours.
+    let v: Vec<f64> = sw.points.iter().map(|p| p.ise_reduction).collect();
+    assert!(v[2] > v[1] && v[2] > v[3], "{v:?}");
 }

@@ -7,9 +7,11 @@ use std::path::{Path, PathBuf};
 use super::run::{empty_row, mark_output, write_summary};
 use super::{HEADER, Row, row_from_json};
 use crate::error::BatchError;
+use crate::error::ValueError;
 use crate::output::plot::Format;
 
-/// What to merge and where.
+/// What to merge and where. `Default`: no directories yet (refused by [`merge`]), output
+/// `merged`, SVG.
 #[derive(Debug, Clone)]
 pub struct MergeSettings {
     /// Batch output directories (shards) to combine.
@@ -18,6 +20,16 @@ pub struct MergeSettings {
     pub out: PathBuf,
     /// Format of the plot.
     pub format: Format,
+}
+
+impl Default for MergeSettings {
+    fn default() -> Self {
+        MergeSettings {
+            dirs: Vec::new(),
+            out: PathBuf::from("merged"),
+            format: Format::Svg,
+        }
+    }
 }
 
 /// What a merge did.
@@ -136,6 +148,11 @@ fn summary_kind(name: &str) -> Option<Option<(usize, usize)>> {
 
 /// Merge the summaries under `a.dirs` into `a.out`.
 pub fn merge(a: &MergeSettings) -> Result<MergeSummary, BatchError> {
+    if a.dirs.is_empty() {
+        return Err(
+            ValueError::new("dirs", "none given (batch output directories to merge)").into(),
+        );
+    }
     let mut rows: Vec<Merged> = Vec::new();
     let mut warnings = Vec::new();
     // Shards seen: (K, N) -> the summary holding it.

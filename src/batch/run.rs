@@ -27,7 +27,8 @@ pub struct BatchSettings {
     /// manifest CSVs (a `file` column and optional per-loop options), and directories
     /// (walked for `*.toml`, `*.csv`).
     pub inputs: Vec<PathBuf>,
-    /// Output directory: `loops/<id>/{result.json, front.csv}`, the summary and its plot.
+    /// Output directory: `loops/<id>/result.json` (the completion record) with the run's files
+    /// in `loops/<id>/optimize/` or `loops/<id>/tune/`, the summary and its plot.
     pub out: PathBuf,
     /// Evaluation budget per loop (None: each problem's `[optimize]` budget, else 500; 300
     /// for data loops).
@@ -44,6 +45,13 @@ pub struct BatchSettings {
     pub force: bool,
     /// Format of the plots.
     pub format: Format,
+}
+
+impl Default for BatchSettings {
+    /// No inputs yet (`check` refuses an empty list), output `batch-out`.
+    fn default() -> Self {
+        BatchSettings::new(Vec::new(), "batch-out")
+    }
 }
 
 impl BatchSettings {
@@ -64,6 +72,13 @@ impl BatchSettings {
 
     /// Check the options (costs, time limit, shard, memory limit) before any loop runs.
     pub fn check(&self) -> Result<(), BatchError> {
+        if self.inputs.is_empty() {
+            return Err(ValueError::new(
+                "inputs",
+                "none given (problem files, data CSVs, manifests or directories)",
+            )
+            .into());
+        }
         crate::optimize::run::check_costs(&self.costs)?;
         if let Some(t) = self.time_limit
             && (!t.is_finite() || t <= 0.0 || t > crate::optimize::run::MAX_TIME_LIMIT)
@@ -473,56 +488,20 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &BatchSettings) -> Row {
         row.cost_per_hour = Some(run.hourly_cost(k));
     }
     row.basis = run.basis();
-    let oc = &run.optimizer;
-    #[derive(serde::Serialize)]
-    struct Out<'a> {
-        complete: bool,
-        problem_hash: String,
-        options: &'a str,
-        software: String,
-        row: &'a Row,
-        optimizer: &'a crate::optimize::OptimizeConfig,
-        scenarios: usize,
-        validation_scenarios: usize,
-        front: Vec<&'a crate::optimize::validate::Candidate>,
-        hypervolume: f64,
-        validation_hypervolume: f64,
-    }
-    let front: Vec<_> = v.front.iter().map(|&k| &v.candidates[k]).collect();
-    let options = options_key(a);
     row.status = "ok".into();
+    let options = options_key(a);
     let res = std::fs::create_dir_all(dir)
         .map_err(|e| format!("{}: cannot create: {e}", dir.display()))
         .and_then(|_| {
-            // The run's own files (the same layout as `optimize` and as a data loop's
-            // `tune/`): front.csv, evaluations.csv, result.json, front plot.
-            run.write_dir(&dir.join("optimize"), a.format)
+            // The run's own files, the same layout as `optimize` writes (a data loop's are
+            // in `tune/`): front.csv, evaluations.csv, result.json, front plot.
+            run.write_dir(&dir.join(PROBLEM_RUN_DIR), a.format)
                 .map(|_| ())
                 .map_err(|e| e.to_string())
         })
         .and_then(|_| {
-            write_atomic(&dir.join("front.csv"), run.front_csv().as_bytes())
-                .map_err(|e| e.to_string())
-        })
-        .and_then(|_| {
-            // result.json last: its presence marks the loop complete.
-            write_json(
-                &dir.join("result.json"),
-                &Out {
-                    complete: true,
-                    problem_hash: input_hash(file, None, &options).unwrap_or_default(),
-                    options: &options,
-                    software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
-                    row: &row,
-                    optimizer: oc,
-                    scenarios: run.training.len(),
-                    validation_scenarios: v.scenarios.len(),
-                    front,
-                    hypervolume: run.search.hypervolume,
-                    validation_hypervolume: v.hypervolume,
-                },
-            )
-            .map_err(|e| e.to_string())
+            // The completion record last: its presence marks the loop complete.
+            write_completion(dir, file, None, &options, &row, PROBLEM_RUN_DIR)
         });
     if let Err(e) = res {
         row.status = format!("error: {e}");
@@ -605,29 +584,53 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &BatchSett
         row.cost_per_hour = Some(cost.hourly(p.reversals_per_hour, p.ise_ratio));
     }
     row.status = "ok".into();
+    let options = options_key(a);
+    let res = write_completion(dir, file, Some(job), &options, &row, DATA_RUN_DIR);
+    if let Err(e) = res {
+        row.status = format!("error: {e}");
+    }
+    row
+}
+
+/// Where a problem loop's run writes its files, under `loops/<id>/`.
+const PROBLEM_RUN_DIR: &str = "optimize";
+/// Where a data loop's tuning writes its files, under `loops/<id>/`.
+const DATA_RUN_DIR: &str = "tune";
+
+/// `loops/<id>/result.json`, one layout for problem and data loops: the completion marker
+/// (`complete`, the input hash and options key it was made under, the software), the
+/// summary row, and `files`, the folder holding the run's own result (`optimize/` or
+/// `tune/`, the layout `optimize` and `tune` write). The optimisation itself is recorded
+/// once, in that folder's `result.json`.
+fn write_completion(
+    dir: &Path,
+    file: &Path,
+    job: Option<&DataJob>,
+    options: &str,
+    row: &Row,
+    files: &str,
+) -> Result<(), String> {
     #[derive(serde::Serialize)]
-    struct Out<'a> {
+    struct Completion<'a> {
         complete: bool,
         problem_hash: String,
         options: &'a str,
         software: String,
         row: &'a Row,
+        files: &'a str,
     }
-    let options = options_key(a);
-    let res = write_json(
+    write_json(
         &dir.join("result.json"),
-        &Out {
+        &Completion {
             complete: true,
-            problem_hash: input_hash(file, Some(job), &options).unwrap_or_default(),
-            options: &options,
+            problem_hash: input_hash(file, job, options).unwrap_or_default(),
+            options,
             software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
-            row: &row,
+            row,
+            files,
         },
-    );
-    if let Err(e) = res {
-        row.status = format!("error: {e}");
-    }
-    row
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// Fault injection for the reliability tests: `KNOCKOPT_FAULT_PANIC=<loop id>` makes that

@@ -67,6 +67,13 @@ pub struct DataSettings {
     pub duplicate_times: DuplicateTimes,
 }
 
+impl Default for DataSettings {
+    /// The defaults with no file yet (`check` refuses an empty `file`).
+    fn default() -> Self {
+        DataSettings::new(PathBuf::new())
+    }
+}
+
 impl DataSettings {
     /// The defaults for `file`.
     pub fn new(file: impl Into<PathBuf>) -> Self {
@@ -90,6 +97,12 @@ impl DataSettings {
     /// Check the settings that are not about the file's content (the loader checks `ts`,
     /// `from`, `to`, `op_scale` and the columns against the file).
     pub fn check(&self) -> Result<(), ValueError> {
+        if self.file.as_os_str().is_empty() {
+            return Err(ValueError::new(
+                "file",
+                "no data file given (a CSV with time, set point, PV and OP columns)",
+            ));
+        }
         if !(self.cutoff.is_finite() && self.cutoff >= 0.0) {
             return Err(ValueError::new(
                 "cutoff",

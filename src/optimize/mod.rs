@@ -12,6 +12,7 @@ pub mod pick;
 pub mod report;
 pub mod run;
 pub mod search;
+pub mod settings;
 pub mod subproblem;
 pub mod validate;
 pub mod window;

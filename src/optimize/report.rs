@@ -217,7 +217,7 @@ impl fmt::Display for OptimizeRun {
         if shown.len() < n {
             writeln!(
                 f,
-                "... {} of {} validated front members shown (--full for all; front.csv has every one)",
+                "... {} of {} validated front members shown (all with OptimizeRun::full, --full on the command line; front.csv has every one)",
                 shown.len(),
                 n
             )?;
@@ -311,7 +311,7 @@ impl fmt::Display for OptimizeRun {
             Rule::CostWeightedPick => writeln!(f, "recommended: the cost-weighted pick")?,
             Rule::Knee => writeln!(
                 f,
-                "recommended: the knee (no --variability-cost or --reversal-budget given; give the value of quality to trade it against wear)"
+                "recommended: the knee (no value of quality given: Costs::variability_per_hour or max_reversals_per_hour, --variability-cost or --reversal-budget on the command line; give it to trade quality against wear)"
             )?,
         }
         Ok(())

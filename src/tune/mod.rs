@@ -6,8 +6,10 @@
 //! Every step that is an assumption about the plant is recorded in
 //! [`TuneProblem::assumptions`] and printed with the result.
 
+pub mod demo;
 pub mod run;
 
+pub use demo::{Demo, DemoSettings};
 pub use run::{Setting, TuneSettings, Tuned, run};
 
 use serde::Serialize;

@@ -47,11 +47,11 @@ pub struct TuneSettings {
     pub format: Format,
 }
 
-impl TuneSettings {
-    /// The defaults for a data file.
-    pub fn new(file: impl Into<PathBuf>) -> Self {
+impl Default for TuneSettings {
+    /// The defaults with no file yet (`check` refuses an empty data file).
+    fn default() -> Self {
         TuneSettings {
-            data: DataSettings::new(file),
+            data: DataSettings::default(),
             kc: None,
             ti: None,
             action: None,
@@ -60,6 +60,16 @@ impl TuneSettings {
             costs: Costs::default(),
             out: PathBuf::from("tune-out"),
             format: Format::Svg,
+        }
+    }
+}
+
+impl TuneSettings {
+    /// The defaults for a data file.
+    pub fn new(file: impl Into<PathBuf>) -> Self {
+        TuneSettings {
+            data: DataSettings::new(file),
+            ..TuneSettings::default()
         }
     }
 
