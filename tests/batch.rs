@@ -219,12 +219,27 @@ fn killed_batch_leaves_no_partial_result_and_resumes() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    // Killed once it holds the lock, i.e. mid-batch (the run takes seconds).
+    // Killed mid-batch: it holds the lock and at least one loop is complete (so the rerun
+    // must resume, not just start again; the run takes seconds).
     let lock = out.join(".knockopt-batch.lock");
+    let complete = || {
+        std::fs::read_dir(out.join("loops"))
+            .into_iter()
+            .flatten()
+            .filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.path().join("result.json").is_file())
+            })
+            .count()
+    };
     let t0 = std::time::Instant::now();
-    while !std::fs::read_to_string(&lock).is_ok_and(|t| t.contains("process ")) {
-        assert!(t0.elapsed().as_secs() < 60, "the batch never took its lock");
-        std::thread::sleep(std::time::Duration::from_millis(5));
+    while !(std::fs::read_to_string(&lock).is_ok_and(|t| t.contains("process ")) && complete() > 0)
+    {
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "the batch never completed a loop"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
     }
     child.kill().unwrap();
     child.wait().unwrap();
@@ -241,7 +256,10 @@ fn killed_batch_leaves_no_partial_result_and_resumes() {
             done += 1;
         }
     }
-    assert!(done < 8, "all loops finished before the kill: {done}");
+    assert!(
+        (1..8).contains(&done),
+        "killed with {done} of 8 loops complete: the test needs some done and some not"
+    );
     // The rerun takes the lock over (the kernel released it with the process) and resumes.
     let (ok, s, e) = batch(&inp, &out, &["--budget", "400"]);
     assert!(ok, "{e}");

@@ -102,6 +102,21 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
         "{p}"
     );
     assert!(p["dead_time"].as_f64().unwrap() <= 2.0, "{p}");
+    // The loop that is optimised (problem.toml) is that identified loop: the process, the
+    // band and the PI as reported, not some other.
+    let built = knockopt::problem::ProblemFile::read(&out_dir.join("problem.toml")).unwrap();
+    match &built.process {
+        knockopt::problem::RawProcess::Lti { num, den, .. } => {
+            assert_eq!(num.as_slice(), [k], "{num:?} vs {p}");
+            assert_eq!(den.as_slice(), [tc, 1.0], "{den:?} vs {p}");
+        }
+        other => panic!("built process {other:?}"),
+    }
+    assert_eq!(built.controller.kc, pi["kc"].as_f64().unwrap());
+    match built.valve {
+        knockopt::problem::RawValve::OneParameter { d } => assert_eq!(d, band),
+        other => panic!("built valve {other:?}"),
+    }
     // Every setting reported, with the files beside it.
     for f in [
         "report.md",

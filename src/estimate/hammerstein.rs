@@ -16,7 +16,7 @@ pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
 
 /// Eq 1 from the initial stem position `x0` (unknown in recorded data: the stem may sit
 /// anywhere within the band around the first OP value).
-pub fn stem_from(op: &[f64], d: f64, x0: f64) -> Vec<f64> {
+pub(crate) fn stem_from(op: &[f64], d: f64, x0: f64) -> Vec<f64> {
     let mut x = x0;
     op.iter()
         .map(|&u| {
@@ -293,20 +293,7 @@ impl<'a> FitData<'a> {
         self.fit_below(m, None, buf, f64::INFINITY)
     }
 
-    /// Simulation MSE of the ARX of fixed orders `(na, nb, nk)` for stem model `m`
-    /// (infinity if not admissible or the stem never moves).
-    pub fn fit_orders(
-        &self,
-        m: StemModel,
-        na: usize,
-        nb: usize,
-        nk: usize,
-        buf: &mut [f64],
-    ) -> f64 {
-        self.fit_below(m, Some((na, nb, nk)), buf, f64::INFINITY)
-    }
-
-    /// [`Self::fit`] (orders None) or [`Self::fit_orders`], but infinity as soon as the
+    /// [`Self::fit`] (orders None) or the ARX of fixed orders `(na, nb, nk)`, but infinity as soon as the
     /// simulation's running squared error shows the MSE exceeds `limit` (the exact MSE
     /// when it does not).
     fn fit_below(
@@ -337,10 +324,10 @@ impl<'a> FitData<'a> {
     }
 
     /// The best of the initial valve `states` by the MSE of `stem(state)`, with the linear
-    /// orders `(na, nb, nk)` ([`Self::fit_orders`]) or, for None, orders chosen by AIC
+    /// orders `(na, nb, nk)` or, for None, orders chosen by AIC
     /// ([`Self::fit`]). The first of equal minima; `(infinity, default)` when none fits.
     /// A state's simulation stops once it is certain to be worse than the best so far.
-    pub fn best_start<S: Copy>(
+    pub(crate) fn best_start<S: Copy>(
         &self,
         states: impl IntoIterator<Item = S>,
         default: S,
@@ -470,11 +457,11 @@ pub fn is_stiction(d: f64, mse: f64, mse_linear: f64) -> bool {
 }
 
 /// Points of the fine eq 1 scan over `(0, 0.95]` of the OP range.
-pub const SHARP_POINTS: usize = 2000;
+pub(crate) const SHARP_POINTS: usize = 2000;
 
 /// A fine-scan optimum counts as sharp when its MSE is at most this share of the scan's
 /// median.
-pub const SHARP_RATIO: f64 = 0.2;
+pub(crate) const SHARP_RATIO: f64 = 0.2;
 
 /// Result of [`sharp_scan`].
 #[derive(Debug, Clone, Serialize)]

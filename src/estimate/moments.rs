@@ -10,11 +10,11 @@
 //! extended estimate, each formerly 18 ARX fits of two passes each.
 
 /// Largest AR order of the grid.
-pub const NA_MAX: usize = 3;
+pub(crate) const NA_MAX: usize = 3;
 /// Largest number of input coefficients of the grid.
-pub const NB_MAX: usize = 2;
+pub(crate) const NB_MAX: usize = 2;
 /// Most input delays of the grid (each adds lags `nk` and `nk + 1`).
-pub const NK_MAX_COUNT: usize = 9;
+pub(crate) const NK_MAX_COUNT: usize = 9;
 const LAGS_MAX: usize = 2 * NK_MAX_COUNT;
 const P_MAX: usize = NA_MAX + NB_MAX + 1;
 
@@ -127,7 +127,7 @@ impl PvMoments {
 
     /// The same with the range starting at `k0` (at least `max nk + NB_MAX` and
     /// `NA_MAX + 1`, so that every lagged index exists).
-    pub fn with_range(y: &[f64], nks: &[usize], k0: usize) -> Option<Self> {
+    pub(crate) fn with_range(y: &[f64], nks: &[usize], k0: usize) -> Option<Self> {
         if nks.is_empty() || nks.len() > NK_MAX_COUNT {
             return None;
         }
@@ -311,7 +311,7 @@ fn cholesky_solve(g: &[[f64; P_MAX]; P_MAX], r: &[f64; P_MAX], p: usize) -> Opti
 }
 
 /// First sample an ARX of orders `(na, nb, nk)` can be simulated from.
-pub fn sim_start(na: usize, nb: usize, nk: usize) -> usize {
+pub(crate) fn sim_start(na: usize, nb: usize, nk: usize) -> usize {
     na.max(nk + nb - 1) + 1
 }
 

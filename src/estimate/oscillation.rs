@@ -54,7 +54,7 @@ pub struct Oscillation {
 
 /// Dominant period (samples) from the autocorrelation: the lag of its largest peak after
 /// its first zero crossing (None for no such peak). Lags up to `n / 2`.
-pub fn acf_period(x: &[f64]) -> Option<usize> {
+pub(crate) fn acf_period(x: &[f64]) -> Option<usize> {
     let n = x.len();
     let m = mean(x);
     let y: Vec<f64> = x.iter().map(|v| v - m).collect();

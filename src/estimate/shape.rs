@@ -90,7 +90,7 @@ impl LoopType {
     }
 
     /// The sticky (OP, PV) patterns of Table 3 for this loop type.
-    pub fn sticky_patterns(self) -> Vec<(Shape, Shape)> {
+    pub(crate) fn sticky_patterns(self) -> Vec<(Shape, Shape)> {
         use Shape::*;
         let flow = vec![(TriangularSharp, Square), (Rectangular, Rectangular)];
         let slow = vec![(TriangularSmooth, Sinusoidal)];
@@ -152,7 +152,7 @@ pub fn template(shape: Shape, n: usize) -> Vec<f64> {
 }
 
 /// Remove the mean and scale to unit peak magnitude.
-pub fn normalize(v: &[f64]) -> Vec<f64> {
+pub(crate) fn normalize(v: &[f64]) -> Vec<f64> {
     let m = mean(v);
     let c: Vec<f64> = v.iter().map(|x| x - m).collect();
     let a = c.iter().fold(0.0f64, |s, x| s.max(x.abs()));

@@ -32,7 +32,7 @@ pub const SUPPORT_RATIO: f64 = 0.8;
 
 /// Coarse-grid candidates (best by the eq 1 optimum's linear orders) rescored with orders
 /// chosen by AIC.
-pub const TOP: usize = 96;
+pub(crate) const TOP: usize = 96;
 
 /// Smallest relative difference `|d_up - d_down| / max` reported as asymmetric.
 pub const ASYMMETRY_MIN: f64 = 0.05;
@@ -141,7 +141,7 @@ fn top_by(pts: &[(f64, f64)], n: usize, f: impl Fn(f64, f64) -> f64 + Sync) -> V
 }
 
 /// Candidates refined on a fine grid: the best of the coarse grid after rescoring.
-pub const REFINE: usize = 4;
+pub(crate) const REFINE: usize = 4;
 
 /// Points `(c1 + i s1, c2 + k s2)` for `i, k` in `-4..=4`.
 fn around(c1: f64, s1: f64, c2: f64, s2: f64) -> Vec<(f64, f64)> {

@@ -2,7 +2,7 @@
 
 /// The Pareto front of a search: ISE ratio against reversal rate (colour = pulse energy)
 /// with the baselines marked, and its two projections on the energy axis.
-pub fn front_figure(
+pub(crate) fn front_figure(
     r: &crate::optimize::search::SearchResult,
     loop_name: &str,
     unit: &str,

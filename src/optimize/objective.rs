@@ -164,7 +164,7 @@ impl Evaluator {
     }
 
     /// Score `s` on scenario `i` alone.
-    pub fn run_one(&self, i: usize, s: KnockerSetting) -> Result<Metrics, ScenarioError> {
+    pub(crate) fn run_one(&self, i: usize, s: KnockerSetting) -> Result<Metrics, ScenarioError> {
         let sc = &self.scenarios[i];
         sc.prepared
             .run(Some(s))
@@ -269,7 +269,7 @@ pub(crate) const INFEASIBLE: f64 = 1e6;
 
 impl Chebyshev {
     /// Transformed objective vector.
-    pub fn transform(f: &[f64; 3]) -> [f64; 3] {
+    pub(crate) fn transform(f: &[f64; 3]) -> [f64; 3] {
         [f[0].ln(), f[1], f[2]]
     }
     /// Scalarised value of an evaluation.
@@ -336,7 +336,7 @@ impl<'a> EvalLog<'a> {
         Some(e)
     }
     /// The new evaluations.
-    pub fn into_new(self) -> Vec<Evaluation> {
+    pub(crate) fn into_new(self) -> Vec<Evaluation> {
         self.new.into_inner().unwrap_or_default()
     }
 }

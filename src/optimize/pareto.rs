@@ -52,10 +52,6 @@ impl<T: Clone> Archive<T> {
         self.items.push((f, item));
         true
     }
-    /// Members.
-    pub fn items(&self) -> &[([f64; 3], T)] {
-        &self.items
-    }
     /// Objective vectors of the members.
     pub fn points(&self) -> Vec<[f64; 3]> {
         self.items.iter().map(|(f, _)| *f).collect()

@@ -427,7 +427,7 @@ pub fn validate(
 }
 
 /// Hourly cost of validation figures under `c`.
-pub fn hourly_cost(f: &Figures, c: &Costs) -> f64 {
+pub(crate) fn hourly_cost(f: &Figures, c: &Costs) -> f64 {
     c.hourly(f.reversals_per_hour.mean, f.ise_ratio.mean)
 }
 

@@ -46,11 +46,11 @@ pub struct WindowReport {
 }
 
 /// The periods below which a reversal rate is called thin in a warning.
-pub const THIN_PERIODS: f64 = 30.0;
+pub(crate) const THIN_PERIODS: f64 = 30.0;
 
 /// Size the scored window of `cfg` for the optimiser settings `oc` (see the module doc).
 /// Returns the loop with its run lengthened (or unchanged) and what was done.
-pub fn size_window(
+pub(crate) fn size_window(
     cfg: &LoopConfig,
     oc: &OptimizeConfig,
 ) -> Result<(LoopConfig, WindowReport), SimError> {

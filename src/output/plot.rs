@@ -15,7 +15,7 @@ use crate::output::write_atomic;
 static FONT: Once = Once::new();
 
 /// Register the embedded font under "sans-serif" (once per process).
-pub fn register_fonts() {
+pub(crate) fn register_fonts() {
     FONT.call_once(|| {
         // The embedded TTF is valid; a failure here would be a packaging bug.
         let _ = plotters::style::register_font(
@@ -118,7 +118,7 @@ pub fn save<F: Figure>(fig: &F, path: &Path) -> Result<(), OutputError> {
 }
 
 /// Viridis-like colour for `t` in [0, 1].
-pub fn viridis(t: f64) -> RGBColor {
+pub(crate) fn viridis(t: f64) -> RGBColor {
     const STOPS: [(f64, f64, f64); 5] = [
         (68.0, 1.0, 84.0),
         (59.0, 82.0, 139.0),
@@ -372,7 +372,7 @@ pub struct Series {
 }
 
 /// Palette for series.
-pub fn palette(i: usize) -> RGBColor {
+pub(crate) fn palette(i: usize) -> RGBColor {
     const P: [RGBColor; 6] = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),

@@ -48,7 +48,7 @@ impl AmplitudeCurve {
     }
 
     /// Interior local maxima of the ISE reduction: `(a/d, value)`.
-    pub fn local_maxima(&self) -> Vec<(f64, f64)> {
+    pub(crate) fn local_maxima(&self) -> Vec<(f64, f64)> {
         self.points
             .windows(3)
             .filter(|w| w[1].1 > w[0].1 && w[1].1 > w[2].1)
@@ -62,7 +62,7 @@ impl AmplitudeCurve {
             .find(|(x, _)| (0.4 - 1e-9..=0.7 + 1e-9).contains(x))
     }
     /// The global maximum.
-    pub fn argmax(&self) -> (f64, f64) {
+    pub(crate) fn argmax(&self) -> (f64, f64) {
         self.points
             .iter()
             .map(|p| (p.0, p.1))
@@ -97,7 +97,7 @@ impl Condition {
     /// Whether the curve has its interior local maximum near d/2 (as in the main table) and
     /// that peak's lowest seed beats the highest seed at `a/d = 0.7` (the peak is not one
     /// noise sequence).
-    pub fn robust_half_max(&self) -> bool {
+    pub(crate) fn robust_half_max(&self) -> bool {
         let Some((x, _)) = self.curve.local_max_near_half() else {
             return false;
         };

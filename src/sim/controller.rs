@@ -66,13 +66,13 @@ impl Pi {
     }
 
     /// `Kc * sign(action)`: the scale the plant output is given.
-    pub fn signed_gain(&self) -> f64 {
+    pub(crate) fn signed_gain(&self) -> f64 {
         self.kcs
     }
 
     /// Controller output from `kref = Kc sign (sp - y0 - d - n)` and `w = Kc sign (y - y0)`.
     #[inline(always)]
-    pub fn step_scaled(&mut self, kref: f64, w: f64) -> f64 {
+    pub(crate) fn step_scaled(&mut self, kref: f64, w: f64) -> f64 {
         let ke = kref - w;
         let inc = self.c_now * ke + self.c_prev * self.ke_prev;
         self.ke_prev = ke;
@@ -102,7 +102,7 @@ impl Pi {
 }
 
 /// +1 for reverse action, -1 for direct action.
-pub fn action_sign(a: Action) -> f64 {
+pub(crate) fn action_sign(a: Action) -> f64 {
     match a {
         Action::Reverse => 1.0,
         Action::Direct => -1.0,

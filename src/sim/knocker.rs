@@ -41,7 +41,7 @@ impl Knocker {
 
     /// Change the setting, keeping the recorded history, with the pulse train restarting
     /// (phase 0, no known sign): the state a fresh knocker has when it switches on.
-    pub fn reconfigure(&mut self, setting: KnockerSetting) {
+    pub(crate) fn reconfigure(&mut self, setting: KnockerSetting) {
         self.a = setting.a;
         self.tau = setting.tau;
         self.hk = setting.hk;
@@ -93,7 +93,7 @@ impl Knocker {
     }
 
     /// Whether the next call to `pulse` starts a pulse period.
-    pub fn at_period_start(&self) -> bool {
+    pub(crate) fn at_period_start(&self) -> bool {
         self.phase == 0
     }
 }

@@ -230,7 +230,7 @@ impl Kano {
     /// Stopped at the input `us` after moving in direction `dir` (+1 up, -1 down): the stem
     /// sits at `us - dir (S - J)/2`. For fits to recorded data, where the valve is found
     /// mid-cycle rather than at rest.
-    pub fn stopped_after(s: f64, j: f64, us: f64, dir: f64, lo: f64, hi: f64) -> Self {
+    pub(crate) fn stopped_after(s: f64, j: f64, us: f64, dir: f64, lo: f64, hi: f64) -> Self {
         let dir = dir.signum();
         Kano {
             s,
@@ -417,7 +417,7 @@ impl Valve for Physical {
 }
 
 /// Steady stem position of the physical valve for input `u` with no friction: `Sa u / k`.
-pub fn physical_static_position(p: &PhysicalValveParams, u: f64) -> f64 {
+pub(crate) fn physical_static_position(p: &PhysicalValveParams, u: f64) -> f64 {
     p.sa * u / p.k
 }
 

@@ -33,7 +33,7 @@ pub use crate::estimate::ident::pi::*;
 /// fit (6 time constants, 3 delays) on block means of 4 samples; the best is accepted only
 /// if its MSE is below a fifth of the median over the scan (a sharp match, not noise), and
 /// then fitted on the full grid. Returns `(band, process, mse)`.
-pub fn refine_band(
+pub(crate) fn refine_band(
     op: &[f64],
     y: &[f64],
     ts: f64,
@@ -89,7 +89,7 @@ pub fn refine_band(
 /// shift for the whole record; in a stiction limit cycle the slip turns the controller round
 /// at once, so the two differ little, and this one does not depend on the start after the
 /// first reversal (it starts tracking in the direction of the first move by more than `d`).
-pub fn stem_tracking(op: &[f64], d: f64) -> Vec<f64> {
+pub(crate) fn stem_tracking(op: &[f64], d: f64) -> Vec<f64> {
     let u0 = op.first().copied().unwrap_or(0.0);
     let mut dir: i8 = op
         .iter()
@@ -114,7 +114,7 @@ pub fn stem_tracking(op: &[f64], d: f64) -> Vec<f64> {
 /// itself changes little from one sample to the next, so the differences are noise),
 /// computed on the samples where neither the PV nor the OP jumps by more than 3 of their
 /// median absolute differences (stem jumps are not noise).
-pub fn noise_level(pv: &[f64]) -> f64 {
+pub(crate) fn noise_level(pv: &[f64]) -> f64 {
     let d: Vec<f64> = pv.windows(2).map(|w| w[1] - w[0]).collect();
     if d.is_empty() {
         return 0.0;

@@ -60,7 +60,7 @@ impl PiFit {
 
 /// Fit the PI law of `form`, executing every `every` samples, to `data` by least squares on
 /// the OP increments; None when the normal equations are singular.
-pub fn fit_pi(data: &LoopData, form: PiForm, every: usize) -> Option<PiFit> {
+pub(crate) fn fit_pi(data: &LoopData, form: PiForm, every: usize) -> Option<PiFit> {
     let e_full = data.error();
     let e: Vec<f64> = e_full.iter().step_by(every).copied().collect();
     let op: Vec<f64> = data.op.iter().step_by(every).copied().collect();
@@ -100,12 +100,12 @@ pub fn fit_pi(data: &LoopData, form: PiForm, every: usize) -> Option<PiFit> {
 }
 
 /// The controller execution periods tried (samples of the data).
-pub const PI_EVERY: [usize; 5] = [1, 2, 3, 5, 10];
+pub(crate) const PI_EVERY: [usize; 5] = [1, 2, 3, 5, 10];
 
 /// Every PI form tried on `data` (forward and backward integral, executing every 1, 2, 3,
 /// 5 or 10 samples), best R² first among the valid ones (gain non-zero, integral time
 /// positive).
-pub fn pi_fits(data: &LoopData) -> Vec<PiFit> {
+pub(crate) fn pi_fits(data: &LoopData) -> Vec<PiFit> {
     let mut v: Vec<PiFit> = PI_EVERY
         .iter()
         .flat_map(|&m| [PiForm::Forward, PiForm::Backward].map(|f| (f, m)))
