@@ -551,3 +551,61 @@ fn tight_budgets_end_cleanly() {
         assert_eq!(r.evaluations.len(), b);
     }
 }
+
+#[test]
+fn phases_switch_off_and_their_budget_goes_to_the_others() {
+    use knockopt::problem::SearchPhase;
+    let cfg = load_with("third-order.toml", |_| {});
+    let run = |phases: Option<Vec<SearchPhase>>| {
+        let raw = RawOptimize {
+            seeds: Some(vec![0, 1]),
+            budget: Some(120),
+            phases,
+            ..Default::default()
+        };
+        let oc = OptimizeConfig::check(&raw, &cfg).unwrap();
+        optimize(
+            &Evaluator::new(&cfg, &oc).unwrap(),
+            &SearchOptions::default(),
+        )
+    };
+    let all = run(None);
+    assert_eq!(
+        run(Some(SearchPhase::ALL.to_vec())).evaluations,
+        all.evaluations
+    );
+    // No argmin phase: no solver iteration, and still the whole budget spent.
+    let no_argmin = run(Some(vec![SearchPhase::Qp, SearchPhase::Refine]));
+    assert_eq!(no_argmin.solver_iterations, 0);
+    assert_eq!(no_argmin.evaluations.len(), 120);
+    assert!(all.solver_iterations > 0);
+    // Each phase left out changes the search (so each one does something here).
+    for p in SearchPhase::ALL {
+        let rest: Vec<SearchPhase> = SearchPhase::ALL.into_iter().filter(|q| *q != p).collect();
+        let r = run(Some(rest));
+        assert_eq!(r.evaluations.len(), 120, "{p:?} off");
+        assert_ne!(r.evaluations, all.evaluations, "{p:?} off changed nothing");
+    }
+    // None at all: the initial design and space-filling points only.
+    let none = run(Some(vec![]));
+    assert_eq!((none.evaluations.len(), none.solver_iterations), (120, 0));
+    // A phase named twice is refused with the field; the file and flag names parse.
+    let raw = RawOptimize {
+        phases: Some(vec![SearchPhase::Qp, SearchPhase::Qp]),
+        ..Default::default()
+    };
+    let e = OptimizeConfig::check(&raw, &cfg).unwrap_err();
+    assert_eq!(e[0].field, "optimize.phases");
+    assert_eq!(
+        SearchPhase::parse("nelder-mead"),
+        Some(SearchPhase::NelderMead)
+    );
+    assert_eq!(SearchPhase::parse("simplex"), None);
+    let f: knockopt::problem::RawOptimize =
+        toml::from_str("phases = [\"brent\", \"nelder_mead\"]").unwrap();
+    assert_eq!(
+        f.phases,
+        Some(vec![SearchPhase::Brent, SearchPhase::NelderMead])
+    );
+    assert!(toml::from_str::<knockopt::problem::RawOptimize>("phases = [\"simplex\"]").is_err());
+}

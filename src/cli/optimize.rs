@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use knockopt::optimize::RawOptimize;
 use knockopt::optimize::run::{OptimizeRun, OptimizeSettings, run_with_progress};
-use knockopt::problem::load;
+use knockopt::problem::{SearchPhase, load};
 
 use super::common::{CostArgs, PlotFormat, flag, flag_error, progress_bar};
 
@@ -76,6 +76,10 @@ pub struct Args {
     /// Print every front member (default: at most 25 rows).
     #[arg(long)]
     pub full: bool,
+    /// Search phases that run, e.g. `brent,qp` (of brent, qp, nelder-mead, refine; default
+    /// all): a phase left out gives its budget to the others (ablation).
+    #[arg(long, value_name = "LIST")]
+    pub phases: Option<String>,
 }
 
 fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
@@ -134,6 +138,19 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
                 }
             }
         }
+    }
+    if let Some(p) = &a.phases {
+        let mut v = Vec::new();
+        for t in p
+            .split(',')
+            .map(str::trim)
+            .filter(|t| !t.is_empty() && *t != "none")
+        {
+            v.push(SearchPhase::parse(t).ok_or_else(|| {
+                format!("--phases: '{t}' is not a phase; allowed: brent, qp, nelder-mead, refine (comma-separated), or none")
+            })?);
+        }
+        raw.phases = Some(v);
     }
     if let Some(r) = &a.reference {
         let v = parse_list(r, "--reference")?;

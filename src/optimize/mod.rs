@@ -20,7 +20,7 @@ pub mod window;
 use serde::Serialize;
 
 use crate::error::FieldIssue;
-use crate::problem::LoopConfig;
+use crate::problem::{LoopConfig, SearchPhase};
 
 pub use crate::problem::RawOptimize;
 
@@ -119,6 +119,8 @@ pub struct OptimizeConfig {
     pub reference: Option<[f64; 3]>,
     /// Saturation limit.
     pub max_saturation: f64,
+    /// The search phases that run, in round order (default all).
+    pub phases: Vec<SearchPhase>,
     /// Sampling time (time units), for energies.
     pub h: f64,
 }
@@ -355,6 +357,21 @@ impl OptimizeConfig {
                 format!("must be a share in [0, 1], got {max_saturation}"),
             );
         }
+        let mut phases = raw.phases.clone().unwrap_or(SearchPhase::ALL.to_vec());
+        phases.sort();
+        if phases.windows(2).any(|w| w[0] == w[1]) {
+            bad(
+                "phases",
+                format!(
+                    "names a phase twice: {:?}",
+                    raw.phases
+                        .iter()
+                        .flatten()
+                        .map(|p| p.name())
+                        .collect::<Vec<_>>()
+                ),
+            );
+        }
         if !issues.is_empty() {
             return Err(issues);
         }
@@ -378,8 +395,14 @@ impl OptimizeConfig {
             seed: raw.seed.unwrap_or(0),
             reference: raw.reference,
             max_saturation,
+            phases,
             h,
         })
+    }
+
+    /// Whether search phase `p` runs.
+    pub fn runs(&self, p: SearchPhase) -> bool {
+        self.phases.contains(&p)
     }
 
     /// Whether `(a, tau, hk)` lies in the box and within the energy limit.

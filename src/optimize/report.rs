@@ -6,6 +6,7 @@ use std::fmt;
 use super::objective::Status;
 use super::run::{OptimizeRun, Rule};
 use crate::fmt::fmt_num;
+use crate::problem::SearchPhase;
 
 fn seeds_text(s: &[u64]) -> String {
     if s.len() > 2 && s.windows(2).all(|w| w[1] == w[0].wrapping_add(1)) {
@@ -57,6 +58,26 @@ impl fmt::Display for OptimizeRun {
             oc.max_reversals_per_hour
                 .map_or(String::new(), |e| format!(", reversals <= {e}/h"))
         )?;
+        if oc.phases.len() < SearchPhase::ALL.len() {
+            let names = |on: bool| {
+                SearchPhase::ALL
+                    .into_iter()
+                    .filter(|p| oc.runs(*p) == on)
+                    .map(|p| p.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            writeln!(
+                f,
+                "search phases: {} (switched off: {}; their budget went to the others)",
+                if oc.phases.is_empty() {
+                    "none but the initial design and space-filling points".to_string()
+                } else {
+                    names(true)
+                },
+                names(false)
+            )?;
+        }
         writeln!(
             f,
             "seeds: training {} (the search sees only these), validation {} (every figure below marked 'val' comes from these)",

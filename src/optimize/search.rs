@@ -3,6 +3,10 @@
 //! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel trust-region QPs on
 //! local quadratic models, and a neighbourhood refinement of the front. Every batch is
 //! evaluated in parallel; the result depends only on the inputs and the seed.
+//!
+//! Each round phase can be switched off (`[optimize] phases`, [`SearchPhase`]): the rounds
+//! then go on without it until the budget is spent, so its evaluations go to the others;
+//! a round that adds nothing is filled with fresh space-filling points.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -25,7 +29,7 @@ use crate::optimize::objective::{
 };
 use crate::optimize::pareto::{hypervolume_3d, knee, non_dominated};
 use crate::optimize::subproblem::{TrustRegionQp, fit_quadratic, psd_projection};
-use crate::problem::KnockerSetting;
+use crate::problem::{KnockerSetting, SearchPhase};
 
 /// Options of a search run.
 pub struct SearchOptions<'a> {
@@ -481,6 +485,7 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
         let per = 6usize.min(d.remaining().div_ceil(ws.len()).max(1));
         let jobs: Vec<(Chebyshev, u32, u32)> = chebs
             .iter()
+            .filter(|_| oc.runs(SearchPhase::Brent))
             .filter_map(|c| d.best_under(c).map(|e| (*c, e.setting.tau, e.setting.hk)))
             .collect();
         let cache = &d.cache;
@@ -519,6 +524,7 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
         // (b) clarabel trust-region QPs on local quadratic models, one per weight.
         let props: Vec<Vec<KnockerSetting>> = chebs
             .iter()
+            .filter(|_| oc.runs(SearchPhase::Qp))
             .zip(&ws)
             .zip(&radius)
             .map(|((c, w), rad)| qp_step(&d, c, *w, *rad))
@@ -528,7 +534,11 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
             .map(|c| d.best_under(c).map_or(f64::MAX, |e| c.value(e)))
             .collect();
         d.batch(props.concat());
-        for (i, c) in chebs.iter().enumerate() {
+        for (i, c) in chebs
+            .iter()
+            .enumerate()
+            .filter(|_| oc.runs(SearchPhase::Qp))
+        {
             let now = d.best_under(c).map_or(f64::MAX, |e| c.value(e));
             radius[i] = if now < inc_before[i] {
                 (radius[i] * 1.5).min(2.0)
@@ -540,8 +550,9 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
             break;
         }
 
-        // (c) Nelder-Mead on the relaxed encoding for a few weights (every other round).
-        if round % 2 == 1 {
+        // (c) Nelder-Mead on the relaxed encoding for a few weights (every other round; every
+        // round when Brent is switched off).
+        if (round % 2 == 1 || !oc.runs(SearchPhase::Brent)) && oc.runs(SearchPhase::NelderMead) {
             let picks: Vec<Chebyshev> = chebs.iter().step_by(5).copied().collect();
             let per = 12usize.min(d.remaining().div_ceil(picks.len()).max(1));
             let cache = &d.cache;
@@ -593,7 +604,11 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
         }
 
         // (d) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member.
-        let front = d.front();
+        let front = if oc.runs(SearchPhase::Refine) {
+            d.front()
+        } else {
+            Vec::new()
+        };
         let mut cand = Vec::new();
         for &i in &front {
             cand.extend(neighbours(&d.order[i], oc));

@@ -76,7 +76,8 @@ impl OptimizeSettings {
             budget,
             seed,
             reference,
-            max_saturation
+            max_saturation,
+            phases
         );
         raw
     }

@@ -496,4 +496,48 @@ pub struct RawOptimize {
     /// Share of scored samples at an output limit above which a setting is infeasible
     /// (default 0.05).
     pub max_saturation: Option<f64>,
+    /// The search phases that run (default all four); a phase left out gives its budget
+    /// to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
+    /// runs; with no phase the rest of the budget is filled with space-filling points.
+    pub phases: Option<Vec<SearchPhase>>,
+}
+
+/// One phase of the optimiser's search rounds (`[optimize] phases`, `--phases`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchPhase {
+    /// argmin's Brent on `ln a` at the incumbent's `(tau, hk)`, one per Chebyshev weight.
+    Brent,
+    /// clarabel trust-region QPs on local quadratic models, one per weight.
+    Qp,
+    /// argmin's Nelder-Mead on the relaxed encoding, every other round.
+    NelderMead,
+    /// Neighbourhood refinement of the front (amplitude +-10 %, tau +-1, hk +-1).
+    Refine,
+}
+
+impl SearchPhase {
+    /// Every phase, in the order a round runs them.
+    pub const ALL: [SearchPhase; 4] = [
+        SearchPhase::Brent,
+        SearchPhase::Qp,
+        SearchPhase::NelderMead,
+        SearchPhase::Refine,
+    ];
+
+    /// The name used in problem files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            SearchPhase::Brent => "brent",
+            SearchPhase::Qp => "qp",
+            SearchPhase::NelderMead => "nelder_mead",
+            SearchPhase::Refine => "refine",
+        }
+    }
+
+    /// Parse a name (`nelder-mead` is accepted for `nelder_mead`).
+    pub fn parse(s: &str) -> Option<SearchPhase> {
+        let s = s.trim().replace('-', "_");
+        SearchPhase::ALL.into_iter().find(|p| p.name() == s)
+    }
 }
