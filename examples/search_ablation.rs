@@ -1,0 +1,141 @@
+//! Which search phases carry weight? On `problems/third-order-sp1.toml` (issue 14's setup:
+//! 4 training seeds), `optimize::run` at budgets 200 and 500 for 10 optimiser seeds with all
+//! phases, with each phase switched off (`phases`, its budget going to the others), with
+//! both argmin phases off, and with none (the initial design plus space-filling points).
+//! Each run's reported front is re-simulated on 16 fresh noise seeds (neither training,
+//! validation nor hold-out) and scored by the hypervolume of the fresh figures on a log ISE
+//! scale, `(ln ISE ratio, reversals/h, energy)` against `(0, the box's largest wear, the
+//! box's largest energy)`. The reference front: every (tau, hk) pair of the box x 200
+//! log-spaced amplitudes, evaluated on the training seeds, its front re-simulated likewise.
+//!
+//! `cargo run --release --example search_ablation` (about 4 minutes on 2 cores; `-- --quick`
+//! for 3 optimiser seeds and 50 amplitudes).
+
+use std::path::Path;
+
+use knockopt::optimize::objective::Evaluator;
+use knockopt::optimize::pareto::{hypervolume_3d, non_dominated};
+use knockopt::optimize::run::{OptimizeSettings, run};
+use knockopt::optimize::search::enumerate;
+use knockopt::optimize::validate::evaluate_all;
+use knockopt::problem::{KnockerSetting, SearchPhase, load};
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    (m, s)
+}
+
+/// Hypervolume of the fresh figures of `settings` on the log ISE scale.
+fn fresh_hv(fresh: &Evaluator, settings: &[KnockerSetting], reference: [f64; 3]) -> f64 {
+    let figs = evaluate_all(fresh, settings);
+    let pts: Vec<[f64; 3]> = figs
+        .iter()
+        .filter_map(|f| f.objectives())
+        .map(|o| [o[0].ln(), o[1], o[2]])
+        .collect();
+    let nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
+    hypervolume_3d(&nd, reference)
+}
+
+fn main() {
+    use SearchPhase::*;
+    let quick = std::env::args().any(|a| a == "--quick");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/third-order-sp1.toml");
+    let cfg = load(&path).unwrap();
+    let budgets = [200usize, 500];
+    let seeds: Vec<u64> = (0..if quick { 3 } else { 10 }).collect();
+    let n_a = if quick { 50 } else { 200 };
+    let fresh_seeds: Vec<u64> = (2_000_000..2_000_016).collect();
+    let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
+        ("all phases", SearchPhase::ALL.to_vec()),
+        ("without Brent (argmin)", vec![Qp, NelderMead, Refine]),
+        ("without Nelder-Mead (argmin)", vec![Brent, Qp, Refine]),
+        ("without both argmin phases", vec![Qp, Refine]),
+        ("without the QPs (clarabel)", vec![Brent, NelderMead, Refine]),
+        ("without the refinement", vec![Brent, Qp, NelderMead]),
+        ("none (design + space filling)", vec![]),
+    ];
+    // The window and scenarios of a default run, for the fresh evaluator and the reference.
+    let base = run(
+        &cfg,
+        &OptimizeSettings {
+            overrides: knockopt::optimize::RawOptimize {
+                budget: Some(10),
+                ..Default::default()
+            },
+            ..OptimizeSettings::default()
+        },
+    )
+    .unwrap();
+    let mut cw = cfg.clone();
+    cw.timing.n_steps = cw.timing.k_score + base.window.samples;
+    for f in &fresh_seeds {
+        assert!(
+            !base.optimizer.seeds.contains(f)
+                && !base.optimizer.validation_seeds.contains(f)
+                && !base.optimizer.holdout_seeds.contains(f)
+        );
+    }
+    let fresh = Evaluator::for_seeds(&cw, &base.optimizer, &fresh_seeds).unwrap();
+    let rp = base.search.reference;
+    let reference = [0.0, rp[1], rp[2]];
+    let train = Evaluator::for_seeds(&cw, &base.optimizer, &base.optimizer.seeds).unwrap();
+    let en = enumerate(&train, n_a);
+    let en_front: Vec<KnockerSetting> = en
+        .front
+        .iter()
+        .map(|&i| en.evaluations[i].setting)
+        .collect();
+    let en_hv = fresh_hv(&fresh, &en_front, reference);
+    println!(
+        "reference front: {} evaluations ({} pairs x {n_a} amplitudes), front {} points, fresh HV {en_hv:.2}",
+        en.evaluations.len(),
+        en.evaluations.len() / n_a,
+        en_front.len()
+    );
+    println!(
+        "| phases | budget | fresh HV (mean ± std) | % of the reference | change against all phases (% of the reference) | argmin iterations |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for &b in &budgets {
+        let mut all_mean = None;
+        for (name, phases) in &configs {
+            let (mut hv, mut iters) = (Vec::new(), Vec::new());
+            for &seed in &seeds {
+                let s = OptimizeSettings {
+                    overrides: knockopt::optimize::RawOptimize {
+                        budget: Some(b),
+                        seed: Some(seed),
+                        phases: Some(phases.clone()),
+                        ..Default::default()
+                    },
+                    ..OptimizeSettings::default()
+                };
+                let r = run(&cfg, &s).unwrap();
+                assert_eq!(r.window.samples, base.window.samples);
+                let val: Vec<KnockerSetting> = r
+                    .validation
+                    .front
+                    .iter()
+                    .map(|&k| r.validation.candidates[k].setting)
+                    .collect();
+                hv.push(fresh_hv(&fresh, &val, reference));
+                iters.push(r.search.solver_iterations as f64);
+            }
+            let (m, sd) = mean_sd(&hv);
+            let all = *all_mean.get_or_insert(m);
+            println!(
+                "| {name} | {b} | {m:.2} ± {sd:.2} | {:.2} | {:+.2} | {:.0} |",
+                100.0 * m / en_hv,
+                100.0 * (m - all) / en_hv,
+                mean_sd(&iters).0
+            );
+        }
+    }
+    println!(
+        "(mean ± std over {} optimiser seeds; 16 fresh noise seeds 2000000..2000015)",
+        seeds.len()
+    );
+}
