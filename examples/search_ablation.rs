@@ -11,33 +11,15 @@
 //! `cargo run --release --example search_ablation` (about 4 minutes on 2 cores; `-- --quick`
 //! for 3 optimiser seeds and 50 amplitudes).
 
+mod common;
+
 use std::path::Path;
 
+use common::{fresh_hv, mean_sd};
 use knockopt::optimize::objective::Evaluator;
-use knockopt::optimize::pareto::{hypervolume_3d, non_dominated};
 use knockopt::optimize::run::{OptimizeSettings, run};
 use knockopt::optimize::search::enumerate;
-use knockopt::optimize::validate::evaluate_all;
 use knockopt::problem::{KnockerSetting, SearchPhase, load};
-
-fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-    (m, s)
-}
-
-/// Hypervolume of the fresh figures of `settings` on the log ISE scale.
-fn fresh_hv(fresh: &Evaluator, settings: &[KnockerSetting], reference: [f64; 3]) -> f64 {
-    let figs = evaluate_all(fresh, settings);
-    let pts: Vec<[f64; 3]> = figs
-        .iter()
-        .filter_map(|f| f.objectives())
-        .map(|o| [o[0].ln(), o[1], o[2]])
-        .collect();
-    let nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
-    hypervolume_3d(&nd, reference)
-}
 
 fn main() {
     use SearchPhase::*;
@@ -53,7 +35,10 @@ fn main() {
         ("without Brent (argmin)", vec![Qp, NelderMead, Refine]),
         ("without Nelder-Mead (argmin)", vec![Brent, Qp, Refine]),
         ("without both argmin phases", vec![Qp, Refine]),
-        ("without the QPs (clarabel)", vec![Brent, NelderMead, Refine]),
+        (
+            "without the QPs (clarabel)",
+            vec![Brent, NelderMead, Refine],
+        ),
         ("without the refinement", vec![Brent, Qp, NelderMead]),
         ("none (design + space filling)", vec![]),
     ];
