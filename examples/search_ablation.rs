@@ -8,8 +8,8 @@
 //! box's largest energy)`. The reference front: every (tau, hk) pair of the box x 200
 //! log-spaced amplitudes, evaluated on the training seeds, its front re-simulated likewise.
 //!
-//! `cargo run --release --example search_ablation` (about 4 minutes on 2 cores; `-- --quick`
-//! for 3 optimiser seeds and 50 amplitudes).
+//! `cargo run --release --example search_ablation` (about 6 minutes on 2 cores; `-- --quick`
+//! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only).
 
 mod common;
 
@@ -42,6 +42,19 @@ fn main() {
         ("without the refinement", vec![Brent, Qp, NelderMead]),
         ("none (design + space filling)", vec![]),
     ];
+    // `--only 0,4`: just these rows of the table (for a quick comparison).
+    let args: Vec<String> = std::env::args().collect();
+    let only: Option<Vec<usize>> = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect());
+    let configs: Vec<_> = configs
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| only.as_ref().is_none_or(|o| o.contains(i)))
+        .map(|(_, c)| c)
+        .collect();
     // The window and scenarios of a default run, for the fresh evaluator and the reference.
     let base = run(
         &cfg,

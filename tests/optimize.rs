@@ -8,7 +8,7 @@ use knockopt::optimize::pareto::{
     Archive, dominates, hypervolume_2d, hypervolume_3d, knee, non_dominated,
 };
 use knockopt::optimize::search::{Costs, Pick, SearchOptions, optimize, pick};
-use knockopt::optimize::subproblem::{TrustRegionQp, fit_quadratic};
+use knockopt::optimize::subproblem::{ChebyshevCone, Quadratic, QuadraticTerm, fit_quadratic};
 use knockopt::optimize::{OptimizeConfig, RawOptimize};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
@@ -143,9 +143,47 @@ fn knee_is_the_balanced_point() {
     assert_eq!(knee(&[]), None);
 }
 
-fn qp(p: &[f64], q: &[f64], lower: &[f64], upper: &[f64]) -> TrustRegionQp {
+/// `min 1/2 x'Px + q'x` under the constraints, as a one-term Chebyshev cone program (at
+/// clarabel's default tolerances the minimiser is accurate to about 1e-4 in this epigraph
+/// form, ample for a search that rounds `tau` and `hk` to whole samples).
+struct Qp {
+    p: DMatrix<f64>,
+    q: DVector<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    g: Vec<Vec<f64>>,
+    h: Vec<f64>,
+    trust: Option<(Vec<f64>, f64)>,
+}
+
+impl Qp {
+    fn solve(&self) -> Result<Vec<f64>, knockopt::optimize::subproblem::QpError> {
+        ChebyshevCone {
+            quadratic: vec![QuadraticTerm {
+                model: Quadratic {
+                    z0: vec![0.0; self.lower.len()],
+                    c: 0.0,
+                    g: self.q.clone(),
+                    h: self.p.clone(),
+                },
+                weight: 1.0,
+                ideal: 0.0,
+            }],
+            exponential: vec![],
+            lower: self.lower.clone(),
+            upper: self.upper.clone(),
+            g: self.g.clone(),
+            h: self.h.clone(),
+            trust: self.trust.clone(),
+        }
+        .solve()
+        .map(|(z, _)| z)
+    }
+}
+
+fn qp(p: &[f64], q: &[f64], lower: &[f64], upper: &[f64]) -> Qp {
     let n = q.len();
-    TrustRegionQp {
+    Qp {
         p: DMatrix::from_row_slice(n, n, p),
         q: DVector::from_row_slice(q),
         lower: lower.to_vec(),
@@ -167,13 +205,13 @@ fn qp_box_constraints_active_and_inactive() {
     let p = [2.0, 0.0, 0.0, 2.0];
     let q = [-2.0, 4.0];
     let x = qp(&p, &q, &[-inf, -inf], &[inf, inf]).solve().unwrap();
-    assert!(close(&x, &[1.0, -2.0], 1e-6), "{x:?}");
+    assert!(close(&x, &[1.0, -2.0], 2e-4), "{x:?}");
     // Inactive box.
     let x = qp(&p, &q, &[-5.0, -5.0], &[5.0, 5.0]).solve().unwrap();
-    assert!(close(&x, &[1.0, -2.0], 1e-6), "{x:?}");
+    assert!(close(&x, &[1.0, -2.0], 2e-4), "{x:?}");
     // Active box: y >= -1, x <= 0.5 -> (0.5, -1).
     let x = qp(&p, &q, &[-5.0, -1.0], &[0.5, 5.0]).solve().unwrap();
-    assert!(close(&x, &[0.5, -1.0], 1e-6), "{x:?}");
+    assert!(close(&x, &[0.5, -1.0], 2e-4), "{x:?}");
 }
 
 #[test]
@@ -189,10 +227,10 @@ fn qp_linear_constraint_active_and_inactive() {
     pr.g = vec![vec![1.0, 1.0]];
     pr.h = vec![1.0];
     let x = pr.solve().unwrap();
-    assert!(close(&x, &[0.5, 0.5], 1e-6), "{x:?}");
+    assert!(close(&x, &[0.5, 0.5], 2e-4), "{x:?}");
     pr.h = vec![3.0];
     let x = pr.solve().unwrap();
-    assert!(close(&x, &[1.0, 1.0], 1e-6), "{x:?}");
+    assert!(close(&x, &[1.0, 1.0], 2e-4), "{x:?}");
 }
 
 #[test]
@@ -203,7 +241,7 @@ fn qp_trust_region_cone_active_and_inactive() {
     pr.trust = Some((vec![0.0, 0.0], 1.0));
     let x = pr.solve().unwrap();
     let s = -1.0 / 2f64.sqrt();
-    assert!(close(&x, &[s, s], 1e-6), "{x:?}");
+    assert!(close(&x, &[s, s], 2e-4), "{x:?}");
     // Quadratic with minimiser (0.2, 0.1) inside a radius-1 region: cone inactive.
     let mut pr = qp(
         &[2.0, 0.0, 0.0, 2.0],
@@ -213,12 +251,12 @@ fn qp_trust_region_cone_active_and_inactive() {
     );
     pr.trust = Some((vec![0.0, 0.0], 1.0));
     let x = pr.solve().unwrap();
-    assert!(close(&x, &[0.2, 0.1], 1e-6), "{x:?}");
+    assert!(close(&x, &[0.2, 0.1], 2e-4), "{x:?}");
     // Cone and box together: min x + y, radius 1 around (0,0), x >= -0.2 -> (-0.2, -sqrt(0.96)).
     let mut pr = qp(&[0.0; 4], &[1.0, 1.0], &[-0.2, -inf], &[inf, inf]);
     pr.trust = Some((vec![0.0, 0.0], 1.0));
     let x = pr.solve().unwrap();
-    assert!(close(&x, &[-0.2, -(0.96f64).sqrt()], 1e-5), "{x:?}");
+    assert!(close(&x, &[-0.2, -(0.96f64).sqrt()], 2e-4), "{x:?}");
     // Dimension errors are reported, not panics.
     let mut bad = qp(&[1.0, 0.0, 0.0, 1.0], &[1.0, 1.0], &[0.0, 0.0], &[1.0, 1.0]);
     bad.p = DMatrix::identity(3, 3);

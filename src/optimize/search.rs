@@ -1,7 +1,9 @@
 //! The search driver: seeds (the paper's heuristic, Hägglund's defaults, a space-filling
 //! design), then rounds of scalarised subproblems (argmin's Brent on the amplitude at fixed
-//! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel trust-region QPs on
-//! local quadratic models, and a neighbourhood refinement of the front. Every batch is
+//! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel cone programs (the
+//! Chebyshev scalarisation of local quadratic models and the exact energy, in a trust
+//! region governed by the actual/predicted improvement), and a neighbourhood refinement of
+//! the front. Every batch is
 //! evaluated in parallel; the result depends only on the inputs and the seed.
 //!
 //! Each round phase can be switched off (`[optimize] phases`, [`SearchPhase`]): the rounds
@@ -16,7 +18,7 @@ use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{Error as ArgminError, Executor, KV};
 use argmin::solver::brent::BrentOpt;
 use argmin::solver::neldermead::NelderMead;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -28,7 +30,7 @@ use crate::optimize::objective::{
     key,
 };
 use crate::optimize::pareto::{hypervolume_3d, knee, non_dominated};
-use crate::optimize::subproblem::{TrustRegionQp, fit_quadratic, psd_projection};
+use crate::optimize::subproblem::{ChebyshevCone, ExpTerm, QuadraticTerm, fit_quadratic};
 use crate::problem::{KnockerSetting, SearchPhase};
 
 /// Options of a search run.
@@ -302,16 +304,15 @@ fn ln_tau_hk_pair(z: &[f64], oc: &crate::optimize::OptimizeConfig) -> Vec<(u32, 
     v
 }
 
-/// One clarabel trust-region step for the weight `w` around the incumbent; returns the
-/// candidate settings (rounded neighbours of the QP's minimiser).
-fn qp_step(d: &Driver, cheb: &Chebyshev, w: [f64; 3], radius: f64) -> Vec<KnockerSetting> {
+/// One clarabel step for the weight `w` around the incumbent: the Chebyshev scalarisation of
+/// local quadratic models of `ln` ISE ratio and reversal rate (fitted to the 25 nearest
+/// evaluations) and the exact energy `h e^{ln a + ln tau}` as a cone program in a trust
+/// region. Returns the rounded setting the model predicts best, with that prediction.
+fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting, f64)> {
     let oc = &d.ev.oc;
-    let Some(inc) = d.best_under(cheb) else {
-        return Vec::new();
-    };
+    let inc = d.best_under(cheb)?;
     let zs = |s: &KnockerSetting| [s.a.ln(), (s.tau as f64).ln(), (s.hk as f64).ln()];
     let z0 = zs(&inc.setting);
-    // Scales of the variables for the neighbourhood.
     let span = [
         (oc.a_max.ln() - oc.a_min.ln()).max(1e-6),
         ((oc.tau_max as f64).ln() - (oc.tau_min as f64).ln()).max(0.5),
@@ -330,48 +331,52 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, w: [f64; 3], radius: f64) -> Vec<Knocke
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
     near.truncate(25);
     if near.len() < 12 {
-        return Vec::new();
+        return None;
     }
-    let s1: Vec<(Vec<f64>, f64)> = near
-        .iter()
-        .map(|(_, e)| (zs(&e.setting).to_vec(), e.ise_ratio.ln() / cheb.s[0]))
-        .collect();
-    let s2: Vec<(Vec<f64>, f64)> = near
-        .iter()
-        .map(|(_, e)| (zs(&e.setting).to_vec(), e.reversals_per_hour / cheb.s[1]))
-        .collect();
-    let (Some(m1), Some(m2)) = (fit_quadratic(&s1, &z0), fit_quadratic(&s2, &z0)) else {
-        return Vec::new();
+    let fit = |f: &dyn Fn(&Evaluation) -> f64| {
+        let s: Vec<(Vec<f64>, f64)> = near
+            .iter()
+            .map(|(_, e)| (zs(&e.setting).to_vec(), f(e)))
+            .collect();
+        fit_quadratic(&s, &z0)
     };
-    // Energy: e(z) = h exp(z1 + z2) / s3, exact gradient and Hessian at z0.
-    let e0 = oc.h * (z0[0] + z0[1]).exp() / cheb.s[2];
-    let g3 = DVector::from_vec(vec![e0, e0, 0.0]);
-    let h3 = DMatrix::from_row_slice(3, 3, &[e0, e0, 0.0, e0, e0, 0.0, 0.0, 0.0, 0.0]);
-    let h = psd_projection(&(&m1.h * w[0] + &m2.h * w[1]), 1e-6) + h3 * w[2];
-    let g = &m1.g * w[0] + &m2.g * w[1] + g3 * w[2];
-    let zv = DVector::from_row_slice(&z0);
-    let q = g - &h * &zv;
-    let mut rows = Vec::new();
-    let mut rhs = Vec::new();
+    let m1 = fit(&|e| e.ise_ratio.ln())?;
+    let m2 = fit(&|e| e.reversals_per_hour)?;
+    let mut g = Vec::new();
+    let mut h = Vec::new();
     if let Some(e) = oc.max_energy {
-        rows.push(vec![1.0, 1.0, 0.0]);
-        rhs.push((e / oc.h).ln());
+        g.push(vec![1.0, 1.0, 0.0]);
+        h.push((e / oc.h).ln());
     }
     // tau <= hk - 1, i.e. ln tau <= ln(exp(ln hk) - 1), linearised at the incumbent's hk.
     let y0 = z0[2].max(2f64.ln() + 1e-9);
-    let gy = (y0.exp() - 1.0).ln();
     let dgy = y0.exp() / (y0.exp() - 1.0);
-    rows.push(vec![0.0, 1.0, -dgy]);
-    rhs.push(gy - dgy * y0);
+    g.push(vec![0.0, 1.0, -dgy]);
+    h.push((y0.exp() - 1.0).ln() - dgy * y0);
     if let Some(rmax) = oc.max_reversals_per_hour {
         // Linearised wear limit.
-        let r = rmax / cheb.s[1];
-        rows.push(m2.g.iter().copied().collect());
-        rhs.push(r - m2.c + m2.g.dot(&zv));
+        g.push(m2.g.iter().copied().collect());
+        h.push(rmax - m2.c + m2.g.dot(&DVector::from_row_slice(&z0)));
     }
-    let qp = TrustRegionQp {
-        p: h,
-        q,
+    let p = ChebyshevCone {
+        quadratic: vec![
+            QuadraticTerm {
+                model: m1,
+                weight: cheb.w[0] / cheb.s[0],
+                ideal: cheb.z[0],
+            },
+            QuadraticTerm {
+                model: m2,
+                weight: cheb.w[1] / cheb.s[1],
+                ideal: cheb.z[1],
+            },
+        ],
+        exponential: vec![ExpTerm {
+            coef: vec![1.0, 1.0, 0.0],
+            log_k: oc.h.ln(),
+            weight: cheb.w[2] / cheb.s[2],
+            ideal: cheb.z[2],
+        }],
         lower: vec![
             oc.a_min.ln(),
             (oc.tau_min as f64).ln(),
@@ -382,13 +387,11 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, w: [f64; 3], radius: f64) -> Vec<Knocke
             (oc.tau_max as f64).ln(),
             (oc.hk_max as f64).ln(),
         ],
-        g: rows,
-        h: rhs,
+        g,
+        h,
         trust: Some((z0.to_vec(), radius)),
     };
-    let Ok(z) = qp.solve() else {
-        return Vec::new();
-    };
+    let (z, _) = p.solve().ok()?;
     ln_tau_hk_pair(&z, oc)
         .into_iter()
         .map(|(tau, hk)| {
@@ -401,7 +404,8 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, w: [f64; 3], radius: f64) -> Vec<Knocke
                 oc,
             )
         })
-        .collect()
+        .map(|s| (s, p.value(&zs(&s))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 fn neighbours(e: &Evaluation, oc: &crate::optimize::OptimizeConfig) -> Vec<KnockerSetting> {
@@ -521,30 +525,40 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
             break;
         }
 
-        // (b) clarabel trust-region QPs on local quadratic models, one per weight.
-        let props: Vec<Vec<KnockerSetting>> = chebs
-            .iter()
-            .filter(|_| oc.runs(SearchPhase::Qp))
-            .zip(&ws)
-            .zip(&radius)
-            .map(|((c, w), rad)| qp_step(&d, c, *w, *rad))
-            .collect();
-        let inc_before: Vec<f64> = chebs
-            .iter()
-            .map(|c| d.best_under(c).map_or(f64::MAX, |e| c.value(e)))
-            .collect();
-        d.batch(props.concat());
-        for (i, c) in chebs
-            .iter()
-            .enumerate()
-            .filter(|_| oc.runs(SearchPhase::Qp))
-        {
-            let now = d.best_under(c).map_or(f64::MAX, |e| c.value(e));
-            radius[i] = if now < inc_before[i] {
-                (radius[i] * 1.5).min(2.0)
-            } else {
-                (radius[i] * 0.5).max(0.05)
-            };
+        // (b) clarabel: the Chebyshev scalarisation of local models as a cone program in a
+        // trust region, one per weight; the radius follows the ratio of the actual to the
+        // predicted improvement.
+        if oc.runs(SearchPhase::Qp) {
+            // The cone programs are independent: solved in parallel, collected in order.
+            let dr = &d;
+            let steps: Vec<Option<(KnockerSetting, f64, f64)>> = chebs
+                .par_iter()
+                .zip(radius.par_iter())
+                .map(|(c, rad)| {
+                    let inc = dr.best_under(c).map(|e| c.value(e))?;
+                    qp_step(dr, c, *rad).map(|(s, pred)| (s, pred, inc))
+                })
+                .collect();
+            d.batch(steps.iter().flatten().map(|x| x.0).collect());
+            for (i, c) in chebs.iter().enumerate() {
+                let Some((s, pred, inc)) = steps[i] else {
+                    radius[i] = (radius[i] * 0.5).max(0.05);
+                    continue;
+                };
+                let actual = d.cache.get(&key(&s)).map_or(f64::MAX, |e| c.value(e));
+                let rho = if inc - pred > 1e-12 {
+                    (inc - actual) / (inc - pred)
+                } else {
+                    -1.0
+                };
+                radius[i] = if rho >= 0.75 {
+                    (radius[i] * 2.0).min(2.0)
+                } else if rho < 0.25 {
+                    (radius[i] * 0.5).max(0.05)
+                } else {
+                    radius[i]
+                };
+            }
         }
         if d.remaining() == 0 || d.out_of_time() {
             break;

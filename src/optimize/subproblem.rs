@@ -1,5 +1,7 @@
-//! Constrained subproblems: local quadratic models fitted by least squares (nalgebra) and a
-//! trust-region QP with box, linear and second-order-cone constraints solved by clarabel.
+//! The search's constrained subproblem, solved by clarabel: local quadratic models fitted by
+//! least squares (nalgebra), and the Chebyshev scalarisation of such models with an exact
+//! exponential term, under box, linear and trust-region constraints, as a cone program
+//! ([`ChebyshevCone`]).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -7,25 +9,6 @@ use clarabel::solver::{
     SolverStatus, SupportedConeT,
 };
 use nalgebra::{DMatrix, DVector};
-
-/// `min 1/2 x'Px + q'x` s.t. `lower <= x <= upper`, `G x <= h`, `||x - center|| <= radius`.
-#[derive(Debug, Clone)]
-pub struct TrustRegionQp {
-    /// Quadratic term (symmetric positive semidefinite, n x n).
-    pub p: DMatrix<f64>,
-    /// Linear term.
-    pub q: DVector<f64>,
-    /// Lower bounds (`-inf` for none).
-    pub lower: Vec<f64>,
-    /// Upper bounds (`+inf` for none).
-    pub upper: Vec<f64>,
-    /// Rows of `G`.
-    pub g: Vec<Vec<f64>>,
-    /// Right-hand sides `h`.
-    pub h: Vec<f64>,
-    /// Trust-region centre and radius (second-order cone), if any.
-    pub trust: Option<(Vec<f64>, f64)>,
-}
 
 /// Why a QP could not be solved.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -57,88 +40,6 @@ fn csc(rows: &[Vec<f64>], n: usize) -> CscMatrix<f64> {
         colptr.push(rowval.len());
     }
     CscMatrix::new(m, n, colptr, rowval, nzval)
-}
-
-impl TrustRegionQp {
-    /// Solve with clarabel (presolve off, quiet). Returns the minimiser.
-    pub fn solve(&self) -> Result<Vec<f64>, QpError> {
-        let n = self.q.len();
-        if self.p.nrows() != n || self.p.ncols() != n {
-            return Err(QpError::Dimensions(format!(
-                "P is {}x{}, q has {n}",
-                self.p.nrows(),
-                self.p.ncols()
-            )));
-        }
-        if self.lower.len() != n || self.upper.len() != n {
-            return Err(QpError::Dimensions("bounds must have n entries".into()));
-        }
-        if self.g.len() != self.h.len() || self.g.iter().any(|r| r.len() != n) {
-            return Err(QpError::Dimensions("G must be len(h) x n".into()));
-        }
-        let mut rows: Vec<Vec<f64>> = Vec::new();
-        let mut b = Vec::new();
-        for i in 0..n {
-            if self.upper[i].is_finite() {
-                let mut r = vec![0.0; n];
-                r[i] = 1.0;
-                rows.push(r);
-                b.push(self.upper[i]);
-            }
-            if self.lower[i].is_finite() {
-                let mut r = vec![0.0; n];
-                r[i] = -1.0;
-                rows.push(r);
-                b.push(-self.lower[i]);
-            }
-        }
-        for (r, h) in self.g.iter().zip(&self.h) {
-            rows.push(r.clone());
-            b.push(*h);
-        }
-        let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
-        if !rows.is_empty() {
-            cones.push(NonnegativeConeT(rows.len()));
-        }
-        if let Some((c, radius)) = &self.trust {
-            if c.len() != n {
-                return Err(QpError::Dimensions(
-                    "trust-region centre must have n entries".into(),
-                ));
-            }
-            rows.push(vec![0.0; n]);
-            b.push(*radius);
-            for i in 0..n {
-                let mut r = vec![0.0; n];
-                r[i] = -1.0;
-                rows.push(r);
-                b.push(-c[i]);
-            }
-            cones.push(SecondOrderConeT(n + 1));
-        }
-        let prow: Vec<Vec<f64>> = (0..n)
-            .map(|i| {
-                (0..n)
-                    .map(|j| if j >= i { self.p[(i, j)] } else { 0.0 })
-                    .collect()
-            })
-            .collect();
-        let p = csc(&prow, n);
-        let a = csc(&rows, n);
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .max_iter(200)
-            .build()
-            .map_err(|e| QpError::Solver(format!("{e:?}")))?;
-        let mut solver = DefaultSolver::new(&p, self.q.as_slice(), &a, &b, &cones, settings)
-            .map_err(|e| QpError::Solver(format!("{e:?}")))?;
-        solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
-            s => Err(QpError::NotSolved(format!("{s:?}"))),
-        }
-    }
 }
 
 /// A quadratic model `m(z) = c + g'(z - z0) + 1/2 (z - z0)' H (z - z0)`.
@@ -220,4 +121,272 @@ pub(crate) fn psd_projection(m: &DMatrix<f64>, eps: f64) -> DMatrix<f64> {
     let e = sym.symmetric_eigen();
     let vals = e.eigenvalues.map(|v| v.max(eps));
     &e.eigenvectors * DMatrix::from_diagonal(&vals) * e.eigenvectors.transpose()
+}
+
+/// One term of a [`ChebyshevCone`]: `weight * (m(z) - ideal) <= t`, with `m` a convex
+/// quadratic model (its Hessian is projected onto the PSD cone before use).
+#[derive(Debug, Clone)]
+pub struct QuadraticTerm {
+    /// The model.
+    pub model: Quadratic,
+    /// Weight over scale (`w_i / s_i`, > 0).
+    pub weight: f64,
+    /// Ideal point of the objective.
+    pub ideal: f64,
+}
+
+/// The exact exponential term `weight * (exp(coef'z + log_k) - ideal) <= t` (the pulse
+/// energy `h a tau = exp(ln a + ln tau + ln h)` in the log variables).
+#[derive(Debug, Clone)]
+pub struct ExpTerm {
+    /// Coefficients of `z` in the exponent.
+    pub coef: Vec<f64>,
+    /// Constant of the exponent.
+    pub log_k: f64,
+    /// Weight over scale (> 0).
+    pub weight: f64,
+    /// Ideal point of the objective.
+    pub ideal: f64,
+}
+
+/// The weighted Chebyshev scalarisation of quadratic models (and an exact exponential
+/// term) as a cone program, solved exactly by clarabel:
+/// `min t` over `(z, t)` s.t. every term `<= t`, `lower <= z <= upper`, `G z <= h` and
+/// `||z - centre|| <= radius`. A quadratic term `1/2 dz'H dz + g'dz + c - ideal <=
+/// t / weight` becomes, with `H = L L'`, the rotated cone `||L'dz||^2 <= 2 u`, written as
+/// the second-order cone `||(sqrt 2 L'dz, u - 1)|| <= u + 1`; the exponential term is
+/// clarabel's exponential cone `(x, 1, r)`: `e^x <= r`.
+#[derive(Debug, Clone)]
+pub struct ChebyshevCone {
+    /// Quadratic terms.
+    pub quadratic: Vec<QuadraticTerm>,
+    /// Exponential terms.
+    pub exponential: Vec<ExpTerm>,
+    /// Lower bounds of `z`.
+    pub lower: Vec<f64>,
+    /// Upper bounds of `z`.
+    pub upper: Vec<f64>,
+    /// Rows of `G` (over `z`).
+    pub g: Vec<Vec<f64>>,
+    /// Right-hand sides `h`.
+    pub h: Vec<f64>,
+    /// Trust-region centre and radius.
+    pub trust: Option<(Vec<f64>, f64)>,
+}
+
+impl ChebyshevCone {
+    /// Solve; returns the minimiser `z` and the optimal `t` (the model's scalarised value).
+    pub fn solve(&self) -> Result<(Vec<f64>, f64), QpError> {
+        let n = self.lower.len();
+        let nx = n + 1; // (z, t)
+        if self.upper.len() != n
+            || self.g.len() != self.h.len()
+            || self.g.iter().any(|r| r.len() != n)
+            || self.quadratic.iter().any(|q| {
+                q.model.z0.len() != n
+                    || q.model.g.len() != n
+                    || q.model.h.nrows() != n
+                    || q.model.h.ncols() != n
+            })
+            || self.exponential.iter().any(|e| e.coef.len() != n)
+            || self.trust.as_ref().is_some_and(|(c, _)| c.len() != n)
+        {
+            return Err(QpError::Dimensions(
+                "bounds, G, models and centre must all have n entries".into(),
+            ));
+        }
+        if self.quadratic.is_empty() && self.exponential.is_empty() {
+            return Err(QpError::Dimensions("no term to minimise".into()));
+        }
+        if self
+            .quadratic
+            .iter()
+            .map(|q| q.weight)
+            .chain(self.exponential.iter().map(|e| e.weight))
+            .any(|w| !(w.is_finite() && w > 0.0))
+        {
+            return Err(QpError::Dimensions("weights must be finite and > 0".into()));
+        }
+        // Rows of A and b with s = b - A x in the cones, in cone order.
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        let mut b: Vec<f64> = Vec::new();
+        let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
+        // Affine expression alpha + beta'x as a cone component: b = alpha, A row = -beta.
+        let push = |rows: &mut Vec<Vec<f64>>, b: &mut Vec<f64>, alpha: f64, beta: &[f64]| {
+            rows.push(beta.iter().map(|x| -x).collect());
+            b.push(alpha);
+        };
+        let unit = |i: usize, s: f64| {
+            let mut r = vec![0.0; nx];
+            r[i] = s;
+            r
+        };
+        let lin = rows.len();
+        for i in 0..n {
+            if self.upper[i].is_finite() {
+                push(&mut rows, &mut b, self.upper[i], &unit(i, -1.0)); // upper - z_i >= 0
+            }
+            if self.lower[i].is_finite() {
+                push(&mut rows, &mut b, -self.lower[i], &unit(i, 1.0)); // z_i - lower >= 0
+            }
+        }
+        for (r, h) in self.g.iter().zip(&self.h) {
+            let mut beta: Vec<f64> = r.iter().map(|x| -x).collect();
+            beta.push(0.0);
+            push(&mut rows, &mut b, *h, &beta); // h - G z >= 0
+        }
+        if rows.len() > lin {
+            cones.push(NonnegativeConeT(rows.len() - lin));
+        }
+        for q in &self.quadratic {
+            let m = &q.model;
+            let hp = psd_projection(&m.h, 0.0);
+            let e = hp.symmetric_eigen();
+            // u = t / weight + ideal - c + g'z0 - g'z.
+            let g0 = m.g.dot(&DVector::from_row_slice(&m.z0));
+            let alpha = q.ideal - m.c + g0;
+            let mut beta: Vec<f64> = m.g.iter().map(|x| -x).collect();
+            beta.push(1.0 / q.weight);
+            push(&mut rows, &mut b, alpha + 1.0, &beta);
+            for k in 0..n {
+                let lam = e.eigenvalues[k].max(0.0);
+                // y_k = sqrt(lam) v_k'(z - z0), scaled by sqrt 2.
+                let s = (2.0 * lam).sqrt();
+                let v = e.eigenvectors.column(k);
+                let mut row: Vec<f64> = v.iter().map(|x| s * x).collect();
+                let off: f64 = row.iter().zip(&m.z0).map(|(a, z)| a * z).sum();
+                row.push(0.0);
+                push(&mut rows, &mut b, -off, &row);
+            }
+            push(&mut rows, &mut b, alpha - 1.0, &beta);
+            cones.push(SecondOrderConeT(n + 2));
+        }
+        for e in &self.exponential {
+            let mut beta = e.coef.clone();
+            beta.push(0.0);
+            push(&mut rows, &mut b, e.log_k, &beta);
+            push(&mut rows, &mut b, 1.0, &vec![0.0; nx]);
+            push(&mut rows, &mut b, e.ideal, &unit(n, 1.0 / e.weight));
+            cones.push(SupportedConeT::ExponentialConeT());
+        }
+        if let Some((c, radius)) = &self.trust {
+            push(&mut rows, &mut b, *radius, &vec![0.0; nx]);
+            for (i, ci) in c.iter().enumerate() {
+                push(&mut rows, &mut b, -ci, &unit(i, 1.0));
+            }
+            cones.push(SecondOrderConeT(n + 1));
+        }
+        let p = CscMatrix::new(nx, nx, vec![0; nx + 1], Vec::new(), Vec::new());
+        let a = csc(&rows, nx);
+        let mut q = vec![0.0; nx];
+        q[n] = 1.0;
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .max_iter(200)
+            .build()
+            .map_err(|e| QpError::Solver(format!("{e:?}")))?;
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+            .map_err(|e| QpError::Solver(format!("{e:?}")))?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let x = &solver.solution.x;
+                Ok((x[..n].to_vec(), x[n]))
+            }
+            s => Err(QpError::NotSolved(format!("{s:?}"))),
+        }
+    }
+
+    /// The scalarised model value at `z`: the largest weighted term.
+    pub fn value(&self, z: &[f64]) -> f64 {
+        let q = self.quadratic.iter().map(|q| {
+            let m = &q.model;
+            let dz = DVector::from_iterator(z.len(), z.iter().zip(&m.z0).map(|(a, b)| a - b));
+            let hp = psd_projection(&m.h, 0.0);
+            q.weight * (m.c + m.g.dot(&dz) + 0.5 * dz.dot(&(&hp * &dz)) - q.ideal)
+        });
+        let e = self.exponential.iter().map(|e| {
+            let x: f64 = e.coef.iter().zip(z).map(|(c, z)| c * z).sum::<f64>() + e.log_k;
+            e.weight * (x.exp() - e.ideal)
+        });
+        q.chain(e).fold(f64::MIN, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad(z0: &[f64], c: f64, g: &[f64], h: &[f64]) -> Quadratic {
+        let n = z0.len();
+        Quadratic {
+            z0: z0.to_vec(),
+            c,
+            g: DVector::from_row_slice(g),
+            h: DMatrix::from_row_slice(n, n, h),
+        }
+    }
+
+    /// The cone program's optimum equals a brute-force minimum of the max of the terms over
+    /// a fine grid of the feasible set (box, linear row, trust region), and the minimiser's
+    /// model value is the returned `t`.
+    #[test]
+    fn chebyshev_cone_matches_a_grid_minimum() {
+        let p = ChebyshevCone {
+            quadratic: vec![
+                QuadraticTerm {
+                    model: quad(&[0.0, 0.0], 0.3, &[1.0, -0.5], &[2.0, 0.3, 0.3, 1.0]),
+                    weight: 1.0,
+                    ideal: 0.0,
+                },
+                QuadraticTerm {
+                    model: quad(&[0.0, 0.0], 0.1, &[-0.8, 0.6], &[1.0, 0.0, 0.0, 3.0]),
+                    weight: 2.0,
+                    ideal: -0.2,
+                },
+            ],
+            exponential: vec![ExpTerm {
+                coef: vec![1.0, 1.0],
+                log_k: -1.0,
+                weight: 0.5,
+                ideal: 0.0,
+            }],
+            lower: vec![-1.0, -1.0],
+            upper: vec![1.0, 1.0],
+            g: vec![vec![1.0, 1.0]],
+            h: vec![0.8],
+            trust: Some((vec![0.1, -0.1], 0.9)),
+        };
+        let (z, t) = p.solve().unwrap();
+        assert!((p.value(&z) - t).abs() < 1e-5, "{} vs {t}", p.value(&z));
+        let mut best = f64::MAX;
+        let n = 801;
+        for i in 0..n {
+            for j in 0..n {
+                let x = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
+                let y = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
+                let inside = x + y <= 0.8 && ((x - 0.1).powi(2) + (y + 0.1).powi(2)).sqrt() <= 0.9;
+                if inside {
+                    best = best.min(p.value(&[x, y]));
+                }
+            }
+        }
+        assert!(t <= best + 1e-6, "cone {t} above grid {best}");
+        assert!(t >= best - 1e-2, "cone {t} far below grid {best}");
+    }
+
+    #[test]
+    fn chebyshev_cone_refuses_bad_data() {
+        let p = ChebyshevCone {
+            quadratic: vec![],
+            exponential: vec![],
+            lower: vec![0.0],
+            upper: vec![1.0],
+            g: vec![],
+            h: vec![],
+            trust: None,
+        };
+        assert!(matches!(p.solve(), Err(QpError::Dimensions(_))));
+    }
 }

@@ -508,7 +508,7 @@ pub struct RawOptimize {
 pub enum SearchPhase {
     /// argmin's Brent on `ln a` at the incumbent's `(tau, hk)`, one per Chebyshev weight.
     Brent,
-    /// clarabel trust-region QPs on local quadratic models, one per weight.
+    /// clarabel cone programs (Chebyshev scalarisation of local quadratic models and the exact energy, in a trust region), one per weight.
     Qp,
     /// argmin's Nelder-Mead on the relaxed encoding, every other round.
     NelderMead,
