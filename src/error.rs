@@ -366,6 +366,9 @@ pub enum SweepError {
     /// Its results would take more memory than the limit.
     #[error(transparent)]
     Memory(#[from] MemoryError),
+    /// A setting out of range.
+    #[error(transparent)]
+    Value(#[from] ValueError),
     /// A knocker-off loop diverged.
     #[error("knocker-off loop: {0}")]
     Sim(#[from] SimError),

@@ -44,7 +44,7 @@
 //!
 //! Each command of the `knockopt` binary is one library call on a settings struct
 //! ([`DataSettings`], [`OptimizeSettings`], [`TuneSettings`], [`BatchSettings`],
-//! [`MergeSettings`], [`DemoSettings`]); see README "Use as a library" and `examples/library.rs`. Modules are
+//! [`MergeSettings`], [`DemoSettings`], [`SweepSettings`]); see README "Use as a library" and `examples/library.rs`. Modules are
 //! layered, lowest first: `error`, `fmt`, `linear` -> `output`, `problem` -> `sim` ->
 //! `metrics`, `heuristic` -> `estimate`, `optimize`, `sweep` -> `tune`, `reproduce` ->
 //! `batch`; nothing imports upward (`tests/layout.rs` checks it).
@@ -73,5 +73,5 @@ pub use error::{
 pub use estimate::workflow::DataSettings;
 pub use optimize::run::{OptimizeRun, OptimizeSettings};
 pub use problem::{KnockerSetting, LoopConfig, load};
-pub use sweep::{Grid, Sweep};
+pub use sweep::{Grid, Sweep, SweepSettings};
 pub use tune::{DemoSettings, TuneSettings, Tuned};

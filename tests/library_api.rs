@@ -133,3 +133,69 @@ fn default_settings_name_what_is_missing() {
         "{e}"
     );
 }
+
+#[test]
+fn sweep_settings_build_the_grid_or_name_the_field() {
+    use knockopt::sweep::{SweepSettings, sweep};
+    let cfg = knockopt::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/problems/first-order.toml"
+    ))
+    .unwrap();
+    let d = cfg.knocker.d_estimate;
+    let s = SweepSettings {
+        a: vec![0.5, 1.0],
+        a_rel: true,
+        tau: vec![2.0 * cfg.timing.h],
+        hk: vec![5.0 * cfg.timing.h],
+        time: true,
+        seeds: Some(vec![0, 1]),
+        ..SweepSettings::default()
+    };
+    let g = s.grid(&cfg).unwrap();
+    assert_eq!(
+        (g.a.clone(), g.tau.clone(), g.hk.clone()),
+        (vec![0.5 * d, d], vec![2], vec![5])
+    );
+    let sw = sweep(&cfg, &s, &|| {}).unwrap();
+    assert_eq!((sw.points.len(), sw.seeds.clone()), (2, vec![0, 1]));
+    // Defaults: the problem's seed, 20 amplitudes, widths 1-5, periods 2-10.
+    let def = SweepSettings::default();
+    assert_eq!(def.seeds(&cfg), vec![cfg.seed]);
+    assert_eq!((def.a.len(), def.tau.len(), def.hk.len()), (20, 5, 9));
+    let field = |s: SweepSettings| s.grid(&cfg).unwrap_err().field;
+    assert_eq!(
+        field(SweepSettings {
+            tau: vec![1.5],
+            ..def.clone()
+        }),
+        "tau"
+    );
+    assert_eq!(
+        field(SweepSettings {
+            a: vec![200.0],
+            ..def.clone()
+        }),
+        "a"
+    );
+    assert_eq!(
+        field(SweepSettings {
+            tau: vec![9.0],
+            hk: vec![3.0],
+            ..def.clone()
+        }),
+        "tau"
+    );
+    // The limits are checked before the grid is built.
+    let big = SweepSettings {
+        limits: knockopt::sweep::Limits {
+            max_rollouts: 10,
+            ..Default::default()
+        },
+        ..def
+    };
+    assert!(matches!(
+        sweep(&cfg, &big, &|| {}),
+        Err(knockopt::error::SweepError::TooManyRollouts { .. })
+    ));
+}

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use knockopt::problem::{LoopConfig, load};
-use knockopt::sweep::{Grid, parse_range, parse_seeds, run};
+use knockopt::problem::load;
+use knockopt::sweep::{SweepSettings, parse_range, parse_seeds, run};
 
 use super::common::{PlotFormat, flag, progress_bar};
 
@@ -45,68 +45,38 @@ pub struct Args {
     pub max_memory: f64,
 }
 
-fn samples(cfg: &LoopConfig, name: &str, v: &[f64], time: bool) -> Result<Vec<u32>, String> {
-    v.iter()
-        .map(|&x| {
-            if time {
-                cfg.samples_of(x).map_err(|e| format!("--{name} {x}: {e}"))
-            } else if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
-                Ok(x as u32)
-            } else {
-                Err(format!(
-                    "--{name} {x}: must be a whole number of samples (use --time for {})",
-                    cfg.timing.time_unit.name()
-                ))
-            }
-        })
-        .collect()
-}
-
-/// Build the grid from the arguments.
-pub fn grid(a: &Args, cfg: &LoopConfig) -> Result<Grid, String> {
-    let mut av = parse_range(&a.a).map_err(|e| format!("--a: {}", e.message))?;
-    if a.a_rel {
-        av.iter_mut().for_each(|x| *x *= cfg.knocker.d_estimate);
-    }
-    if let Some(x) = av.iter().find(|x| **x < 0.0 || **x > 100.0) {
-        return Err(format!("--a: amplitude {x}% is outside [0, 100] % of span"));
-    }
-    let tau = samples(
-        cfg,
-        "tau",
-        &parse_range(&a.tau).map_err(|e| format!("--tau: {}", e.message))?,
-        a.time,
-    )?;
-    let hk = samples(
-        cfg,
-        "hk",
-        &parse_range(&a.hk).map_err(|e| format!("--hk: {}", e.message))?,
-        a.time,
-    )?;
-    let g = Grid { a: av, tau, hk };
-    if g.count_valid() == 0 {
-        return Err(
-            "the grid has no valid setting: every tau must be >= 1 and below some hk".into(),
-        );
-    }
-    Ok(g)
+/// The library's sweep settings from the arguments.
+pub fn settings(a: &Args) -> Result<SweepSettings, String> {
+    let range =
+        |name: &str, v: &str| parse_range(v).map_err(|e| format!("--{name}: {}", e.message));
+    Ok(SweepSettings {
+        a: range("a", &a.a)?,
+        a_rel: a.a_rel,
+        tau: range("tau", &a.tau)?,
+        hk: range("hk", &a.hk)?,
+        time: a.time,
+        seeds: a
+            .seeds
+            .as_deref()
+            .map(parse_seeds)
+            .transpose()
+            .map_err(flag)?,
+        limits: knockopt::sweep::Limits {
+            max_rollouts: a.max_rollouts,
+            max_memory_mb: a.max_memory,
+        },
+    })
 }
 
 /// Run.
 pub fn run_cli(a: Args) -> Result<(), String> {
     let cfg = load(&a.file).map_err(|e| e.to_string())?;
-    let g = grid(&a, &cfg)?;
-    let seeds = match &a.seeds {
-        Some(s) => parse_seeds(s).map_err(flag)?,
-        None => vec![cfg.seed],
-    };
+    let s = settings(&a)?;
+    let g = s.grid(&cfg).map_err(flag)?;
+    let seeds = s.seeds(&cfg);
     // Counted, not built: a grid over the limit is refused before its settings take memory.
-    let limits = knockopt::sweep::Limits {
-        max_rollouts: a.max_rollouts,
-        max_memory_mb: a.max_memory,
-    };
     let n_points =
-        knockopt::sweep::check_limits(&cfg, &g, &seeds, &limits).map_err(|e| e.to_string())?;
+        knockopt::sweep::check_limits(&cfg, &g, &seeds, &s.limits).map_err(|e| e.to_string())?;
     let total = n_points.saturating_mul(seeds.len());
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;

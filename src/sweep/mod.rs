@@ -373,6 +373,111 @@ impl Sweep {
     }
 }
 
+/// Settings of a sweep as a workflow (`knockopt sweep`): the grid as given (amplitudes in %
+/// or in multiples of d, widths and periods in samples or in the problem's time unit), the
+/// seeds and the limits. [`SweepSettings::grid`] turns them into a [`Grid`] for a loop;
+/// [`sweep`] checks the limits and runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepSettings {
+    /// Amplitudes: % of span, or multiples of the problem's `d` with `a_rel`. Default 20
+    /// from 0.1 to 2.
+    pub a: Vec<f64>,
+    /// Read `a` as multiples of the problem's stiction estimate `d`. Default false.
+    pub a_rel: bool,
+    /// Pulse widths: samples, or time units with `time`. Default 1 to 5.
+    pub tau: Vec<f64>,
+    /// Periods: samples, or time units with `time`. Default 2 to 10.
+    pub hk: Vec<f64>,
+    /// Read `tau` and `hk` in the problem's time unit (whole multiples of h). Default false.
+    pub time: bool,
+    /// Noise seeds averaged. Default (None): the problem's seed.
+    pub seeds: Option<Vec<u64>>,
+    /// Resource limits.
+    pub limits: Limits,
+}
+
+impl Default for SweepSettings {
+    fn default() -> Self {
+        SweepSettings {
+            a: (0..20).map(|i| 0.1 + 0.1 * i as f64).collect(),
+            a_rel: false,
+            tau: (1..=5).map(f64::from).collect(),
+            hk: (2..=10).map(f64::from).collect(),
+            time: false,
+            seeds: None,
+            limits: Limits::default(),
+        }
+    }
+}
+
+impl SweepSettings {
+    /// The grid for `cfg`: amplitudes scaled by `d` with `a_rel` and within [0, 100] %,
+    /// widths and periods whole samples (converted from time units with `time`), at least
+    /// one valid setting. Errors name the field (`a`, `tau`, `hk`).
+    pub fn grid(&self, cfg: &LoopConfig) -> Result<Grid, ValueError> {
+        let mut a = self.a.clone();
+        if self.a_rel {
+            a.iter_mut().for_each(|x| *x *= cfg.knocker.d_estimate);
+        }
+        if let Some(x) = a.iter().find(|x| !(0.0..=100.0).contains(*x)) {
+            return Err(ValueError::new(
+                "a",
+                format!("amplitude {x}% is outside [0, 100] % of span"),
+            ));
+        }
+        let samples = |name: &str, v: &[f64]| -> Result<Vec<u32>, ValueError> {
+            v.iter()
+                .map(|&x| {
+                    if self.time {
+                        cfg.samples_of(x)
+                            .map_err(|e| ValueError::new(name, format!("{x}: {e}")))
+                    } else if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+                        Ok(x as u32)
+                    } else {
+                        Err(ValueError::new(
+                            name,
+                            format!(
+                                "{x}: must be a whole number of samples (for a value in {}, set time: --time)",
+                                cfg.timing.time_unit.name()
+                            ),
+                        ))
+                    }
+                })
+                .collect()
+        };
+        let g = Grid {
+            a,
+            tau: samples("tau", &self.tau)?,
+            hk: samples("hk", &self.hk)?,
+        };
+        if g.count_valid() == 0 {
+            return Err(ValueError::new(
+                "tau",
+                "the grid has no valid setting: every tau must be >= 1 and below some hk",
+            ));
+        }
+        Ok(g)
+    }
+
+    /// The seeds: as given, or the problem's.
+    pub fn seeds(&self, cfg: &LoopConfig) -> Vec<u64> {
+        self.seeds.clone().unwrap_or_else(|| vec![cfg.seed])
+    }
+}
+
+/// A sweep as one call: the grid of `s` for `cfg`, its limits checked before any setting or
+/// result takes memory, then [`run`] (`progress` called once per rollout).
+pub fn sweep(
+    cfg: &LoopConfig,
+    s: &SweepSettings,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Sweep, SweepError> {
+    let g = s.grid(cfg)?;
+    let seeds = s.seeds(cfg);
+    check_limits(cfg, &g, &seeds, &s.limits)?;
+    Ok(run(cfg, &g, &seeds, progress)?)
+}
+
 /// The resource limits of a sweep, checked before its settings or results take memory.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
