@@ -320,6 +320,9 @@ pub enum ReproduceError {
     /// An output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// An option of the run out of range (see `reproduce::Options::check`).
+    #[error("{0}")]
+    Options(ValueError),
 }
 
 /// A data file that cannot be used.

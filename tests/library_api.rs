@@ -199,3 +199,19 @@ fn sweep_settings_build_the_grid_or_name_the_field() {
         Err(knockopt::error::SweepError::TooManyRollouts { .. })
     ));
 }
+
+#[test]
+fn reproduce_options_default_to_the_report_and_refuse_no_seeds() {
+    use knockopt::reproduce::Options;
+    let o = Options::default();
+    assert_eq!(
+        (o.seeds.clone(), o.quick, o.figures.is_none()),
+        ((0..8).collect(), false, true)
+    );
+    assert!(o.check().is_ok());
+    let e = Options { seeds: vec![], ..o }.check().unwrap_err();
+    assert!(
+        matches!(e, knockopt::error::ReproduceError::Options(ref v) if v.field == "seeds"),
+        "{e}"
+    );
+}

@@ -8,7 +8,7 @@ use std::path::Path;
 
 pub mod paper;
 
-use crate::error::{ReproduceError, SampleTimeError};
+use crate::error::{ReproduceError, SampleTimeError, ValueError};
 use crate::output::plot::save;
 use crate::problem::{KnockerSetting, LoopConfig, load};
 use crate::sweep::figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
@@ -23,6 +23,30 @@ pub struct Options {
     pub quick: bool,
     /// Where figures go (None: no figures).
     pub figures: Option<std::path::PathBuf>,
+}
+
+impl Default for Options {
+    /// The report's settings: seeds 0 to 7, full grids, no figures.
+    fn default() -> Self {
+        Options {
+            seeds: (0..8).collect(),
+            quick: false,
+            figures: None,
+        }
+    }
+}
+
+impl Options {
+    /// Refuses an empty seed list.
+    pub fn check(&self) -> Result<(), ReproduceError> {
+        if self.seeds.is_empty() {
+            return Err(ReproduceError::Options(ValueError::new(
+                "seeds",
+                "none given: every figure is a mean over noise seeds",
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// The ISE-reduction curve over `a/d` of one loop at `tau = 2h`, `hk = 5h`.
@@ -636,6 +660,7 @@ fn write_table(md: &mut String, cfg: &LoopConfig, rows: &[(KnockerSetting, f64, 
 
 /// Run the reproduction on the problems in `dir`.
 pub fn reproduce(dir: &Path, opt: &Options) -> Result<Reproduction, ReproduceError> {
+    opt.check()?;
     let seeds = &opt.seeds;
     let mut md = String::new();
     let _ = writeln!(
