@@ -12,8 +12,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{fresh_hv, mean_sd};
-use knockopt::optimize::objective::Evaluator;
+use common::{fresh_evaluator, fresh_hv, mean_sd, validated_front};
 use knockopt::optimize::run::{OptimizeSettings, run};
 use knockopt::problem::{KnockerSetting, load};
 
@@ -36,26 +35,10 @@ fn main() {
                 ..OptimizeSettings::default()
             };
             let r = run(&cfg, &s).unwrap();
-            let mut cw = cfg.clone();
-            cw.timing.n_steps = cw.timing.k_score + r.window.samples;
-            for f in &fresh_seeds {
-                assert!(
-                    !r.optimizer.seeds.contains(f)
-                        && !r.optimizer.validation_seeds.contains(f)
-                        && !r.optimizer.holdout_seeds.contains(f)
-                );
-            }
-            let fresh = Evaluator::for_seeds(&cw, &r.optimizer, &fresh_seeds).unwrap();
             // Log ISE axis from 0 (no improvement); wear up to the box's largest (two
             // reversals per shortest period); energy up to the box's largest.
-            let rp = r.search.reference;
-            let reference = [0.0, rp[1], rp[2]];
-            let val: Vec<KnockerSetting> = r
-                .validation
-                .front
-                .iter()
-                .map(|&k| r.validation.candidates[k].setting)
-                .collect();
+            let (fresh, reference) = fresh_evaluator(&cfg, &r, &fresh_seeds);
+            let val = validated_front(&r);
             let train: Vec<KnockerSetting> = r
                 .search
                 .front

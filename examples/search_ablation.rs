@@ -15,7 +15,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{fresh_hv, mean_sd};
+use common::{fresh_evaluator, fresh_hv, mean_sd, validated_front};
 use knockopt::optimize::objective::Evaluator;
 use knockopt::optimize::run::{OptimizeSettings, run};
 use knockopt::optimize::search::enumerate;
@@ -67,18 +67,9 @@ fn main() {
         },
     )
     .unwrap();
+    let (fresh, reference) = fresh_evaluator(&cfg, &base, &fresh_seeds);
     let mut cw = cfg.clone();
     cw.timing.n_steps = cw.timing.k_score + base.window.samples;
-    for f in &fresh_seeds {
-        assert!(
-            !base.optimizer.seeds.contains(f)
-                && !base.optimizer.validation_seeds.contains(f)
-                && !base.optimizer.holdout_seeds.contains(f)
-        );
-    }
-    let fresh = Evaluator::for_seeds(&cw, &base.optimizer, &fresh_seeds).unwrap();
-    let rp = base.search.reference;
-    let reference = [0.0, rp[1], rp[2]];
     let train = Evaluator::for_seeds(&cw, &base.optimizer, &base.optimizer.seeds).unwrap();
     let en = enumerate(&train, n_a);
     let en_front: Vec<KnockerSetting> = en
@@ -113,13 +104,7 @@ fn main() {
                 };
                 let r = run(&cfg, &s).unwrap();
                 assert_eq!(r.window.samples, base.window.samples);
-                let val: Vec<KnockerSetting> = r
-                    .validation
-                    .front
-                    .iter()
-                    .map(|&k| r.validation.candidates[k].setting)
-                    .collect();
-                hv.push(fresh_hv(&fresh, &val, reference));
+                hv.push(fresh_hv(&fresh, &validated_front(&r), reference));
                 iters.push(r.search.solver_iterations as f64);
             }
             let (m, sd) = mean_sd(&hv);

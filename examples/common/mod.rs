@@ -25,3 +25,35 @@ pub fn fresh_hv(fresh: &Evaluator, settings: &[KnockerSetting], reference: [f64;
     let nd: Vec<[f64; 3]> = non_dominated(&pts).into_iter().map(|i| pts[i]).collect();
     hypervolume_3d(&nd, reference)
 }
+
+/// An evaluator on `fresh_seeds` over the window of run `r` (the seeds checked to be none of
+/// its training, validation or hold-out seeds), and the log-ISE hypervolume reference: ISE
+/// axis from 0 (no improvement), wear and energy up to the box's largest (the run's
+/// reference).
+pub fn fresh_evaluator(
+    cfg: &knockopt::LoopConfig,
+    r: &knockopt::OptimizeRun,
+    fresh_seeds: &[u64],
+) -> (Evaluator, [f64; 3]) {
+    let mut cw = cfg.clone();
+    cw.timing.n_steps = cw.timing.k_score + r.window.samples;
+    for f in fresh_seeds {
+        assert!(
+            !r.optimizer.seeds.contains(f)
+                && !r.optimizer.validation_seeds.contains(f)
+                && !r.optimizer.holdout_seeds.contains(f)
+        );
+    }
+    let fresh = Evaluator::for_seeds(&cw, &r.optimizer, fresh_seeds).unwrap();
+    let rp = r.search.reference;
+    (fresh, [0.0, rp[1], rp[2]])
+}
+
+/// The settings of run `r`'s reported (validated) front.
+pub fn validated_front(r: &knockopt::OptimizeRun) -> Vec<KnockerSetting> {
+    r.validation
+        .front
+        .iter()
+        .map(|&k| r.validation.candidates[k].setting)
+        .collect()
+}
