@@ -257,7 +257,9 @@ fn isdb() {
                 format!("stiction {d:.2} (< cutoff)")
             }
             knockopt::estimate::Verdict::NoStiction => "no stiction".into(),
-            knockopt::estimate::Verdict::NoOscillation => "no oscillation".into(),
+            knockopt::estimate::Verdict::InsufficientEvidence { reason } => {
+                format!("insufficient: {reason:?}")
+            }
         };
         let fit = e
             .valve_fits

@@ -9,6 +9,7 @@ pub mod ident;
 pub mod moments;
 pub mod oscillation;
 pub mod shape;
+pub mod stickslip;
 pub mod valve_fit;
 pub mod workflow;
 
@@ -19,13 +20,18 @@ use hammerstein::ModelResult;
 use oscillation::Oscillation;
 use shape::{LoopType, ShapeResult};
 
-/// The overall verdict.
+/// The overall verdict: stiction (with its band), no stiction, or insufficient evidence
+/// (with the reason).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "verdict")]
 pub enum Verdict {
-    /// No regular oscillation: no stiction verdict is possible from these data.
-    NoOscillation,
-    /// The loop oscillates, but not in the way a sticky valve makes it.
+    /// The data hold too little to say either way; `reason` says what is missing.
+    InsufficientEvidence {
+        /// What is missing.
+        reason: Insufficient,
+    },
+    /// No stiction: the loop oscillates, but not in the way a sticky valve makes it, or
+    /// the OP travelled widely without a single stick-slip episode.
     NoStiction,
     /// Stiction, but below the cutoff: no compensation.
     StictionBelowCutoff {
@@ -38,6 +44,60 @@ pub enum Verdict {
         d: f64,
     },
 }
+
+/// Why a window gives no verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Insufficient {
+    /// More than [`FROZEN_SHARE`] of the PV or OP samples repeat the previous one (values
+    /// frozen by historian compression, or an unset signal).
+    Frozen,
+    /// The OP travelled less than [`MIN_OP_TRAVEL_CUTOFFS`] x the cutoff (or less than
+    /// [`MIN_OP_TRAVEL_SIGMAS`] of its noise sigmas): a band worth compensating could not
+    /// have shown.
+    LittleOpTravel,
+    /// Stick-slip episodes, but fewer than the window needs for a finding
+    /// ([`stickslip::StickSlip::needed`]).
+    FewEpisodes,
+    /// No regular oscillation, and the PV (or its slope) moves too little against its noise
+    /// for a slip to show ([`stickslip::RESOLVE_SIGMAS`]).
+    Noisy,
+    /// No regular oscillation, and the loop type's PV does not show the stem within a few
+    /// samples (pressure, temperature), so the absence of stick-slip episodes proves
+    /// nothing.
+    NoOscillation,
+}
+
+impl Insufficient {
+    /// The reason in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Insufficient::Frozen => {
+                "PV or OP frozen over most of the window (historian compression or an unset signal)"
+            }
+            Insufficient::LittleOpTravel => {
+                "too little OP travel for a band worth compensating to show"
+            }
+            Insufficient::FewEpisodes => {
+                "stick-slip episodes, but fewer than the window's length needs (two, and one per 2000 samples)"
+            }
+            Insufficient::Noisy => {
+                "no regular oscillation, and the PV moves too little against its noise for a slip to show"
+            }
+            Insufficient::NoOscillation => {
+                "no regular oscillation, and on a slow loop the absence of stick-slip episodes proves nothing"
+            }
+        }
+    }
+}
+
+/// Share of repeated samples above which a signal counts as frozen.
+pub const FROZEN_SHARE: f64 = 0.5;
+/// The OP's travel (2-98 % range) needed for a verdict without an oscillation, in
+/// multiples of the cutoff: a band at the cutoff shows once each way.
+pub const MIN_OP_TRAVEL_CUTOFFS: f64 = 2.0;
+/// The same in OP noise sigmas.
+pub const MIN_OP_TRAVEL_SIGMAS: f64 = 20.0;
 
 /// Everything the estimation found.
 #[derive(Debug, Clone, Serialize)]
@@ -78,6 +138,21 @@ pub struct Estimate {
     /// The asymmetric (eq 4) and Kano fits on a regularly oscillating record ([`valve_fit`];
     /// each says whether the data support it over eq 1).
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
+    /// Stick-slip episodes ([`stickslip`]), searched on every window.
+    pub stick_slip: stickslip::StickSlip,
+    /// The oscillation methods' stiction finding was overruled because the OP travelled
+    /// widely without one stick-slip episode, on a signal that would show one
+    /// ([`stickslip::StickSlip::resolves`]), on a loop whose PV (flow, other) or PV slope
+    /// (level, other) shows the stem within a few samples: a sticky valve under a PI
+    /// controller sticks and slips.
+    pub no_slip_overrule: bool,
+    /// The spread of the band: the methods' smallest and largest band, or the stick-slip
+    /// episodes' (None without a finding).
+    pub interval: Option<(f64, f64)>,
+    /// Share of repeated samples of PV and OP.
+    pub repeated: (f64, f64),
+    /// The OP's 2-98 % range (% of span).
+    pub op_travel: f64,
 }
 
 /// Share of the PV variance a sharp eq 1 fit must explain to stand against the sinusoidal
@@ -194,13 +269,55 @@ pub fn estimate_with(
     if sinusoidal {
         ds.clear();
     }
-    let d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
+    // Stick-slip evidence, on every window.
+    let stick_slip = stickslip::detect(&data.op, &data.pv, loop_type);
+    let repeated = (repeated_share(&data.pv), repeated_share(&data.op));
+    let op_travel = stickslip::robust_range(&data.op);
+    let travelled = op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff
+        && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise;
+    let shows_stem = matches!(
+        loop_type,
+        LoopType::Flow | LoopType::Level | LoopType::Other
+    );
+    // On `Other` loops (self-regulating or integrating, unknown) the overrule needs no
+    // episode on the PV's slope either.
+    let no_slip_overrule = !ds.is_empty()
+        && shows_stem
+        && travelled
+        && stick_slip.resolves()
+        && stick_slip.episodes.is_empty()
+        && (loop_type != LoopType::Other
+            || stickslip::detect_on(&data.op, &data.pv, true)
+                .episodes
+                .is_empty());
+    if no_slip_overrule {
+        ds.clear();
+        detected_by.clear();
+    }
+    let mut interval = (!ds.is_empty()).then(|| {
+        (
+            ds.iter().copied().fold(f64::INFINITY, f64::min),
+            ds.iter().copied().fold(0.0, f64::max),
+        )
+    });
+    let mut d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
-    let verdict = match (oscillating, d) {
-        (false, _) => Verdict::NoOscillation,
-        (true, None) => Verdict::NoStiction,
-        (true, Some(d)) if d < cutoff => Verdict::StictionBelowCutoff { d },
-        (true, Some(d)) => Verdict::Stiction { d },
+    if d.is_none() && stick_slip.stiction() && !sinusoidal {
+        d = stick_slip.band;
+        interval = stick_slip.band_range;
+        detected_by.push("stick-slip");
+    }
+    let insufficient = |reason| Verdict::InsufficientEvidence { reason };
+    let verdict = match d {
+        Some(d) if d < cutoff => Verdict::StictionBelowCutoff { d },
+        Some(d) => Verdict::Stiction { d },
+        None if oscillating => Verdict::NoStiction,
+        None if repeated.0.max(repeated.1) > FROZEN_SHARE => insufficient(Insufficient::Frozen),
+        None if !travelled => insufficient(Insufficient::LittleOpTravel),
+        None if !stick_slip.episodes.is_empty() => insufficient(Insufficient::FewEpisodes),
+        None if shows_stem && stick_slip.resolves() => Verdict::NoStiction,
+        None if shows_stem => insufficient(Insufficient::Noisy),
+        None => insufficient(Insufficient::NoOscillation),
     };
     Estimate {
         verdict,
@@ -219,7 +336,20 @@ pub fn estimate_with(
         distortion,
         sinusoidal,
         valve_fits,
+        stick_slip,
+        no_slip_overrule,
+        interval,
+        repeated,
+        op_travel,
     }
+}
+
+/// Share of samples equal to the previous one.
+fn repeated_share(x: &[f64]) -> f64 {
+    if x.len() < 2 {
+        return 0.0;
+    }
+    x.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (x.len() - 1) as f64
 }
 
 impl Estimate {

@@ -383,18 +383,55 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             }
         );
     }
-    let verdict = match &e.verdict {
-        Verdict::NoOscillation => {
-            "no regular oscillation: no stiction verdict possible; no compensation".to_string()
+    let ss = &e.stick_slip;
+    let _ = writeln!(
+        s,
+        "stick-slip ({} against OP; noise {} and {}): {} episode{}{}",
+        ss.signal,
+        fmt_num(ss.signal_noise),
+        fmt_num(ss.op_noise),
+        ss.episodes.len(),
+        if ss.episodes.len() == 1 { "" } else { "s" },
+        match (ss.band, ss.band_range) {
+            (Some(b), Some((lo, hi))) => format!(
+                ", apparent band {} (range {} .. {}; OP travel while the PV held, then a jump)",
+                fmt_num(b),
+                fmt_num(lo),
+                fmt_num(hi)
+            ),
+            _ => String::new(),
         }
+    );
+    let _ = writeln!(
+        s,
+        "OP travel (2-98 %): {}; repeated samples: PV {:.0} %, OP {:.0} %",
+        fmt_num(e.op_travel),
+        100.0 * e.repeated.0,
+        100.0 * e.repeated.1
+    );
+    if e.no_slip_overrule {
+        let _ = writeln!(
+            s,
+            "the oscillation methods' stiction finding is overruled: the OP travelled {} without one stick-slip episode (a sticky valve under PI control sticks and slips)",
+            fmt_num(e.op_travel)
+        );
+    }
+    let interval = e.interval.map_or(String::new(), |(lo, hi)| {
+        format!(", range {} .. {}", fmt_num(lo), fmt_num(hi))
+    });
+    let verdict = match &e.verdict {
+        Verdict::InsufficientEvidence { reason } => format!(
+            "insufficient evidence: {}; no compensation",
+            reason.describe()
+        ),
         Verdict::NoStiction => "no stiction detected: no compensation".to_string(),
         Verdict::StictionBelowCutoff { d } => format!(
-            "stiction, d = {} below the cutoff {}: no compensation",
+            "stiction, d = {}{interval} below the cutoff {}: no compensation",
             fmt_num(*d),
             fmt_num(e.cutoff)
         ),
         Verdict::Stiction { d } => format!(
-            "STICTION, d = {} % of span (by {}{})",
+            "STICTION, d = {} % of span{interval} (by {}{})",
             fmt_num(*d),
             e.detected_by.join(" + "),
             e.disagreement.map_or(String::new(), |x| format!(

@@ -202,9 +202,10 @@ fn band_to_compensate(est: &Estimate) -> Result<f64, NoTune> {
         Verdict::NoStiction => Err(NoTune::NoCompensation(
             "no stiction detected: no compensation recommended".into(),
         )),
-        Verdict::NoOscillation => Err(NoTune::NoCompensation(
-            "no regular oscillation in the data: no stiction verdict, no compensation".into(),
-        )),
+        Verdict::InsufficientEvidence { reason } => Err(NoTune::NoCompensation(format!(
+            "insufficient evidence in the data ({}): no stiction verdict, no compensation",
+            reason.describe()
+        ))),
     }
 }
 

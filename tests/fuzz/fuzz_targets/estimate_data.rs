@@ -73,6 +73,6 @@ fuzz_target!(|data: &[u8]| {
         Verdict::Stiction { d } | Verdict::StictionBelowCutoff { d } => {
             assert!(d.is_finite() && d >= 0.0, "verdict band {d}")
         }
-        Verdict::NoOscillation | Verdict::NoStiction => {}
+        Verdict::InsufficientEvidence { .. } | Verdict::NoStiction => {}
     }
 });

@@ -1,0 +1,340 @@
+//! Stick-slip episodes: evidence of stiction that needs no oscillation.
+//!
+//! A historian window of a sticky valve often holds only one or two episodes in which the
+//! controller output ramps while the stem stays (the PV stays within its noise band), after
+//! which the stem slips and the PV jumps. This module finds such episodes, in the spirit of
+//! the pattern methods of Kano et al. (2004, "Practical model and detection algorithm for
+//! valve stiction", IFAC DYCOPS) and Yamashita (2006, "An automatic method for detection of
+//! valve stiction in process control loops", Control Eng. Practice 14): the stuck phase and
+//! the jump are read off the time series directly.
+//!
+//! The signal that follows the stem is the PV itself for self-regulating loops (flow and
+//! the like) and the PV's slope for integrating (level) loops, whose inflow/outflow balance
+//! is what the stem sets. With `y` that signal, `sigma_y` and `sigma_op` the noise levels
+//! (robust: 1.4826 MAD of the first differences over sqrt 2), an **episode** is a sample `k`
+//! where
+//! - `y` jumps: `|y[k + JUMP_SAMPLES] - y[k]| > JUMP_SIGMAS sigma_y` (the slip);
+//! - before it, `y` stayed within a band of `STUCK_SIGMAS sigma_y` for at least
+//!   `MIN_STUCK` samples (the stuck phase, grown backwards from `k`);
+//! - over the stuck phase the OP travelled more than its noise allows
+//!   (`|Δop| >= OP_SIGMAS sigma_op sqrt(length)`, the random-walk scale of a controller
+//!   following noise) and one way (`|Δop|` at least `MONOTONE` of its path length);
+//! - the OP did not itself jump during the slip (by less than half the stuck-phase travel):
+//!   a PV that jumps because the controller kicked it (a set-point step) is no slip.
+//!
+//! The episode's **apparent band** is the OP travel over the stuck phase: for the
+//! one-parameter model (eq 1) the stem slips once `|u - x| > d`, so the OP travels `d`
+//! between slips. The window's band is the median over the episodes, with their range as the
+//! spread.
+//!
+//! The thresholds are first choices, written down before the real windows were scored, and
+//! not tuned on them; `examples/estimate_accuracy.rs` reports them on simulated windows and
+//! on the shared real windows.
+
+use serde::Serialize;
+
+use super::shape::LoopType;
+
+/// Samples over which a slip's jump is measured.
+pub const JUMP_SAMPLES: usize = 3;
+/// A slip moves the stem-following signal by more than this many noise sigmas.
+pub const JUMP_SIGMAS: f64 = 6.0;
+/// The stuck phase keeps the stem-following signal within this many noise sigmas.
+pub const STUCK_SIGMAS: f64 = 4.0;
+/// Fewest samples of a stuck phase.
+pub const MIN_STUCK: usize = 5;
+/// Longest stuck phase searched (samples): bounds the work on long flat records.
+pub const MAX_STUCK: usize = 5000;
+/// The OP's travel over a stuck phase exceeds this many noise sigmas x sqrt(length).
+pub const OP_SIGMAS: f64 = 4.0;
+/// The OP's net travel over a stuck phase is at least this share of its path length.
+pub const MONOTONE: f64 = 0.6;
+/// The stem-following signal resolves slips when its 2-98 % range spans at least this many
+/// noise sigmas (room for a stuck band of [`STUCK_SIGMAS`] and a jump of [`JUMP_SIGMAS`]
+/// twice over); below it, finding no episode proves nothing.
+pub const RESOLVE_SIGMAS: f64 = 20.0;
+/// Episodes needed for a stiction finding from stick-slip evidence alone: at least this
+/// many ...
+pub const MIN_EPISODES: usize = 2;
+/// ... and at least one per this many samples: a rate, not a count, because a long record
+/// holds a few chance jumps after an OP ramp even with a good valve (ISDB PAP7: 3 in
+/// 14,101 samples; the sticky windows of the shared data have 2 or more in 750).
+pub const SAMPLES_PER_EPISODE: usize = 2000;
+
+/// One stick-slip episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Episode {
+    /// First sample of the stuck phase.
+    pub start: usize,
+    /// Sample at which the slip starts (the end of the stuck phase).
+    pub slip: usize,
+    /// Signed OP travel over the stuck phase (% of span): the apparent band.
+    pub op_travel: f64,
+    /// Signed jump of the stem-following signal over the slip.
+    pub jump: f64,
+}
+
+/// The stick-slip evidence of a window.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StickSlip {
+    /// The stem-following signal used: `"pv"` or `"pv slope"` (integrating loops).
+    pub signal: &'static str,
+    /// Noise sigma of that signal.
+    pub signal_noise: f64,
+    /// 2-98 % range of that signal.
+    pub signal_range: f64,
+    /// Noise sigma of the OP.
+    pub op_noise: f64,
+    /// The episodes found, in time order.
+    pub episodes: Vec<Episode>,
+    /// Median apparent band over the episodes (% of span), if any.
+    pub band: Option<f64>,
+    /// Smallest and largest apparent band of the episodes.
+    pub band_range: Option<(f64, f64)>,
+    /// Episodes needed for a finding on this window ([`MIN_EPISODES`],
+    /// [`SAMPLES_PER_EPISODE`]).
+    pub needed: usize,
+}
+
+impl StickSlip {
+    /// Whether a slip would show above the noise ([`RESOLVE_SIGMAS`]): only then does the
+    /// absence of episodes count as evidence.
+    pub fn resolves(&self) -> bool {
+        self.signal_range >= RESOLVE_SIGMAS * self.signal_noise
+    }
+
+    /// Whether the episodes alone make a stiction finding ([`StickSlip::needed`] or more).
+    pub fn stiction(&self) -> bool {
+        self.episodes.len() >= self.needed
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    0.5 * (v[(n - 1) / 2] + v[n / 2])
+}
+
+/// Robust noise sigma from the first differences (1.4826 MAD / sqrt 2); where more than
+/// half the differences are zero (quantised or compressed records) the smallest non-zero
+/// step, and 1e-12 for a constant signal.
+pub(crate) fn noise_sigma(x: &[f64]) -> f64 {
+    if x.len() < 3 {
+        return 1e-12;
+    }
+    let mut d: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).collect();
+    let m = median(&mut d.clone());
+    let mut dev: Vec<f64> = d.iter().map(|v| (v - m).abs()).collect();
+    let s = 1.4826 * median(&mut dev) / std::f64::consts::SQRT_2;
+    if s > 0.0 {
+        return s;
+    }
+    d.retain(|v| *v != 0.0);
+    if d.is_empty() {
+        return 1e-12;
+    }
+    d.iter()
+        .map(|v| v.abs())
+        .fold(f64::INFINITY, f64::min)
+        .max(1e-12)
+}
+
+/// The 2-98 % range of `x` (0 when empty).
+pub(crate) fn robust_range(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    q(0.98) - q(0.02)
+}
+
+/// Centred moving average over `w` samples (shorter at the ends).
+fn moving_average(x: &[f64], w: usize) -> Vec<f64> {
+    let h = w / 2;
+    let mut prefix = Vec::with_capacity(x.len() + 1);
+    prefix.push(0.0);
+    for v in x {
+        prefix.push(prefix.last().copied().unwrap_or(0.0) + v);
+    }
+    (0..x.len())
+        .map(|i| {
+            let a = i.saturating_sub(h);
+            let b = (i + h + 1).min(x.len());
+            (prefix[b] - prefix[a]) / (b - a) as f64
+        })
+        .collect()
+}
+
+/// Find the stick-slip episodes of `op`, `pv` (same length) for a loop of type `loop_type`:
+/// on the PV's slope for level loops, on the PV otherwise (for `Other`, which may be
+/// either, the slope is looked at only to keep an oscillation finding, see
+/// [`crate::estimate::Estimate::no_slip_overrule`]).
+pub fn detect(op: &[f64], pv: &[f64], loop_type: LoopType) -> StickSlip {
+    detect_on(op, pv, loop_type == LoopType::Level)
+}
+
+/// [`detect`] on the PV (`integrating` false) or on its slope.
+pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip {
+    let n = op.len().min(pv.len());
+    let (y, op): (Vec<f64>, &[f64]) = if integrating && n > 1 {
+        let slope: Vec<f64> = pv[..n].windows(2).map(|w| w[1] - w[0]).collect();
+        (moving_average(&slope, 5), &op[1..n])
+    } else {
+        (pv[..n].to_vec(), &op[..n])
+    };
+    let sy = noise_sigma(&y);
+    let so = noise_sigma(op);
+    let m = y.len();
+    let mut episodes = Vec::new();
+    let mut last = 0usize;
+    let mut k = 0usize;
+    while k + JUMP_SAMPLES < m {
+        let jump = y[k + JUMP_SAMPLES] - y[k];
+        if jump.abs() > JUMP_SIGMAS * sy {
+            // The stuck phase ends at k, the first sample from which the jump shows (the
+            // slip itself may take a few samples of process dynamics; the OP's travel
+            // over them is not counted, so the band reads low by up to JUMP_SAMPLES - 1
+            // samples of OP ramp).
+            let s = k;
+            let (mut lo, mut hi) = (y[s], y[s]);
+            let mut i = s;
+            let floor = last.max(s.saturating_sub(MAX_STUCK));
+            while i > floor {
+                let v = y[i - 1];
+                if hi.max(v) - lo.min(v) > STUCK_SIGMAS * sy {
+                    break;
+                }
+                lo = lo.min(v);
+                hi = hi.max(v);
+                i -= 1;
+            }
+            let len = s - i;
+            if len >= MIN_STUCK {
+                let travel = op[s] - op[i];
+                let path: f64 = op[i..=s].windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+                let kick = op[(s + JUMP_SAMPLES).min(m - 1)] - op[s];
+                if travel.abs() >= OP_SIGMAS * so * (len as f64).sqrt()
+                    && travel.abs() >= MONOTONE * path
+                    && kick.abs() < 0.5 * travel.abs()
+                {
+                    episodes.push(Episode {
+                        start: i,
+                        slip: s,
+                        op_travel: travel,
+                        jump,
+                    });
+                    // The next stuck phase starts after the slip.
+                    last = s + JUMP_SAMPLES;
+                    k = last;
+                    continue;
+                }
+            }
+        }
+        k += 1;
+    }
+    let mut bands: Vec<f64> = episodes.iter().map(|e| e.op_travel.abs()).collect();
+    let band_range = (!bands.is_empty()).then(|| {
+        (
+            bands.iter().copied().fold(f64::INFINITY, f64::min),
+            bands.iter().copied().fold(0.0, f64::max),
+        )
+    });
+    let band = (!bands.is_empty()).then(|| median(&mut bands));
+    StickSlip {
+        signal: if integrating { "pv slope" } else { "pv" },
+        signal_noise: sy,
+        signal_range: robust_range(&y),
+        op_noise: so,
+        episodes,
+        band,
+        band_range,
+        needed: MIN_EPISODES.max(m.div_ceil(SAMPLES_PER_EPISODE)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hand-made flow record: OP ramps 0.05 per sample while the PV holds, slips by 2
+    /// after 20 samples (OP travel 1.0), then the OP ramps back; noise-free but for a
+    /// small deterministic dither.
+    fn sawtooth(cycles: usize) -> (Vec<f64>, Vec<f64>) {
+        let (mut op, mut pv) = (Vec::new(), Vec::new());
+        let mut u = 50.0;
+        let mut x = 50.0;
+        let mut dir = 1.0;
+        for c in 0..cycles {
+            for j in 0..20 {
+                let k = (c * 20 + j) as u64;
+                // splitmix64 of the sample index
+                let mut z = k.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                let r = (z ^ (z >> 31)) % 1000;
+                let dither = 0.01 * (r as f64 / 1000.0 - 0.5);
+                u += 0.05 * dir;
+                op.push(u + 0.1 * dither);
+                pv.push(x + dither);
+            }
+            x = u;
+            dir = -dir;
+        }
+        (op, pv)
+    }
+
+    #[test]
+    fn a_sawtooth_gives_one_episode_per_slip_with_its_band() {
+        let (op, pv) = sawtooth(8);
+        let s = detect(&op, &pv, LoopType::Flow);
+        // Every slip is found (the last cycle's falls off the end of the record).
+        assert!(
+            s.episodes.len() >= 6,
+            "{:?} {} {}",
+            s.episodes,
+            s.signal_noise,
+            s.op_noise
+        );
+        let b = s.band.unwrap();
+        // The OP travels 1.0 between slips; the stuck phase ends where the jump first
+        // shows (up to JUMP_SAMPLES - 1 samples early): 0.85 .. 1.0.
+        assert!((0.84..=1.0).contains(&b), "band {b}");
+        assert!(s.stiction());
+    }
+
+    #[test]
+    fn a_pv_that_follows_the_op_has_no_episode() {
+        // A linear valve: the PV follows the OP (one-sample lag) through steps and ramps.
+        let op: Vec<f64> = (0..600)
+            .map(|k| 50.0 + 3.0 * ((k / 60) % 2) as f64 + 0.01 * k as f64)
+            .collect();
+        let mut pv = vec![50.0];
+        pv.extend(op[..599].iter().map(|u| 2.0 * u - 50.0));
+        let s = detect(&op, &pv, LoopType::Flow);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+        assert!(!s.stiction());
+    }
+
+    #[test]
+    fn a_set_point_kick_is_no_slip() {
+        // The PV holds while the OP ramps, then OP and PV jump together (the controller's
+        // kick): not a slip.
+        let mut op: Vec<f64> = (0..100).map(|k| 50.0 + 0.02 * k as f64).collect();
+        let mut pv = vec![10.0; 100];
+        op.extend((0..50).map(|_| 60.0));
+        pv.extend((0..50).map(|_| 20.0));
+        let s = detect(&op, &pv, LoopType::Flow);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+    }
+
+    #[test]
+    fn noise_sigma_of_a_quantised_record_is_its_step() {
+        let x: Vec<f64> = (0..100)
+            .map(|k| if k % 10 == 0 { 0.5 } else { 0.0 })
+            .collect();
+        assert_eq!(noise_sigma(&x), 0.5);
+        assert_eq!(noise_sigma(&[3.0; 50]), 1e-12);
+    }
+}
