@@ -12,8 +12,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{fresh_evaluator, fresh_hv, mean_sd, validated_front};
-use knockopt::optimize::run::{OptimizeSettings, run};
+use common::{fresh_evaluator, fresh_hv, mean_sd, run_at, validated_front};
 use knockopt::problem::{KnockerSetting, load};
 
 fn main() {
@@ -26,15 +25,7 @@ fn main() {
     for &b in &budgets {
         let (mut hv_val, mut hv_train, mut n_front, mut secs) = (vec![], vec![], vec![], vec![]);
         for &seed in &seeds {
-            let s = OptimizeSettings {
-                overrides: knockopt::optimize::RawOptimize {
-                    budget: Some(b),
-                    seed: Some(seed),
-                    ..Default::default()
-                },
-                ..OptimizeSettings::default()
-            };
-            let r = run(&cfg, &s).unwrap();
+            let r = run_at(&cfg, b, Some(seed), None);
             // Log ISE axis from 0 (no improvement); wear up to the box's largest (two
             // reversals per shortest period); energy up to the box's largest.
             let (fresh, reference) = fresh_evaluator(&cfg, &r, &fresh_seeds);

@@ -15,11 +15,8 @@ mod common;
 
 use std::path::Path;
 
-use common::{fresh_evaluator, fresh_hv, mean_sd, validated_front};
-use knockopt::optimize::objective::Evaluator;
-use knockopt::optimize::run::{OptimizeSettings, run};
-use knockopt::optimize::search::enumerate;
-use knockopt::problem::{KnockerSetting, SearchPhase, load};
+use common::{Study, fresh_hv, front_of, mean_sd, run_at, validated_front};
+use knockopt::problem::{SearchPhase, load};
 
 fn main() {
     use SearchPhase::*;
@@ -55,29 +52,11 @@ fn main() {
         .filter(|(i, _)| only.as_ref().is_none_or(|o| o.contains(i)))
         .map(|(_, c)| c)
         .collect();
-    // The window and scenarios of a default run, for the fresh evaluator and the reference.
-    let base = run(
-        &cfg,
-        &OptimizeSettings {
-            overrides: knockopt::optimize::RawOptimize {
-                budget: Some(10),
-                ..Default::default()
-            },
-            ..OptimizeSettings::default()
-        },
-    )
-    .unwrap();
-    let (fresh, reference) = fresh_evaluator(&cfg, &base, &fresh_seeds);
-    let mut cw = cfg.clone();
-    cw.timing.n_steps = cw.timing.k_score + base.window.samples;
-    let train = Evaluator::for_seeds(&cw, &base.optimizer, &base.optimizer.seeds).unwrap();
-    let en = enumerate(&train, n_a);
-    let en_front: Vec<KnockerSetting> = en
-        .front
-        .iter()
-        .map(|&i| en.evaluations[i].setting)
-        .collect();
-    let en_hv = fresh_hv(&fresh, &en_front, reference);
+    // The window and scenarios of a default run, the fresh evaluator and the reference.
+    let study = Study::new(&cfg, n_a, &fresh_seeds);
+    let (fresh, reference) = (&study.fresh, study.reference);
+    let (en, en_hv) = (&study.enumeration, study.enumeration_hv);
+    let en_front = front_of(en);
     println!(
         "reference front: {} evaluations ({} pairs x {n_a} amplitudes), front {} points, fresh HV {en_hv:.2}",
         en.evaluations.len(),
@@ -93,18 +72,9 @@ fn main() {
         for (name, phases) in &configs {
             let (mut hv, mut iters) = (Vec::new(), Vec::new());
             for &seed in &seeds {
-                let s = OptimizeSettings {
-                    overrides: knockopt::optimize::RawOptimize {
-                        budget: Some(b),
-                        seed: Some(seed),
-                        phases: Some(phases.clone()),
-                        ..Default::default()
-                    },
-                    ..OptimizeSettings::default()
-                };
-                let r = run(&cfg, &s).unwrap();
-                assert_eq!(r.window.samples, base.window.samples);
-                hv.push(fresh_hv(&fresh, &validated_front(&r), reference));
+                let r = run_at(&cfg, b, Some(seed), Some(phases.clone()));
+                assert_eq!(r.window.samples, study.base.window.samples);
+                hv.push(fresh_hv(fresh, &validated_front(&r), reference));
                 iters.push(r.search.solver_iterations as f64);
             }
             let (m, sd) = mean_sd(&hv);

@@ -25,12 +25,11 @@ mod common;
 use std::path::Path;
 use std::sync::Mutex;
 
-use common::{fresh_evaluator, fresh_hv, mean_sd, validated_front};
+use common::{Study, fresh_hv, front_of, mean_sd, run_at, validated_front};
 use heuropt::prelude::*;
 use knockopt::optimize::objective::Evaluator;
 use knockopt::optimize::pareto::non_dominated;
-use knockopt::optimize::run::{OptimizeSettings, run};
-use knockopt::optimize::search::{enumerate, random_search};
+use knockopt::optimize::search::random_search;
 use knockopt::problem::{KnockerSetting, load};
 
 /// The knocker box seen by NSGA-II: `(ln a, tau, hk)` continuous, decoded to a setting.
@@ -121,26 +120,9 @@ fn main() {
     let seeds: Vec<u64> = (0..if quick { 3 } else { 10 }).collect();
     let n_a = if quick { 50 } else { 200 };
     let fresh_seeds: Vec<u64> = (2_000_000..2_000_016).collect();
-    let base = run(
-        &cfg,
-        &OptimizeSettings {
-            overrides: knockopt::optimize::RawOptimize {
-                budget: Some(10),
-                ..Default::default()
-            },
-            ..OptimizeSettings::default()
-        },
-    )
-    .unwrap();
-    let (fresh, reference) = fresh_evaluator(&cfg, &base, &fresh_seeds);
-    let mut cw = cfg.clone();
-    cw.timing.n_steps = cw.timing.k_score + base.window.samples;
-    let train = Evaluator::for_seeds(&cw, &base.optimizer, &base.optimizer.seeds).unwrap();
-    let en = enumerate(&train, n_a);
-    let front_of = |r: &knockopt::optimize::search::SearchResult| -> Vec<KnockerSetting> {
-        r.front.iter().map(|&i| r.evaluations[i].setting).collect()
-    };
-    let en_hv = fresh_hv(&fresh, &front_of(&en), reference);
+    let study = Study::new(&cfg, n_a, &fresh_seeds);
+    let (fresh, reference, train) = (&study.fresh, study.reference, &study.train);
+    let (en, en_hv) = (&study.enumeration, study.enumeration_hv);
     println!(
         "reference front: {} evaluations, front {} points, fresh HV {en_hv:.2}",
         en.evaluations.len(),
@@ -161,25 +143,17 @@ fn main() {
         let (mut ours, mut ours_train, mut rnd) = (vec![], vec![], vec![]);
         let (mut ns20, mut ns50) = (vec![], vec![]);
         for &seed in &seeds {
-            let s = OptimizeSettings {
-                overrides: knockopt::optimize::RawOptimize {
-                    budget: Some(b),
-                    seed: Some(seed),
-                    ..Default::default()
-                },
-                ..OptimizeSettings::default()
-            };
-            let r = run(&cfg, &s).unwrap();
-            assert_eq!(r.window.samples, base.window.samples);
-            ours.push(fresh_hv(&fresh, &validated_front(&r), reference));
-            ours_train.push(fresh_hv(&fresh, &front_of(&r.search), reference));
+            let r = run_at(&cfg, b, Some(seed), None);
+            assert_eq!(r.window.samples, study.base.window.samples);
+            ours.push(fresh_hv(fresh, &validated_front(&r), reference));
+            ours_train.push(fresh_hv(fresh, &front_of(&r.search), reference));
             rnd.push(fresh_hv(
-                &fresh,
-                &front_of(&random_search(&train, b, seed)),
+                fresh,
+                &front_of(&random_search(train, b, seed)),
                 reference,
             ));
-            ns20.push(fresh_hv(&fresh, &nsga2(&train, b, 20, seed), reference));
-            ns50.push(fresh_hv(&fresh, &nsga2(&train, b, 50, seed), reference));
+            ns20.push(fresh_hv(fresh, &nsga2(train, b, 20, seed), reference));
+            ns50.push(fresh_hv(fresh, &nsga2(train, b, 50, seed), reference));
         }
         row("ours (reported, validated front)", b, &ours);
         row("ours (training front)", b, &ours_train);

@@ -1,4 +1,6 @@
-//! Helpers shared by the search studies (`hv_by_budget`, `search_ablation`).
+//! Helpers shared by the search studies (`hv_by_budget`, `search_ablation`, `search_peers`).
+// Each study uses some of these helpers (the module is compiled into each example).
+#![allow(dead_code)]
 
 use knockopt::optimize::objective::Evaluator;
 use knockopt::optimize::pareto::{hypervolume_3d, non_dominated};
@@ -56,4 +58,69 @@ pub fn validated_front(r: &knockopt::OptimizeRun) -> Vec<KnockerSetting> {
         .iter()
         .map(|&k| r.validation.candidates[k].setting)
         .collect()
+}
+
+/// `optimize::run` on `cfg` at `budget` with optimiser `seed` and `phases` (default when
+/// None), everything else default.
+pub fn run_at(
+    cfg: &knockopt::LoopConfig,
+    budget: usize,
+    seed: Option<u64>,
+    phases: Option<Vec<knockopt::problem::SearchPhase>>,
+) -> knockopt::OptimizeRun {
+    let s = knockopt::optimize::run::OptimizeSettings {
+        overrides: knockopt::optimize::RawOptimize {
+            budget: Some(budget),
+            seed,
+            phases,
+            ..Default::default()
+        },
+        ..knockopt::optimize::run::OptimizeSettings::default()
+    };
+    knockopt::optimize::run::run(cfg, &s).unwrap()
+}
+
+/// The settings of a search result's front.
+pub fn front_of(r: &knockopt::optimize::search::SearchResult) -> Vec<KnockerSetting> {
+    r.front.iter().map(|&i| r.evaluations[i].setting).collect()
+}
+
+/// The common ground of the search studies: a default run's window (`base`), the fresh
+/// evaluator with its log-ISE reference, the training evaluator on that window, and the
+/// reference front (every pair x `n_a` amplitudes on the training seeds) with its fresh
+/// hypervolume.
+pub struct Study {
+    /// A short default run (its window and scenarios).
+    pub base: knockopt::OptimizeRun,
+    /// The evaluator on the fresh seeds.
+    pub fresh: Evaluator,
+    /// The log-ISE hypervolume reference.
+    pub reference: [f64; 3],
+    /// The evaluator on the training seeds over the base window.
+    pub train: Evaluator,
+    /// The enumeration.
+    pub enumeration: knockopt::optimize::search::SearchResult,
+    /// The enumeration front's fresh hypervolume.
+    pub enumeration_hv: f64,
+}
+
+impl Study {
+    /// Set up on `cfg` with `n_a` amplitudes per pair and `fresh_seeds`.
+    pub fn new(cfg: &knockopt::LoopConfig, n_a: usize, fresh_seeds: &[u64]) -> Study {
+        let base = run_at(cfg, 10, None, None);
+        let (fresh, reference) = fresh_evaluator(cfg, &base, fresh_seeds);
+        let mut cw = cfg.clone();
+        cw.timing.n_steps = cw.timing.k_score + base.window.samples;
+        let train = Evaluator::for_seeds(&cw, &base.optimizer, &base.optimizer.seeds).unwrap();
+        let enumeration = knockopt::optimize::search::enumerate(&train, n_a);
+        let enumeration_hv = fresh_hv(&fresh, &front_of(&enumeration), reference);
+        Study {
+            base,
+            fresh,
+            reference,
+            train,
+            enumeration,
+            enumeration_hv,
+        }
+    }
 }
