@@ -1,8 +1,9 @@
 //! Accuracy of the stiction estimate on simulated loops with a known band, on stiction-free
-//! oscillating loops, the two-parameter valve fits, and the ISDB loops.
+//! oscillating loops, the two-parameter valve fits, and the shared real windows.
 //! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits
-//! only, `-- isdb` for the ISDB loops only, `-- quick` for the paper's two methods only,
-//! as `knockopt estimate --quick`).
+//! only, `-- real` for the shared real windows only: ISDB and the StictionGPT dev windows,
+//! per window and per loop tag beside the published figures; `-- quick` for the paper's
+//! two methods only, as `knockopt estimate --quick`).
 
 use std::path::Path;
 
@@ -121,10 +122,11 @@ fn main() {
         valve_fits(&cases);
         return;
     }
-    if !std::env::args().any(|a| a == "isdb") {
+    if !std::env::args().any(|a| a == "isdb" || a == "real") {
         simulated(&cases);
     }
-    isdb();
+    real("isdb/");
+    real("stictiongpt_dev/");
 }
 
 /// Known bands and stiction-free loops.
@@ -221,30 +223,37 @@ fn simulated(cases: &[(&str, LoopType)]) {
     valve_fits(cases);
 }
 
-/// The ISDB loops beside the published estimates.
-fn isdb() {
+/// The shared real windows of `folder` (`isdb/` or `stictiongpt_dev/`) beside the published
+/// figures: one row per window, then per loop tag, then the counts (stiction and stiction
+/// below the cutoff count as "stiction"; insufficient evidence counts as "not stiction" in
+/// the balanced accuracy and is reported as its own share).
+fn real(folder: &str) {
+    use knockopt::estimate::Verdict;
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
     let meta = std::fs::read_to_string(dir.join("metadata.csv")).expect("shared data");
     let published = std::fs::read_to_string(dir.join("published_stiction_estimates.csv"))
         .expect("published_stiction_estimates.csv");
-    let psi = |name: &str| -> String {
+    let psi = |name: &str, row: &[String]| -> String {
         published
             .lines()
             .skip(1)
             .map(split_quoted)
             .find(|f| f[0] == name && f[1].starts_with("linear-regression"))
-            .map_or("-".into(), |f| format!("{} ({})", f[6], f[4]))
+            .map_or_else(
+                || row[15].split(' ').next().unwrap_or("-").to_string(),
+                |f| format!("Psi {} ({})", f[6], f[4]),
+            )
     };
     let mut table = vec![
-        "| loop | type | ISDB label | ours | d shape | d model (eq 1) | supported valve fit | Damarla 2022 Psi (index) |"
+        "| window | type | label | ours | by | stick-slip episodes (band) | d shape | d model (eq 1) | published |"
             .to_string(),
-        "|---|---|---|---|---|---|---|---|".to_string(),
+        "|---|---|---|---|---|---|---|---|---|".to_string(),
     ];
-    let mut right = 0;
-    let mut n = 0;
+    // (tag, label, right, insufficient)
+    let mut results: Vec<(String, bool, bool, bool)> = Vec::new();
     for line in meta.lines().skip(1) {
         let f = split_quoted(line);
-        if !f[2].starts_with("isdb/") {
+        if !f[2].starts_with(folder) || !matches!(f[13].as_str(), "stiction" | "no_stiction") {
             continue;
         }
         let data = load(&dir.join(&f[2]), &LoadOptions::default()).unwrap();
@@ -252,29 +261,18 @@ fn isdb() {
         let e = estimate(&data, lt, 0.5);
         let truth = f[13] == "stiction";
         let verdict = match &e.verdict {
-            knockopt::estimate::Verdict::Stiction { d } => format!("stiction {d:.2}"),
-            knockopt::estimate::Verdict::StictionBelowCutoff { d } => {
-                format!("stiction {d:.2} (< cutoff)")
-            }
-            knockopt::estimate::Verdict::NoStiction => "no stiction".into(),
-            knockopt::estimate::Verdict::InsufficientEvidence { reason } => {
-                format!("insufficient: {reason:?}")
-            }
+            Verdict::Stiction { d } => format!("stiction {d:.2}"),
+            Verdict::StictionBelowCutoff { d } => format!("stiction {d:.2} (< cutoff)"),
+            Verdict::NoStiction => "no stiction".into(),
+            Verdict::InsufficientEvidence { reason } => format!("insufficient: {reason:?}"),
         };
-        let fit = e
-            .valve_fits
-            .as_ref()
-            .and_then(|f| f.iter().find(|x| x.supported))
-            .map_or("-".into(), |f| {
-                let (a, b) = f.names();
-                format!(
-                    "{:?} {a} {:.2}, {b} {:.2}",
-                    f.family, f.params.0, f.params.1
-                )
-            });
+        let ss = &e.stick_slip;
+        let name = Path::new(&f[2])
+            .file_stem()
+            .map_or(String::new(), |s| s.to_string_lossy().into_owned());
         table.push(format!(
-            "| {} | {:?} | {} | {}{} | {} | {} | {} | {} |",
-            f[1],
+            "| {} | {:?} | {} | {}{} | {} | {}{} | {} | {} | {} |",
+            name,
             lt,
             f[13],
             verdict,
@@ -283,30 +281,56 @@ fn isdb() {
             } else {
                 " (wrong)"
             },
+            if e.no_slip_overrule {
+                "methods overruled (no episode)".to_string()
+            } else if e.sinusoidal {
+                "methods overruled (sinusoidal)".to_string()
+            } else {
+                e.detected_by.join(" + ")
+            },
+            ss.episodes.len(),
+            ss.band.map_or(String::new(), |b| format!(" ({b:.2})")),
             e.shape
                 .as_ref()
                 .map_or("-".into(), |s| format!("{:.2}", s.d)),
             e.model
                 .as_ref()
                 .map_or("-".into(), |m| format!("{:.2}", m.d)),
-            fit,
-            psi(&f[1])
+            psi(&f[1], &f)
         ));
-        n += 1;
-        right += (e.stiction() == truth) as usize;
+        results.push((
+            f[1].clone(),
+            truth,
+            e.stiction() == truth,
+            matches!(e.verdict, Verdict::InsufficientEvidence { .. }),
+        ));
+    }
+    println!("{}", table.join("\n"));
+    let mut tags: Vec<String> = results.iter().map(|r| r.0.clone()).collect();
+    tags.dedup();
+    println!("\n| tag | label | windows | right | insufficient evidence |\n|---|---|---|---|---|");
+    for t in &tags {
+        let w: Vec<_> = results.iter().filter(|r| &r.0 == t).collect();
         println!(
-            "{} ({:?}, label {}): {:?} by {:?}, shape conf {:.2} d {:.2}, model d {:.2} mse ratio {:.3}",
-            f[1],
-            lt,
-            f[13],
-            e.verdict,
-            e.detected_by,
-            e.shape.as_ref().map_or(0.0, |s| s.confidence),
-            e.shape.as_ref().map_or(0.0, |s| s.d),
-            e.model.as_ref().map_or(0.0, |m| m.d),
-            e.model.as_ref().map_or(0.0, |m| m.mse / m.mse_linear)
+            "| {t} | {} | {} | {} | {} |",
+            if w[0].1 { "stiction" } else { "no stiction" },
+            w.len(),
+            w.iter().filter(|r| r.2).count(),
+            w.iter().filter(|r| r.3).count()
         );
     }
-    println!("ISDB: {right} of {n} right");
-    println!("{}", table.join("\n"));
+    let count = |label: bool| results.iter().filter(|r| r.1 == label).count().max(1) as f64;
+    let right = |label: bool| results.iter().filter(|r| r.1 == label && r.2).count() as f64;
+    println!(
+        "\n{folder}: {} of {} right, balanced accuracy {:.2} (stiction {}/{}, no stiction {}/{}), insufficient evidence {} ({:.0} %)",
+        results.iter().filter(|r| r.2).count(),
+        results.len(),
+        0.5 * (right(true) / count(true) + right(false) / count(false)),
+        right(true),
+        count(true),
+        right(false),
+        count(false),
+        results.iter().filter(|r| r.3).count(),
+        100.0 * results.iter().filter(|r| r.3).count() as f64 / results.len().max(1) as f64
+    );
 }

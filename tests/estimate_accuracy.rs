@@ -247,25 +247,34 @@ fn real_loops() -> PathBuf {
     dir
 }
 
+/// The metadata row and the estimate (loop type from the metadata, cutoff 0.5) of every
+/// shared window whose file is under `folder`.
+fn estimated(folder: &str) -> Vec<(Vec<String>, knockopt::estimate::Estimate)> {
+    let dir = real_loops();
+    let meta = std::fs::read_to_string(dir.join("metadata.csv")).unwrap();
+    meta.lines()
+        .skip(1)
+        .map(split_quoted)
+        .filter(|f| f[2].starts_with(folder))
+        .map(|f| {
+            let data = load(&dir.join(&f[2]), &LoadOptions::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", f[2]));
+            let e = estimate(&data, LoopType::from_code(&f[10]), 0.5);
+            (f, e)
+        })
+        .collect()
+}
+
 /// Needs `../shared/data/real-loops` beside the checkout: ignored by README's test command
 /// (which must pass on a fresh machine with only the repository) and run by `.ci/run` with
 /// `cargo test --release --test estimate_accuracy -- --ignored`.
 #[test]
 #[ignore = "needs ../shared/data/real-loops; run by .ci/run with --ignored"]
 fn isdb_loops_load_and_detection_beats_the_measured_floor() {
-    let dir = real_loops();
-    let meta = std::fs::read_to_string(dir.join("metadata.csv")).unwrap();
     let mut n = 0;
     let mut right = 0;
     let mut wrong = Vec::new();
-    for line in meta.lines().skip(1) {
-        let f = split_quoted(line);
-        if !f[2].starts_with("isdb/") {
-            continue;
-        }
-        let data = load(&dir.join(&f[2]), &LoadOptions::default())
-            .unwrap_or_else(|e| panic!("{}: {e}", f[2]));
-        let e = estimate(&data, LoopType::from_code(&f[10]), 0.5);
+    for (f, e) in estimated("isdb/") {
         n += 1;
         if e.stiction() == (f[13] == "stiction") {
             right += 1;
@@ -274,8 +283,50 @@ fn isdb_loops_load_and_detection_beats_the_measured_floor() {
         }
     }
     assert_eq!(n, 14, "expected the 14 ISDB loops of metadata.csv");
-    // Issue 5 asks for 12 of 14 (measured 12, README).
+    // Issue 5 asks for 12 of 14, issue 17 for 13 (measured 12, README: PAP4 and CHEM11).
     assert!(right >= 12, "{right} of 14 right; wrong: {wrong:?}");
+}
+
+/// The 24 StictionGPT dev windows (751 samples at 10 s, refinery and chemical plant
+/// historians; 8 labelled stiction, most of them without a regular oscillation): issue 17's
+/// targets, balanced accuracy at least 0.8 with at most 25 % insufficient evidence
+/// (measured: 20 of 24, 0.81, 2 insufficient; README). Also checks the stick-slip evidence
+/// is what decides the level windows of 2411LIC30501, which do not oscillate.
+#[test]
+#[ignore = "needs ../shared/data/real-loops; run by .ci/run with --ignored"]
+fn dev_windows_get_verdicts_with_the_target_balanced_accuracy() {
+    use knockopt::estimate::Verdict;
+    let (mut tp, mut p, mut tn, mut n, mut insufficient) = (0, 0, 0, 0, 0);
+    let mut by_stick_slip = 0;
+    for (f, e) in estimated("stictiongpt_dev/") {
+        let truth = f[13] == "stiction";
+        if truth {
+            p += 1;
+            tp += e.stiction() as usize;
+        } else {
+            n += 1;
+            tn += (!e.stiction()) as usize;
+        }
+        insufficient += matches!(e.verdict, Verdict::InsufficientEvidence { .. }) as usize;
+        if f[1] == "2411LIC30501" && e.detected_by == ["stick-slip"] {
+            by_stick_slip += 1;
+            assert!(e.interval.is_some() && e.stick_slip.episodes.len() >= 2);
+        }
+    }
+    assert_eq!(
+        (p, n),
+        (8, 16),
+        "expected 8 + 16 dev windows in metadata.csv"
+    );
+    let balanced = 0.5 * (tp as f64 / p as f64 + tn as f64 / n as f64);
+    assert!(
+        balanced >= 0.8 && insufficient * 4 <= p + n,
+        "balanced accuracy {balanced:.2} (stiction {tp}/{p}, no stiction {tn}/{n}), {insufficient} insufficient"
+    );
+    assert!(
+        by_stick_slip >= 3,
+        "{by_stick_slip} LIC30501 windows by stick-slip"
+    );
 }
 
 #[test]

@@ -308,12 +308,17 @@ pub fn estimate_with(
         detected_by.push("stick-slip");
     }
     let insufficient = |reason| Verdict::InsufficientEvidence { reason };
+    // Frozen signals come first: compression makes a PV look stuck and then jump, which
+    // is what every method reads as stiction.
+    let frozen = repeated.0.max(repeated.1) > FROZEN_SHARE;
     let verdict = match d {
+        _ if frozen => insufficient(Insufficient::Frozen),
         Some(d) if d < cutoff => Verdict::StictionBelowCutoff { d },
         Some(d) => Verdict::Stiction { d },
-        None if oscillating => Verdict::NoStiction,
-        None if repeated.0.max(repeated.1) > FROZEN_SHARE => insufficient(Insufficient::Frozen),
+        // An oscillation is excitation enough if it moves the OP by twice the cutoff.
+        None if oscillating && op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff => Verdict::NoStiction,
         None if !travelled => insufficient(Insufficient::LittleOpTravel),
+        None if oscillating => Verdict::NoStiction,
         None if !stick_slip.episodes.is_empty() => insufficient(Insufficient::FewEpisodes),
         None if shows_stem && stick_slip.resolves() => Verdict::NoStiction,
         None if shows_stem => insufficient(Insufficient::Noisy),
