@@ -329,6 +329,45 @@ fn dev_windows_get_verdicts_with_the_target_balanced_accuracy() {
     );
 }
 
+/// `tune` on a dev window that does not oscillate (2411LIC30501, stiction by stick-slip
+/// alone): the built loop carries an input load so that the knocker-off loop sticks and
+/// slips as the data did (without it the simulated loop rests and every ISE ratio is
+/// meaningless), and the heuristic then reduces the variability.
+#[test]
+#[ignore = "needs ../shared/data/real-loops; run by .ci/run with --ignored"]
+fn tune_on_a_stick_slip_window_simulates_a_loop_that_sticks() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .arg("tune")
+        .arg(real_loops().join("stictiongpt_dev/2411LIC30501_1019_0009.csv"))
+        .args(["--loop-type", "level", "--budget", "100", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let so = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{so}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(so.contains("(by stick-slip)"), "{so}");
+    let problem = std::fs::read_to_string(dir.path().join("problem.toml")).unwrap();
+    assert!(problem.contains("kind = \"ar1\"") && problem.contains("at = \"input\""));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("tune.json")).unwrap())
+            .unwrap();
+    let off = v["knocker_off_reversals_per_hour"].as_f64().unwrap();
+    assert!(off > 1.0, "knocker-off reversals {off}/h");
+    let heuristic = v["settings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["role"] == "heuristic")
+        .unwrap();
+    let r = heuristic["ise_ratio"].as_f64().unwrap();
+    assert!(r < 1.0, "heuristic ISE ratio {r}");
+}
+
 #[test]
 fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
     let data = simulate_for(

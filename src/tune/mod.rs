@@ -18,8 +18,8 @@ use crate::estimate::data::LoopData;
 use crate::estimate::{Estimate, Verdict};
 use crate::optimize::RawOptimize;
 use crate::problem::{
-    Action, AntiWindup, ProblemFile, RawController, RawKnocker, RawNoise, RawProcess, RawSetpoint,
-    RawSetpointStep, RawTiming, RawValve, TimeUnit,
+    Action, AntiWindup, DisturbanceEntry, ProblemFile, RawController, RawDisturbance, RawKnocker,
+    RawNoise, RawProcess, RawSetpoint, RawSetpointStep, RawTiming, RawValve, TimeUnit,
 };
 
 pub use crate::estimate::ident::foptd::*;
@@ -425,10 +425,41 @@ pub fn build_problem(
         op_mean_data
     };
     let pv_p2p = est.error_oscillation.amplitude.max(1e-6);
-    assumptions.push(format!(
-        "run: {n} samples of {ts} (30 observed periods of {period:.3}), knocker on at {knocker_on}, scored after a settling time of {settle}; operating point OP {op_mean:.3}%, PV {pv_mean:.4}; a set-point step of half the observed PV peak-to-peak ({:.4}) at 10 samples starts the limit cycle",
-        0.5 * pv_p2p
-    ));
+    let oscillating = est.error_oscillation.regular || est.op_oscillation.regular;
+    assumptions.push(if oscillating {
+        format!(
+            "run: {n} samples of {ts} (30 observed periods of {period:.3}), knocker on at {knocker_on}, scored after a settling time of {settle}; operating point OP {op_mean:.3}%, PV {pv_mean:.4}; a set-point step of half the observed PV peak-to-peak ({:.4}) at 10 samples starts the limit cycle",
+            0.5 * pv_p2p
+        )
+    } else {
+        format!(
+            "run: {n} samples of {ts} (no oscillation observed: 30 x 1000 samples), knocker on at {knocker_on}, scored after a settling time of {settle}; operating point OP {op_mean:.3}%, PV {pv_mean:.4}"
+        )
+    });
+    // Without a regular oscillation (a stick-slip finding) nothing in the loop would move
+    // the stem: an input load like the one the controller followed in the window (an AR(1)
+    // with the OP's standard deviation and a correlation time of a quarter of the window)
+    // makes the simulated loop stick and slip as the data did.
+    let disturbances = if oscillating {
+        vec![]
+    } else {
+        let op_std = (data
+            .op
+            .iter()
+            .map(|v| (v - op_mean_data).powi(2))
+            .sum::<f64>()
+            / data.op.len() as f64)
+            .sqrt();
+        let tc = 0.25 * data.op.len() as f64 * ts;
+        assumptions.push(format!(
+            "load: no regular oscillation in the data (the band is from stick-slip episodes), so an AR(1) load at the process input, std {op_std:.4} % (the OP's over the window) and correlation time {tc:.1}, moves the stem as the window's load did"
+        ));
+        vec![RawDisturbance::Ar1 {
+            at: DisturbanceEntry::Input,
+            std: op_std,
+            tc,
+        }]
+    };
     let (num, den) = if proc.integrating {
         (vec![proc.gain], vec![1.0, 0.0])
     } else {
@@ -486,7 +517,7 @@ pub fn build_problem(
                 value: pv_mean + 0.5 * pv_p2p,
             }],
         }),
-        disturbances: vec![],
+        disturbances,
         noise: Some(RawNoise {
             std: noise_std,
             seed: o.seeds.first().copied().unwrap_or(0),
