@@ -118,6 +118,10 @@ fn main() {
         ("foptd-physical.toml", LoopType::Temperature),
         ("level-d4.toml", LoopType::Level),
     ];
+    if std::env::args().any(|a| a == "stick-slip") {
+        stick_slip_study();
+        return;
+    }
     if std::env::args().any(|a| a == "valve-fits") {
         valve_fits(&cases);
         return;
@@ -221,6 +225,112 @@ fn simulated(cases: &[(&str, LoopType)]) {
     }
     println!("stiction-free: {fp} false detections of {nf}");
     valve_fits(cases);
+}
+
+/// Issue 17's simulated study: windows of 750 samples (every `q`-th sample of the
+/// simulation, as a historian keeps them) of a flow-like loop (`first-order.toml`, q = 2)
+/// and the level pilot plant (`level-d4.toml`, q = 4) with a drifting load (AR(1) at the
+/// process input, std 2 %, correlation time 150 samples), a set-point step at 60 % of the
+/// window, measurement noise x 1 and x 3 and eq 1 bands 1, 2, 4, 8 % (and 0: a good valve),
+/// 6 seeds each. Sticky windows: verdict stiction and the band within 20 %; good valves:
+/// flagged as stiction or not.
+fn stick_slip_study() {
+    use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
+    let cases = [
+        ("first-order.toml", LoopType::Flow, 2usize, 0.4),
+        ("level-d4.toml", LoopType::Level, 4usize, 2.0),
+    ];
+    println!(
+        "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
+    for (file, lt, q, sp_step) in cases {
+        for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
+            for nx in [1.0, 3.0] {
+                let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
+                let mut ratios = Vec::new();
+                for seed in 0..6u64 {
+                    let mut h = 0.0;
+                    let (full, _) = simulate(file, |p| {
+                        h = p.timing.h;
+                        let samples = 750 * q * 4 / 3;
+                        p.timing.duration = samples as f64 * h;
+                        p.timing.knocker_on = p.timing.duration - 10.0 * h;
+                        p.timing.settle = 0.0;
+                        p.valve = RawValve::OneParameter { d };
+                        let noise = p.noise.clone().unwrap_or_default();
+                        p.noise = Some(RawNoise {
+                            std: noise.std * nx,
+                            seed: 100 + seed,
+                        });
+                        p.disturbances = vec![RawDisturbance::Ar1 {
+                            at: DisturbanceEntry::Input,
+                            std: 2.0,
+                            tc: 150.0 * q as f64 * h,
+                        }];
+                        let sp0 = p.setpoint.as_ref().and_then(|s| s.value);
+                        let sp0 = sp0.unwrap_or(0.0);
+                        p.setpoint = Some(RawSetpoint {
+                            value: Some(sp0),
+                            steps: vec![RawSetpointStep {
+                                t: 0.7 * p.timing.duration,
+                                value: sp0 + sp_step,
+                            }],
+                        });
+                    });
+                    // simulate() keeps the last 3/4: every q-th sample of it.
+                    let pick = |v: &[f64]| -> Vec<f64> { v.iter().step_by(q).copied().collect() };
+                    let data = LoopData {
+                        ts: full.ts * q as f64,
+                        t: pick(&full.t),
+                        sp: full.sp.as_deref().map(pick),
+                        pv: pick(&full.pv),
+                        op: pick(&full.op),
+                        ..full.clone()
+                    };
+                    let e = estimate(&data, lt, 0.5);
+                    n += 1;
+                    st += e.stiction() as usize;
+                    ins += matches!(
+                        e.verdict,
+                        knockopt::estimate::Verdict::InsufficientEvidence { .. }
+                    ) as usize;
+                    ss += (e.detected_by == ["stick-slip"]) as usize;
+                    if d > 0.0 {
+                        let b = e.d.unwrap_or(f64::NAN);
+                        ok += (e.stiction() && (b - d).abs() <= 0.2 * d) as usize;
+                        ratios.push(format!(
+                            "{:.2}{}",
+                            b / d,
+                            match e.detected_by.first() {
+                                Some(&"stick-slip") => "s",
+                                Some(_) => "m",
+                                None => "",
+                            }
+                        ));
+                    }
+                }
+                if d > 0.0 {
+                    sticky += n;
+                    within += ok;
+                } else {
+                    good += n;
+                    flagged += st;
+                }
+                println!(
+                    "| {file} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} |",
+                    if d > 0.0 { ok.to_string() } else { "-".into() },
+                    ratios.join(" ")
+                );
+            }
+        }
+    }
+    println!(
+        "\nsticky windows with the band within 20 %: {within} of {sticky} ({:.0} %); good valves flagged: {flagged} of {good} ({:.0} %)",
+        100.0 * within as f64 / sticky as f64,
+        100.0 * flagged as f64 / good as f64
+    );
 }
 
 /// The shared real windows of `folder` (`isdb/` or `stictiongpt_dev/`) beside the published

@@ -22,10 +22,17 @@
 //! - the OP did not itself jump during the slip (by less than half the stuck-phase travel):
 //!   a PV that jumps because the controller kicked it (a set-point step) is no slip.
 //!
-//! The episode's **apparent band** is the OP travel over the stuck phase: for the
-//! one-parameter model (eq 1) the stem slips once `|u - x| > d`, so the OP travels `d`
-//! between slips. The window's band is the median over the episodes, with their range as the
-//! spread.
+//! The **apparent band**: for the one-parameter model (eq 1) the stem slips once
+//! `|u - x| > d`, where `x` is the OP at the previous slip, so the OP moves `d` from slip to
+//! slip whatever path it took and however a load moved the PV meanwhile. With two or more
+//! episodes the band is the median of `|op[slip_i+1] - op[slip_i]|` over consecutive
+//! episodes, with their range as the spread; a pair is kept only when the OP moved from slip
+//! to slip the way the second stuck phase did and at least as far (a slip missed in between
+//! reads 0 or 2d: this drops the 0s, the median absorbs a few 2d). Without a kept pair, or
+//! with one episode, the stuck phases' OP travel (cut short when a
+//! load moves the PV while the stem holds). Measured on simulated windows with a drifting
+//! load (`cargo run --release --example estimate_accuracy -- stick-slip`): the stuck-phase
+//! travel read 0.2-0.6 of the band on a flow loop, the slip-to-slip reading 0.9-1.0.
 //!
 //! The thresholds are first choices, written down before the real windows were scored, and
 //! not tuned on them; `examples/estimate_accuracy.rs` reports them on simulated windows and
@@ -66,7 +73,7 @@ pub const SAMPLES_PER_EPISODE: usize = 2000;
 pub struct Episode {
     /// First sample of the stuck phase.
     pub start: usize,
-    /// Sample at which the slip starts (the end of the stuck phase).
+    /// Sample at which the slip starts: the last before the signal leaves the stuck band.
     pub slip: usize,
     /// Signed OP travel over the stuck phase (% of span): the apparent band.
     pub op_travel: f64,
@@ -219,9 +226,15 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
                     && travel.abs() >= MONOTONE * path
                     && kick.abs() < 0.5 * travel.abs()
                 {
+                    // Where the slip itself starts: the last sample before the signal
+                    // leaves the stuck band around y[k] (k itself is up to
+                    // JUMP_SAMPLES - 1 samples early).
+                    let slip = (k..k + JUMP_SAMPLES)
+                        .find(|&a| (y[a + 1] - y[k]).abs() > STUCK_SIGMAS * sy)
+                        .unwrap_or(k);
                     episodes.push(Episode {
                         start: i,
-                        slip: s,
+                        slip,
                         op_travel: travel,
                         jump,
                     });
@@ -234,7 +247,22 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         }
         k += 1;
     }
-    let mut bands: Vec<f64> = episodes.iter().map(|e| e.op_travel.abs()).collect();
+    // With two or more slips the band is read between consecutive slips: eq 1 slips once
+    // the OP is `d` away from where the stem last stopped (the OP at the previous slip),
+    // whatever path the OP took in between and however the load moved the PV; the stuck
+    // phase's own travel (the only reading with one slip) is cut short whenever a load
+    // moves the PV while the stem holds.
+    // A pair is kept when its reading is consistent with no slip missed in between: the
+    // OP moved from slip to slip the way the second stuck phase did, and at least as far.
+    let mut bands: Vec<f64> = episodes
+        .windows(2)
+        .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
+        .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
+        .map(|(delta, _)| delta.abs())
+        .collect();
+    if bands.is_empty() {
+        bands = episodes.iter().map(|e| e.op_travel.abs()).collect();
+    }
     let band_range = (!bands.is_empty()).then(|| {
         (
             bands.iter().copied().fold(f64::INFINITY, f64::min),
@@ -298,9 +326,11 @@ mod tests {
             s.op_noise
         );
         let b = s.band.unwrap();
-        // The OP travels 1.0 between slips; the stuck phase ends where the jump first
-        // shows (up to JUMP_SAMPLES - 1 samples early): 0.85 .. 1.0.
-        assert!((0.84..=1.0).contains(&b), "band {b}");
+        // The OP travels 1.0 (20 steps of 0.05) between slips, which the band reads from
+        // slip to slip; the stuck phases' own travel is a little shorter.
+        assert!((b - 1.0).abs() <= 0.051, "band {b}");
+        let stuck = s.episodes[1].op_travel.abs();
+        assert!((0.84..=1.0).contains(&stuck), "stuck travel {stuck}");
         assert!(s.stiction());
     }
 

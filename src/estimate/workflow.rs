@@ -416,9 +416,10 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             fmt_num(e.op_travel)
         );
     }
-    let interval = e.interval.map_or(String::new(), |(lo, hi)| {
-        format!(", range {} .. {}", fmt_num(lo), fmt_num(hi))
-    });
+    let interval = match e.interval {
+        Some((lo, hi)) if hi > lo => format!(", range {} .. {}", fmt_num(lo), fmt_num(hi)),
+        _ => String::new(),
+    };
     let verdict = match &e.verdict {
         Verdict::InsufficientEvidence { reason } => format!(
             "insufficient evidence: {}; no compensation",
