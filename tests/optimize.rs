@@ -647,3 +647,60 @@ fn phases_switch_off_and_their_budget_goes_to_the_others() {
     );
     assert!(toml::from_str::<knockopt::problem::RawOptimize>("phases = [\"simplex\"]").is_err());
 }
+
+#[test]
+fn log_ise_hypervolume_by_hand() {
+    use knockopt::optimize::pareto::log_ise_hypervolume;
+    // One point halving the ISE: ln 2 x (20 - 10) x (2 - 1).
+    let one = log_ise_hypervolume(&[[0.5, 10.0, 1.0]], [1.0, 20.0, 2.0]);
+    assert!((one - std::f64::consts::LN_2 * 10.0).abs() < 1e-12, "{one}");
+    // A point quartering it adds as much again as the halving did (log scale), a
+    // dominated point and one above the reference add nothing.
+    let two = log_ise_hypervolume(
+        &[
+            [0.25, 10.0, 1.0],
+            [0.5, 10.0, 1.0],
+            [0.6, 15.0, 1.5],
+            [1.5, 1.0, 0.1],
+        ],
+        [1.0, 20.0, 2.0],
+    );
+    assert!(
+        (two - 2.0 * std::f64::consts::LN_2 * 10.0).abs() < 1e-12,
+        "{two}"
+    );
+}
+
+#[test]
+fn the_reference_enumeration_reports_the_gap_and_its_limits_are_checked() {
+    use knockopt::optimize::run::{OptimizeSettings, run};
+    let (cfg, _) = third_order_oc(60, 0);
+    let mut s = OptimizeSettings {
+        overrides: RawOptimize {
+            budget: Some(60),
+            tau_max: Some(3),
+            hk_max: Some(6),
+            ..Default::default()
+        },
+        reference_amplitudes: Some(30),
+        ..OptimizeSettings::default()
+    };
+    let r = run(&cfg, &s).unwrap();
+    let rf = r.reference_front.as_ref().unwrap();
+    // 3 + 3 + 2 + ... pairs: (1, 2..6), (2, 3..6), (3, 4..6) = 5 + 4 + 3 = 12 pairs.
+    assert_eq!(rf.evaluations, 12 * 30);
+    assert!(rf.log_hypervolume > 0.0 && rf.log_hypervolume.is_finite());
+    let gap = 100.0 * (rf.log_hypervolume - r.search.log_hypervolume) / rf.log_hypervolume;
+    assert!((gap - rf.gap_percent).abs() < 1e-9);
+    assert!((-5.0..50.0).contains(&rf.gap_percent), "{}", rf.gap_percent);
+    let text = r.to_string();
+    assert!(
+        text.contains("reference enumeration") && text.contains("% below it"),
+        "{text}"
+    );
+    for bad in [1, 1001] {
+        s.reference_amplitudes = Some(bad);
+        let e = run(&cfg, &s).unwrap_err().to_string();
+        assert!(e.contains("reference_amplitudes"), "{e}");
+    }
+}

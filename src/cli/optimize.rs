@@ -80,6 +80,11 @@ pub struct Args {
     /// all): a phase left out gives its budget to the others (ablation).
     #[arg(long, value_name = "LIST")]
     pub phases: Option<String>,
+    /// Also enumerate every (tau, hk) pair of the box x this many log-spaced amplitudes on
+    /// the training scenarios and print the front's log-ISE hypervolume gap to it (2-1000;
+    /// at most 200,000 evaluations in all; 145 pairs x 200 take about 20 s here)
+    #[arg(long, value_name = "N")]
+    pub reference_amplitudes: Option<usize>,
 }
 
 fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, String> {
@@ -171,6 +176,7 @@ pub fn run(a: Args) -> Result<(), String> {
         overrides: overrides(&a)?,
         costs: a.cost.costs(),
         time_limit: a.time_limit,
+        reference_amplitudes: a.reference_amplitudes,
         source: a.file.display().to_string(),
         ..OptimizeSettings::default()
     };

@@ -86,6 +86,25 @@ pub fn hypervolume_2d(pts: &[[f64; 2]], r: [f64; 2]) -> f64 {
     hv
 }
 
+/// The hypervolume a reader can compare: `pts` as `(ISE ratio, reversals/h, energy)` on a
+/// log ISE scale, `(ln ISE ratio, reversals/h, energy)`, against `(ln r[0], r[1], r[2])`
+/// (with the default reference, `ln 1 = 0`: no improvement). On the linear scale every
+/// setting that halves the ISE or better fills the same sliver near 0, so fronts that
+/// differ tenfold in the ISE they reach differ by a few per mille; on the log scale each
+/// halving adds the same volume. Non-positive ISE ratios are left out.
+pub fn log_ise_hypervolume(pts: &[[f64; 3]], r: [f64; 3]) -> f64 {
+    let logged: Vec<[f64; 3]> = pts
+        .iter()
+        .filter(|p| p[0] > 0.0)
+        .map(|p| [p[0].ln(), p[1], p[2]])
+        .collect();
+    let nd: Vec<[f64; 3]> = non_dominated(&logged)
+        .into_iter()
+        .map(|i| logged[i])
+        .collect();
+    hypervolume_3d(&nd, [r[0].ln(), r[1], r[2]])
+}
+
 /// Exact 3-D hypervolume dominated by `pts` and bounded by the reference point `r`, by
 /// slicing along the third objective (O(n^2 log n)).
 pub fn hypervolume_3d(pts: &[[f64; 3]], r: [f64; 3]) -> f64 {

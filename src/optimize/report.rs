@@ -131,18 +131,27 @@ impl fmt::Display for OptimizeRun {
             .count();
         writeln!(
             f,
-            "front: {} of {} training-front settings confirmed on validation; validated front {} settings ({} validated, {} not confirmed); hypervolume: training {:.6e}, validation {:.6e} (reference ISE ratio {}, {} reversals/h, energy {})",
+            "front: {} of {} training-front settings confirmed on validation; validated front {} settings ({} validated, {} not confirmed); hypervolume on a log ISE scale (ln ISE ratio up to ln {}, reversals/h up to {}, energy up to {}): training {:.6e}, validation {:.6e} (linear ISE scale: {:.6e}, {:.6e})",
             tf_conf,
             tf,
             v.front.len(),
             v.candidates.len(),
             nc,
-            self.search.hypervolume,
-            v.hypervolume,
             fmt_num(self.search.reference[0]),
             fmt_num(self.search.reference[1]),
-            fmt_num(self.search.reference[2])
+            fmt_num(self.search.reference[2]),
+            self.search.log_hypervolume,
+            v.log_hypervolume,
+            self.search.hypervolume,
+            v.hypervolume,
         )?;
+        if let Some(rf) = &self.reference_front {
+            writeln!(
+                f,
+                "reference enumeration (every (tau, hk) pair x {} amplitudes on the training scenarios: {} evaluations, front {} settings): log-ISE hypervolume {:.6e}; the training front is {:.2} % below it",
+                rf.amplitudes, rf.evaluations, rf.front, rf.log_hypervolume, rf.gap_percent
+            )?;
+        }
         let infeasible = self
             .search
             .evaluations

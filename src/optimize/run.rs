@@ -94,9 +94,29 @@ pub struct OptimizeRun {
     pub warnings: Vec<String>,
     /// Wall time (seconds).
     pub seconds: f64,
+    /// The reference enumeration, when asked for
+    /// ([`OptimizeSettings::reference_amplitudes`]).
+    pub reference_front: Option<ReferenceFront>,
     /// Print every validated front member (else at most 25 rows).
     #[serde(skip)]
     pub full: bool,
+}
+
+/// Every `(tau, hk)` pair of the box x `amplitudes` log-spaced amplitudes on the training
+/// scenarios: the front a search of unlimited budget would find at that resolution.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReferenceFront {
+    /// Amplitudes per pair.
+    pub amplitudes: usize,
+    /// Evaluations it took.
+    pub evaluations: usize,
+    /// Its front's size.
+    pub front: usize,
+    /// Its log-ISE hypervolume (the search's reference point).
+    pub log_hypervolume: f64,
+    /// The search's training front's log-ISE hypervolume below it, in % of it (negative:
+    /// the search found more than the grid).
+    pub gap_percent: f64,
 }
 
 /// Run the optimisation of `cfg` (see the module doc).
@@ -122,6 +142,17 @@ pub fn run_with_progress(
             progress,
         },
     );
+    let reference_front = s.reference_amplitudes.map(|n| {
+        let en = crate::optimize::search::enumerate(&ev, n);
+        let gap = 100.0 * (en.log_hypervolume - r.log_hypervolume) / en.log_hypervolume;
+        ReferenceFront {
+            amplitudes: n,
+            evaluations: en.evaluations.len(),
+            front: en.front.len(),
+            log_hypervolume: en.log_hypervolume,
+            gap_percent: gap,
+        }
+    });
     let reference = oc.reference_point(cfg.timing.time_unit.seconds());
     let mut v = validate::validate(&r, &val, s.layers, reference);
     v.seeds = oc.validation_seeds.clone();
@@ -192,6 +223,7 @@ pub fn run_with_progress(
         accounting,
         warnings,
         seconds: t0.elapsed().as_secs_f64(),
+        reference_front,
         full: false,
     })
 }
@@ -367,6 +399,7 @@ impl OptimizeRun {
             evaluations,
             front: v.front.clone(),
             hypervolume: v.hypervolume,
+            log_hypervolume: v.log_hypervolume,
             reference: self.search.reference,
             knee: v.knee,
             heuristic: v.heuristic,

@@ -29,7 +29,7 @@ use crate::optimize::objective::{
     AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, RelaxedProblem, Status, from_box,
     key,
 };
-use crate::optimize::pareto::{hypervolume_3d, knee, non_dominated};
+use crate::optimize::pareto::{hypervolume_3d, knee, log_ise_hypervolume, non_dominated};
 use crate::optimize::subproblem::{ChebyshevCone, ExpTerm, QuadraticTerm, fit_quadratic};
 use crate::problem::{KnockerSetting, SearchPhase};
 
@@ -60,6 +60,9 @@ pub struct SearchResult {
     pub front: Vec<usize>,
     /// Hypervolume of the front against `reference`.
     pub hypervolume: f64,
+    /// Hypervolume of the front on the log ISE scale
+    /// ([`crate::optimize::pareto::log_ise_hypervolume`]), same reference.
+    pub log_hypervolume: f64,
     /// Reference point.
     pub reference: [f64; 3],
     /// Index of the knee point.
@@ -266,6 +269,7 @@ fn finish(d: Driver, heur: Option<KnockerSetting>, hag: Option<KnockerSetting>) 
         .filter_map(|&i| d.order[i].objectives())
         .collect();
     let hv = hypervolume_3d(&pts, r);
+    let log_hv = log_ise_hypervolume(&pts, r);
     let k = knee(&pts).map(|i| front[i]);
     let find = |s: Option<KnockerSetting>| s.and_then(|s| d.cache.get(&key(&s)).map(|e| e.index));
     let hv_by_budget = [100, 250, 500, 1000, 2000]
@@ -280,6 +284,7 @@ fn finish(d: Driver, heur: Option<KnockerSetting>, hag: Option<KnockerSetting>) 
         evaluations: d.order,
         front,
         hypervolume: hv,
+        log_hypervolume: log_hv,
         reference: r,
         knee: k,
         hv_by_budget,

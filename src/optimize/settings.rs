@@ -24,9 +24,19 @@ pub struct OptimizeSettings {
     pub time_limit: Option<f64>,
     /// Non-dominated layers of the training evaluations validated (default 2).
     pub layers: usize,
+    /// Also enumerate every `(tau, hk)` pair of the box x this many log-spaced amplitudes on
+    /// the training scenarios and report the front's log-ISE hypervolume gap to it (None,
+    /// the default: no enumeration; 2 to [`MAX_REFERENCE_AMPLITUDES`], and at most
+    /// [`MAX_REFERENCE_EVALUATIONS`] evaluations in all).
+    pub reference_amplitudes: Option<usize>,
     /// Name of the problem's source in reports (a path).
     pub source: String,
 }
+
+/// Most amplitudes per pair of the reference enumeration.
+pub const MAX_REFERENCE_AMPLITUDES: usize = 1000;
+/// Most evaluations of the reference enumeration (pairs x amplitudes).
+pub const MAX_REFERENCE_EVALUATIONS: usize = 200_000;
 
 impl Default for OptimizeSettings {
     fn default() -> Self {
@@ -39,6 +49,7 @@ impl Default for OptimizeSettings {
             },
             time_limit: None,
             layers: validate::DEFAULT_LAYERS,
+            reference_amplitudes: None,
             source: "<memory>".into(),
         }
     }
@@ -100,6 +111,26 @@ impl OptimizeSettings {
                 field: "layers",
                 message: format!("must be 1 to 20 layers, got {}", self.layers),
             });
+        }
+        if let Some(n) = self.reference_amplitudes {
+            let pairs = oc.pairs().len();
+            if !(2..=MAX_REFERENCE_AMPLITUDES).contains(&n) {
+                return Err(OptimizeError::Option {
+                    field: "reference_amplitudes",
+                    message: format!(
+                        "must be 2 to {MAX_REFERENCE_AMPLITUDES} amplitudes per (tau, hk) pair, got {n}"
+                    ),
+                });
+            }
+            if pairs.saturating_mul(n) > MAX_REFERENCE_EVALUATIONS {
+                return Err(OptimizeError::Option {
+                    field: "reference_amplitudes",
+                    message: format!(
+                        "{pairs} (tau, hk) pairs x {n} amplitudes = {} evaluations, more than {MAX_REFERENCE_EVALUATIONS}: give fewer amplitudes or a narrower box",
+                        pairs.saturating_mul(n)
+                    ),
+                });
+            }
         }
         Ok(oc)
     }

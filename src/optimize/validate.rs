@@ -18,7 +18,9 @@ use serde::Serialize;
 use crate::error::ScenarioError;
 use crate::metrics::Metrics;
 use crate::optimize::objective::{Evaluation, Evaluator, Status};
-use crate::optimize::pareto::{dominates, hypervolume_3d, knee, non_dominated};
+use crate::optimize::pareto::{
+    dominates, hypervolume_3d, knee, log_ise_hypervolume, non_dominated,
+};
 use crate::optimize::search::{Costs, SearchResult};
 use crate::problem::KnockerSetting;
 
@@ -154,6 +156,8 @@ pub struct Validation {
     pub baseline_reversals_per_hour: f64,
     /// Hypervolume of the validated front (same reference as the search's).
     pub hypervolume: f64,
+    /// The same on the log ISE scale ([`crate::optimize::pareto::log_ise_hypervolume`]).
+    pub log_hypervolume: f64,
     /// Rollouts spent on validation (candidates x scenarios, plus the knocker-off runs).
     pub rollouts: usize,
 }
@@ -408,6 +412,7 @@ pub fn validate(
         .filter_map(|&k| cands[k].validation.objectives())
         .collect();
     let hv = hypervolume_3d(&fpts, reference);
+    let log_hv = log_ise_hypervolume(&fpts, reference);
     let kn = knee(&fpts).map(|i| front[i]);
     let pos = |m: Option<usize>| m.and_then(|i| cands.iter().position(|c| c.index == i));
     Validation {
@@ -423,6 +428,7 @@ pub fn validate(
         front,
         baseline_reversals_per_hour: base_rev,
         hypervolume: hv,
+        log_hypervolume: log_hv,
     }
 }
 
