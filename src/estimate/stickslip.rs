@@ -20,7 +20,10 @@
 //!   (`|Δop| >= OP_SIGMAS sigma_op sqrt(length)`, the random-walk scale of a controller
 //!   following noise) and one way (`|Δop|` at least `MONOTONE` of its path length);
 //! - the OP did not itself jump during the slip (by less than half the stuck-phase travel):
-//!   a PV that jumps because the controller kicked it (a set-point step) is no slip.
+//!   a PV that jumps because the controller kicked it (a set-point step) is no slip;
+//! - the signal did not repeat itself exactly over most of the stuck phase
+//!   (`FROZEN_STUCK`): a value held unchanged and then stepping is a historian's
+//!   compression or a frozen export (counted as `compressed`), not a stem.
 //!
 //! The **apparent band**: for the one-parameter model (eq 1) the stem slips once
 //! `|u - x| > d`, where `x` is the OP at the previous slip, so the OP moves `d` from slip to
@@ -60,6 +63,9 @@ pub const MONOTONE: f64 = 0.6;
 /// noise sigmas (room for a stuck band of [`STUCK_SIGMAS`] and a jump of [`JUMP_SIGMAS`]
 /// twice over); below it, finding no episode proves nothing.
 pub const RESOLVE_SIGMAS: f64 = 20.0;
+/// A stuck phase with more than this share of exactly repeated samples is a frozen export
+/// (compression), not a stem.
+pub const FROZEN_STUCK: f64 = 0.6;
 /// Episodes needed for a stiction finding from stick-slip evidence alone: at least this
 /// many ...
 pub const MIN_EPISODES: usize = 2;
@@ -98,6 +104,9 @@ pub struct StickSlip {
     pub band: Option<f64>,
     /// Smallest and largest apparent band of the episodes.
     pub band_range: Option<(f64, f64)>,
+    /// Jumps after a stuck phase in which the signal did not change at all (historian
+    /// compression, not a stem): not counted as episodes.
+    pub compressed: usize,
     /// Episodes needed for a finding on this window ([`MIN_EPISODES`],
     /// [`SAMPLES_PER_EPISODE`]).
     pub needed: usize,
@@ -195,6 +204,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     let so = noise_sigma(op);
     let m = y.len();
     let mut episodes = Vec::new();
+    let mut compressed = 0usize;
     let mut last = 0usize;
     let mut k = 0usize;
     while k + JUMP_SAMPLES < m {
@@ -218,7 +228,16 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
                 i -= 1;
             }
             let len = s - i;
-            if len >= MIN_STUCK {
+            // A stuck phase in which the signal mostly does not change at all is a
+            // historian's compression or a frozen export (the value held), not a stem: a
+            // real PV shows its noise while the stem holds.
+            let frozen = len >= MIN_STUCK
+                && y[i..=s].windows(2).filter(|w| w[0] == w[1]).count() as f64
+                    > FROZEN_STUCK * len as f64;
+            if frozen {
+                compressed += 1;
+            }
+            if len >= MIN_STUCK && !frozen {
                 let travel = op[s] - op[i];
                 let path: f64 = op[i..=s].windows(2).map(|w| (w[1] - w[0]).abs()).sum();
                 let kick = op[(s + JUMP_SAMPLES).min(m - 1)] - op[s];
@@ -278,6 +297,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         episodes,
         band,
         band_range,
+        compressed,
         needed: MIN_EPISODES.max(m.div_ceil(SAMPLES_PER_EPISODE)),
     }
 }
@@ -357,6 +377,37 @@ mod tests {
         pv.extend((0..50).map(|_| 20.0));
         let s = detect(&op, &pv, LoopType::Flow);
         assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+    }
+
+    #[test]
+    fn a_frozen_stretch_is_no_stick_slip() {
+        // A good valve (PV = 2 OP + noise) whose export froze the PV for 20 samples out of
+        // every 100 (the value held, then the live value again): flat PV while the OP
+        // ramps, then a jump, the picture of stick-slip, but exactly constant.
+        let mut op = Vec::new();
+        let mut pv = Vec::new();
+        let mut u = 50.0;
+        let mut rate = 0.05;
+        let mut held = 0.0;
+        for k in 0..750u64 {
+            if k % 150 == 0 {
+                rate = -rate;
+            }
+            u += rate;
+            let mut z = (k + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            let noise = 0.02 * (((z >> 11) % 1000) as f64 / 1000.0 - 0.5);
+            let live = 2.0 * u + noise;
+            if k % 100 == 40 {
+                held = live;
+            }
+            let frozen = (40..60).contains(&(k % 100));
+            op.push(u + 0.1 * noise);
+            pv.push(if frozen { held } else { live });
+        }
+        let s = detect(&op, &pv, LoopType::Flow);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+        assert!(s.compressed >= 5, "{}", s.compressed);
     }
 
     #[test]

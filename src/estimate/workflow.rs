@@ -386,7 +386,7 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
     let ss = &e.stick_slip;
     let _ = writeln!(
         s,
-        "stick-slip ({} against OP; noise {} and {}): {} episode{}{}",
+        "stick-slip ({} against OP; noise {} and {}): {} episode{}{}{}",
         ss.signal,
         fmt_num(ss.signal_noise),
         fmt_num(ss.op_noise),
@@ -400,6 +400,14 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                 fmt_num(hi)
             ),
             _ => String::new(),
+        },
+        if ss.compressed > 0 {
+            format!(
+                "; {} jump(s) after a frozen stretch left out (historian compression, not a stem)",
+                ss.compressed
+            )
+        } else {
+            String::new()
         }
     );
     let _ = writeln!(
