@@ -236,6 +236,10 @@ fn harmonic_distortion_of_sine_triangle_and_square() {
     assert!((q - 0.4141).abs() < 0.02, "{q}");
 }
 
+fn knockopt() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_knockopt"))
+}
+
 fn real_loops() -> PathBuf {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real-loops");
     assert!(
@@ -337,7 +341,7 @@ fn dev_windows_get_verdicts_with_the_target_balanced_accuracy() {
 #[ignore = "needs ../shared/data/real-loops; run by .ci/run with --ignored"]
 fn tune_on_a_stick_slip_window_simulates_a_loop_that_sticks() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+    let out = knockopt()
         .arg("tune")
         .arg(real_loops().join("stictiongpt_dev/2411LIC30501_1019_0009.csv"))
         .args(["--loop-type", "level", "--budget", "100", "--out"])
@@ -396,7 +400,7 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
     std::fs::write(&csv, text).unwrap();
     let json = dir.path().join("e.json");
     let plot = dir.path().join("e.svg");
-    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+    let out = knockopt()
         .args(["estimate", csv.to_str().unwrap(), "--loop-type", "level"])
         .args(["--columns", "time,setpoint,level,valve"])
         .arg("--json")
@@ -435,7 +439,7 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
     let svg = std::fs::read_to_string(&plot).unwrap();
     assert!(svg.contains("MSE against the band") && svg.contains("phase plot"));
     // A window with too few samples is refused with a message, not an answer.
-    let out = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+    let out = knockopt()
         .args([
             "estimate",
             csv.to_str().unwrap(),

@@ -271,10 +271,15 @@ pub fn estimate_with(
     }
     // Stick-slip evidence, on every window.
     let stick_slip = stickslip::detect(&data.op, &data.pv, loop_type);
-    let repeated = (repeated_share(&data.pv), repeated_share(&data.op));
+    let repeated = (
+        stickslip::repeated_share(&data.pv),
+        stickslip::repeated_share(&data.op),
+    );
     let op_travel = stickslip::robust_range(&data.op);
-    let travelled = op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff
-        && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise;
+    // An oscillation is excitation enough if it moves the OP by twice the cutoff; without
+    // one the OP must also travel beyond its noise.
+    let op_moved = op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff;
+    let travelled = op_moved && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise;
     let shows_stem = matches!(
         loop_type,
         LoopType::Flow | LoopType::Level | LoopType::Other
@@ -294,12 +299,7 @@ pub fn estimate_with(
         ds.clear();
         detected_by.clear();
     }
-    let mut interval = (!ds.is_empty()).then(|| {
-        (
-            ds.iter().copied().fold(f64::INFINITY, f64::min),
-            ds.iter().copied().fold(0.0, f64::max),
-        )
-    });
+    let mut interval = stickslip::extent(&ds);
     let mut d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
     if d.is_none() && stick_slip.stiction() && !sinusoidal {
@@ -315,10 +315,8 @@ pub fn estimate_with(
         _ if frozen => insufficient(Insufficient::Frozen),
         Some(d) if d < cutoff => Verdict::StictionBelowCutoff { d },
         Some(d) => Verdict::Stiction { d },
-        // An oscillation is excitation enough if it moves the OP by twice the cutoff.
-        None if oscillating && op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff => Verdict::NoStiction,
+        None if oscillating && op_moved => Verdict::NoStiction,
         None if !travelled => insufficient(Insufficient::LittleOpTravel),
-        None if oscillating => Verdict::NoStiction,
         None if !stick_slip.episodes.is_empty() => insufficient(Insufficient::FewEpisodes),
         None if shows_stem && stick_slip.resolves() => Verdict::NoStiction,
         None if shows_stem => insufficient(Insufficient::Noisy),
@@ -347,14 +345,6 @@ pub fn estimate_with(
         repeated,
         op_travel,
     }
-}
-
-/// Share of samples equal to the previous one.
-fn repeated_share(x: &[f64]) -> f64 {
-    if x.len() < 2 {
-        return 0.0;
-    }
-    x.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (x.len() - 1) as f64
 }
 
 impl Estimate {

@@ -43,6 +43,7 @@
 
 use serde::Serialize;
 
+use super::oscillation::smooth;
 use super::shape::LoopType;
 
 /// Samples over which a slip's jump is measured.
@@ -104,8 +105,9 @@ pub struct StickSlip {
     pub band: Option<f64>,
     /// Smallest and largest apparent band of the episodes.
     pub band_range: Option<(f64, f64)>,
-    /// Jumps after a stuck phase in which the signal did not change at all (historian
-    /// compression, not a stem): not counted as episodes.
+    /// Jumps after a stuck phase in which the signal repeated itself exactly for more than
+    /// [`FROZEN_STUCK`] of its samples (historian compression, not a stem): not counted as
+    /// episodes.
     pub compressed: usize,
     /// Episodes needed for a finding on this window ([`MIN_EPISODES`],
     /// [`SAMPLES_PER_EPISODE`]).
@@ -155,6 +157,24 @@ pub(crate) fn noise_sigma(x: &[f64]) -> f64 {
         .max(1e-12)
 }
 
+/// Share of samples equal to the previous one (0 for fewer than two).
+pub(crate) fn repeated_share(x: &[f64]) -> f64 {
+    if x.len() < 2 {
+        return 0.0;
+    }
+    x.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (x.len() - 1) as f64
+}
+
+/// Smallest and largest of non-negative values (None when empty).
+pub(crate) fn extent(v: &[f64]) -> Option<(f64, f64)> {
+    (!v.is_empty()).then(|| {
+        (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(0.0, f64::max),
+        )
+    })
+}
+
 /// The 2-98 % range of `x` (0 when empty).
 pub(crate) fn robust_range(x: &[f64]) -> f64 {
     if x.is_empty() {
@@ -164,23 +184,6 @@ pub(crate) fn robust_range(x: &[f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
     q(0.98) - q(0.02)
-}
-
-/// Centred moving average over `w` samples (shorter at the ends).
-fn moving_average(x: &[f64], w: usize) -> Vec<f64> {
-    let h = w / 2;
-    let mut prefix = Vec::with_capacity(x.len() + 1);
-    prefix.push(0.0);
-    for v in x {
-        prefix.push(prefix.last().copied().unwrap_or(0.0) + v);
-    }
-    (0..x.len())
-        .map(|i| {
-            let a = i.saturating_sub(h);
-            let b = (i + h + 1).min(x.len());
-            (prefix[b] - prefix[a]) / (b - a) as f64
-        })
-        .collect()
 }
 
 /// Find the stick-slip episodes of `op`, `pv` (same length) for a loop of type `loop_type`:
@@ -196,7 +199,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     let n = op.len().min(pv.len());
     let (y, op): (Vec<f64>, &[f64]) = if integrating && n > 1 {
         let slope: Vec<f64> = pv[..n].windows(2).map(|w| w[1] - w[0]).collect();
-        (moving_average(&slope, 5), &op[1..n])
+        (smooth(&slope, 5), &op[1..n])
     } else {
         (pv[..n].to_vec(), &op[..n])
     };
@@ -211,13 +214,10 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         let jump = y[k + JUMP_SAMPLES] - y[k];
         if jump.abs() > JUMP_SIGMAS * sy {
             // The stuck phase ends at k, the first sample from which the jump shows (the
-            // slip itself may take a few samples of process dynamics; the OP's travel
-            // over them is not counted, so the band reads low by up to JUMP_SAMPLES - 1
-            // samples of OP ramp).
-            let s = k;
-            let (mut lo, mut hi) = (y[s], y[s]);
-            let mut i = s;
-            let floor = last.max(s.saturating_sub(MAX_STUCK));
+            // slip itself may take a few samples of process dynamics).
+            let (mut lo, mut hi) = (y[k], y[k]);
+            let mut i = k;
+            let floor = last.max(k.saturating_sub(MAX_STUCK));
             while i > floor {
                 let v = y[i - 1];
                 if hi.max(v) - lo.min(v) > STUCK_SIGMAS * sy {
@@ -227,20 +227,18 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
                 hi = hi.max(v);
                 i -= 1;
             }
-            let len = s - i;
+            let len = k - i;
             // A stuck phase in which the signal mostly does not change at all is a
             // historian's compression or a frozen export (the value held), not a stem: a
             // real PV shows its noise while the stem holds.
-            let frozen = len >= MIN_STUCK
-                && y[i..=s].windows(2).filter(|w| w[0] == w[1]).count() as f64
-                    > FROZEN_STUCK * len as f64;
+            let frozen = len >= MIN_STUCK && repeated_share(&y[i..=k]) > FROZEN_STUCK;
             if frozen {
                 compressed += 1;
             }
             if len >= MIN_STUCK && !frozen {
-                let travel = op[s] - op[i];
-                let path: f64 = op[i..=s].windows(2).map(|w| (w[1] - w[0]).abs()).sum();
-                let kick = op[(s + JUMP_SAMPLES).min(m - 1)] - op[s];
+                let travel = op[k] - op[i];
+                let path: f64 = op[i..=k].windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+                let kick = op[(k + JUMP_SAMPLES).min(m - 1)] - op[k];
                 if travel.abs() >= OP_SIGMAS * so * (len as f64).sqrt()
                     && travel.abs() >= MONOTONE * path
                     && kick.abs() < 0.5 * travel.abs()
@@ -258,7 +256,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
                         jump,
                     });
                     // The next stuck phase starts after the slip.
-                    last = s + JUMP_SAMPLES;
+                    last = k + JUMP_SAMPLES;
                     k = last;
                     continue;
                 }
@@ -282,12 +280,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     if bands.is_empty() {
         bands = episodes.iter().map(|e| e.op_travel.abs()).collect();
     }
-    let band_range = (!bands.is_empty()).then(|| {
-        (
-            bands.iter().copied().fold(f64::INFINITY, f64::min),
-            bands.iter().copied().fold(0.0, f64::max),
-        )
-    });
+    let band_range = extent(&bands);
     let band = (!bands.is_empty()).then(|| median(&mut bands));
     StickSlip {
         signal: if integrating { "pv slope" } else { "pv" },

@@ -443,13 +443,7 @@ pub fn build_problem(
     let disturbances = if oscillating {
         vec![]
     } else {
-        let op_std = (data
-            .op
-            .iter()
-            .map(|v| (v - op_mean_data).powi(2))
-            .sum::<f64>()
-            / data.op.len() as f64)
-            .sqrt();
+        let op_std = crate::estimate::oscillation::std(&data.op);
         let tc = 0.25 * data.op.len() as f64 * ts;
         assumptions.push(format!(
             "load: no regular oscillation in the data (the band is from stick-slip episodes), so an AR(1) load at the process input, std {op_std:.4} % (the OP's over the window) and correlation time {tc:.1}, moves the stem as the window's load did"
