@@ -1,10 +1,13 @@
 //! The 288-point sweep of the paper's CSTR study, run on the third-order problem (20,000
-//! samples per point), on all cores (rayon). Throughput is in evaluations (grid points).
+//! samples per point), on all cores (rayon). Throughput is in evaluations (grid points):
+//! the sweep as `knockopt sweep` runs it, the same points as full rollouts one after another,
+//! and in SIMD lanes on each instruction set the CPU has (full rollouts and shared prefix).
 
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use knockopt::problem::load;
+use knockopt::sim::{BatchOptions, Isa, rollout_batch};
 use knockopt::sweep::{Grid, run};
 
 fn benches(c: &mut Criterion) {
@@ -25,11 +28,12 @@ fn benches(c: &mut Criterion) {
     g.bench_function("third-order-288", |b| {
         b.iter(|| std::hint::black_box(run(&cfg, &grid, &[cfg.seed], &|| {}).unwrap()))
     });
-    // For comparison: the same 288 points as independent full rollouts (no shared prefix).
+    // For comparison: the same 288 points as independent full rollouts (no shared prefix),
+    // one after another (no lanes) ...
     let settings = grid.settings().0;
+    let exo = knockopt::sim::Exogenous::new(&cfg, cfg.seed);
     g.bench_function("third-order-288-unshared", |b| {
         use rayon::prelude::*;
-        let exo = knockopt::sim::Exogenous::new(&cfg, cfg.seed);
         b.iter(|| {
             let r: Vec<_> = settings
                 .par_iter()
@@ -41,6 +45,25 @@ fn benches(c: &mut Criterion) {
             std::hint::black_box(r)
         })
     });
+    // ... and in lanes on each instruction set this CPU has, full rollouts and with the
+    // shared knocker-off prefix.
+    let opt: Vec<_> = settings.iter().map(|s| Some(*s)).collect();
+    for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+        if !isa.available() {
+            continue;
+        }
+        for share_prefix in [false, true] {
+            let label = format!(
+                "third-order-288-lanes-{}-{}",
+                isa.name(),
+                if share_prefix { "shared" } else { "full" }
+            );
+            let opts = BatchOptions { share_prefix, isa };
+            g.bench_function(label, |b| {
+                b.iter(|| std::hint::black_box(rollout_batch(&cfg, &exo, &opt, opts, &|| {})))
+            });
+        }
+    }
     g.finish();
     // The full `optimize` job at budget 500 with noise averaged over 4 seeds (scenario
     // set-up included), as `knockopt optimize problems/third-order.toml` runs it.

@@ -8,9 +8,9 @@ use crate::problem::{KnockerSetting, LoopConfig, ProcessConfig, ValveConfig};
 use crate::sim::controller::Pi;
 use crate::sim::knocker::Knocker;
 use crate::sim::noise::Exogenous;
-use crate::sim::process::{Cstr, LtiDyn, LtiFixed, Plant};
+use crate::sim::process::{Cstr, LanePlant, LtiDyn, LtiFixed, Replicated};
 use crate::sim::valve::{
-    Asymmetric, Kano, LinearValve, OneParameter, Physical, TimeVarying, Valve,
+    Asymmetric, Kano, LaneValve, LinearValve, OneParameter, Physical, TimeVarying,
     physical_static_position,
 };
 
@@ -113,29 +113,110 @@ impl Recorder for Trace {
     }
 }
 
+/// [`RolloutStats`] of `K` lanes, one accumulator per lane.
+#[derive(Debug, Clone, Copy)]
+struct LaneStats<const K: usize> {
+    n: u64,
+    sum_e2: [f64; K],
+    sum_abs_e: [f64; K],
+    reversals: [u64; K],
+    moves: [u64; K],
+    travel: [f64; K],
+    net_displacement: [f64; K],
+    sum_pv: [f64; K],
+    sum_pv2: [f64; K],
+    sum_op: [f64; K],
+    sum_op2: [f64; K],
+    saturated: [u64; K],
+    pulses: [u64; K],
+}
+
+impl<const K: usize> Default for LaneStats<K> {
+    fn default() -> Self {
+        LaneStats {
+            n: 0,
+            sum_e2: [0.0; K],
+            sum_abs_e: [0.0; K],
+            reversals: [0; K],
+            moves: [0; K],
+            travel: [0.0; K],
+            net_displacement: [0.0; K],
+            sum_pv: [0.0; K],
+            sum_pv2: [0.0; K],
+            sum_op: [0.0; K],
+            sum_op2: [0.0; K],
+            saturated: [0; K],
+            pulses: [0; K],
+        }
+    }
+}
+
+impl<const K: usize> LaneStats<K> {
+    fn lane(&self, l: usize) -> RolloutStats {
+        RolloutStats {
+            n: self.n,
+            sum_e2: self.sum_e2[l],
+            sum_abs_e: self.sum_abs_e[l],
+            reversals: self.reversals[l],
+            moves: self.moves[l],
+            travel: self.travel[l],
+            net_displacement: self.net_displacement[l],
+            sum_pv: self.sum_pv[l],
+            sum_pv2: self.sum_pv2[l],
+            sum_op: self.sum_op[l],
+            sum_op2: self.sum_op2[l],
+            saturated: self.saturated[l],
+            pulses: self.pulses[l],
+        }
+    }
+    fn widen<const M: usize>(&self) -> LaneStats<M> {
+        LaneStats {
+            n: self.n,
+            sum_e2: [self.sum_e2[0]; M],
+            sum_abs_e: [self.sum_abs_e[0]; M],
+            reversals: [self.reversals[0]; M],
+            moves: [self.moves[0]; M],
+            travel: [self.travel[0]; M],
+            net_displacement: [self.net_displacement[0]; M],
+            sum_pv: [self.sum_pv[0]; M],
+            sum_pv2: [self.sum_pv2[0]; M],
+            sum_op: [self.sum_op[0]; M],
+            sum_op2: [self.sum_op2[0]; M],
+            saturated: [self.saturated[0]; M],
+            pulses: [self.pulses[0]; M],
+        }
+    }
+}
+
+/// The loop's state: `K` lanes (knocker settings) of one scenario in lockstep; `K = 1` is
+/// the lone rollout.
 #[derive(Clone)]
-struct Core<P, V> {
+struct Core<P, V, const K: usize> {
     plant: P,
     valve: V,
-    pi: Pi,
-    kn: Knocker,
-    x_prev: f64,
-    last_dx: f64,
+    pi: Pi<K>,
+    kn: Knocker<K>,
+    x_prev: [f64; K],
+    last_dx: [f64; K],
     bias: f64,
     lo: f64,
     hi: f64,
     min_move: f64,
     limit: f64,
     h: f64,
-    st: RolloutStats,
+    st: LaneStats<K>,
 }
 
-impl<P: Plant, V: Valve> Core<P, V> {
-    /// Samples `range` with the knocker on (`KNOCK`) and/or scored (`SCORE`).
+impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
+    /// Samples `range` with the knocker on (`KNOCK`) and/or scored (`SCORE`), every lane.
     ///
     /// The sample-to-sample dependency chain is plant output -> PI -> clamp -> pulse ->
     /// clamp -> valve -> plant; everything else (reference, metrics, integral update) hangs
-    /// off it and overlaps with the next sample.
+    /// off it and overlaps with the next sample. The lanes' chains are independent, so `K`
+    /// of them fill the pipeline (and the SIMD registers) that one chain leaves idle. The
+    /// recorder sees lane 0.
+    // Lane loops index several per-lane arrays in step: an index reads best.
+    #[allow(clippy::needless_range_loop)]
     #[inline(always)]
     fn run_phase<const KNOCK: bool, const SCORE: bool, R: Recorder>(
         &mut self,
@@ -159,67 +240,165 @@ impl<P: Plant, V: Valve> Core<P, V> {
         for (i, (((&rm, &rt), &dout), &din)) in iter {
             let w = self.plant.output();
             // `bounded` is false for NaN too.
-            let bounded = w.abs() <= w_limit;
+            let mut bounded = true;
+            for &wl in &w {
+                bounded &= wl.abs() <= w_limit;
+            }
             if !bounded {
+                let wl = w
+                    .iter()
+                    .find(|wl| wl.is_nan() || wl.abs() > w_limit)
+                    .copied();
                 return Err(SimError::Diverged {
                     step: k0 + i,
                     t: (k0 + i) as f64 * self.h,
                     what: "pv - y0",
-                    value: w * inv_kcs,
+                    value: wl.unwrap_or(f64::NAN) * inv_kcs,
                     limit: self.limit,
                 });
             }
-            let u = self.pi.step_scaled(kcs * rm, w);
-            self.kn.push(u);
+            let u = self.pi.step_lanes(kcs * rm, &w);
+            self.kn.push_lanes(&u);
             let uc = if KNOCK {
-                if SCORE && self.kn.at_period_start() {
-                    st.pulses += 1;
+                if SCORE {
+                    let starts = self.kn.at_period_start();
+                    for l in 0..K {
+                        st.pulses[l] += starts[l] as u64;
+                    }
                 }
-                (u + self.kn.pulse()).clamp(lo, hi)
+                let p = self.kn.pulse_lanes();
+                let mut uc = [0.0; K];
+                for l in 0..K {
+                    uc[l] = (u[l] + p[l]).clamp(lo, hi);
+                }
+                uc
             } else {
                 u
             };
-            let x = self.valve.step(uc);
-            self.plant.step(x, din);
-            let dx = x - x_prev;
-            x_prev = x;
-            let moved = dx.abs() > eps;
-            let cur = if moved { dx } else { last_dx };
+            let x = self.valve.step(&uc);
+            self.plant.step(&x, din);
+            for l in 0..K {
+                let dx = x[l] - x_prev[l];
+                x_prev[l] = x[l];
+                let moved = dx.abs() > eps;
+                let cur = if moved { dx } else { last_dx[l] };
+                if SCORE {
+                    let y_dev = w[l] * inv_kcs;
+                    let e = rt - y_dev;
+                    st.sum_e2[l] += e * e;
+                    st.sum_abs_e[l] += e.abs();
+                    st.reversals[l] += (cur * last_dx[l] < 0.0) as u64;
+                    st.moves[l] += moved as u64;
+                    st.travel[l] += dx.abs();
+                    st.net_displacement[l] += dx;
+                    let pv = y_dev + dout;
+                    st.sum_pv[l] += pv;
+                    st.sum_pv2[l] += pv * pv;
+                    let du = u[l] - bias;
+                    st.sum_op[l] += du;
+                    st.sum_op2[l] += du * du;
+                    st.saturated[l] += (uc[l] <= lo || uc[l] >= hi) as u64;
+                }
+                last_dx[l] = cur;
+            }
             if SCORE {
-                let y_dev = w * inv_kcs;
-                let e = rt - y_dev;
-                st.sum_e2 += e * e;
-                st.sum_abs_e += e.abs();
-                st.reversals += (cur * last_dx < 0.0) as u64;
-                st.moves += moved as u64;
-                st.travel += dx.abs();
-                st.net_displacement += dx;
-                let pv = y_dev + dout;
-                st.sum_pv += pv;
-                st.sum_pv2 += pv * pv;
-                let du = u - bias;
-                st.sum_op += du;
-                st.sum_op2 += du * du;
-                st.saturated += (uc <= lo || uc >= hi) as u64;
                 st.n += 1;
             }
-            last_dx = cur;
-            rec.record(k0 + i, exo, w * inv_kcs, u, uc, x);
+            rec.record(k0 + i, exo, w[0] * inv_kcs, u[0], uc[0], x[0]);
         }
         self.st = st;
         self.x_prev = x_prev;
         self.last_dx = last_dx;
         Ok(())
     }
+
+    /// Samples from the switch-on time to the end, with or without the knocker.
+    #[inline(always)]
+    fn finish<R: Recorder>(
+        &mut self,
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        knock: bool,
+        rec: &mut R,
+    ) -> Result<(), SimError> {
+        let t = &cfg.timing;
+        if knock {
+            self.run_phase::<true, false, R>(exo, t.k_on..t.k_score, rec)?;
+            self.run_phase::<true, true, R>(exo, t.k_score..t.n_steps, rec)
+        } else {
+            self.run_phase::<false, false, R>(exo, t.k_on..t.k_score, rec)?;
+            self.run_phase::<false, true, R>(exo, t.k_score..t.n_steps, rec)
+        }
+    }
 }
 
-fn new_core<P: Plant, V: Valve>(
+impl<P: LanePlant<1>, V: LaneValve<1>> Core<P, V, 1> {
+    /// `M` lanes from this loop's state, lane `l` with knocker `settings[l]` switching on
+    /// now (pulse train restarting, the recorded PI history kept).
+    fn widen<const M: usize>(
+        &self,
+        settings: &[KnockerSetting; M],
+    ) -> Core<P::Wide<M>, V::Wide<M>, M> {
+        Core {
+            plant: self.plant.widen(),
+            valve: self.valve.widen(),
+            pi: self.pi.widen(),
+            kn: self.kn.widen(settings),
+            x_prev: [self.x_prev[0]; M],
+            last_dx: [self.last_dx[0]; M],
+            bias: self.bias,
+            lo: self.lo,
+            hi: self.hi,
+            min_move: self.min_move,
+            limit: self.limit,
+            h: self.h,
+            st: self.st.widen(),
+        }
+    }
+
+    /// From a copy of this switch-on state, the rest of the rollout with `setting`.
+    fn resume(
+        &self,
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        setting: Option<KnockerSetting>,
+    ) -> Result<RolloutStats, SimError> {
+        let mut c = self.clone();
+        if let Some(s) = setting {
+            c.kn = c.kn.widen(&[s]);
+        }
+        c.finish(cfg, exo, setting.is_some(), &mut NoTrace)?;
+        Ok(c.st.lane(0))
+    }
+
+    /// `K` settings in lanes: from this state (the switch-on state, or with `from_start` a
+    /// fresh loop whose knocker-off prefix the lanes then simulate). `None` if a lane
+    /// diverged (the caller reruns the lanes alone to say which and where).
+    #[inline(always)]
+    fn lanes<const K: usize>(
+        &self,
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        settings: &[KnockerSetting; K],
+        from_start: bool,
+    ) -> Option<[RolloutStats; K]> {
+        let mut c = self.widen(settings);
+        if from_start {
+            c.run_phase::<false, false, NoTrace>(exo, 0..cfg.timing.k_on, &mut NoTrace)
+                .ok()?;
+        }
+        c.finish(cfg, exo, true, &mut NoTrace).ok()?;
+        Some(std::array::from_fn(|l| c.st.lane(l)))
+    }
+}
+
+fn new_core<P: LanePlant<1>, V: LaneValve<1>>(
     plant: P,
     valve: V,
     cfg: &LoopConfig,
     setting: Option<KnockerSetting>,
     x0: f64,
-) -> Core<P, V> {
+) -> Core<P, V, 1> {
     let t = &cfg.timing;
     let c = &cfg.controller;
     let kn_setting = setting.unwrap_or(KnockerSetting {
@@ -232,65 +411,277 @@ fn new_core<P: Plant, V: Valve>(
         valve,
         pi: Pi::new(c, t.h),
         kn: Knocker::new(kn_setting, cfg.knocker.slope_window as usize, c.bias),
-        x_prev: x0,
-        last_dx: 0.0,
+        x_prev: [x0],
+        last_dx: [0.0],
         bias: c.bias,
         lo: c.op_min,
         hi: c.op_max,
         min_move: cfg.min_move,
         limit: cfg.divergence_limit,
         h: t.h,
-        st: RolloutStats::default(),
+        st: LaneStats::default(),
     }
 }
 
 /// A knocker-less core simulated over `[0, knocker_on)`: the state every setting shares.
-fn prefix<P: Plant, V: Valve>(
+fn prefix<P: LanePlant<1>, V: LaneValve<1>>(
     plant: P,
     valve: V,
     cfg: &LoopConfig,
     exo: &Exogenous,
     x0: f64,
-) -> Result<Core<P, V>, SimError> {
+) -> Result<Core<P, V, 1>, SimError> {
     let mut core = new_core(plant, valve, cfg, None, x0);
     core.run_phase::<false, false, NoTrace>(exo, 0..cfg.timing.k_on, &mut NoTrace)?;
     Ok(core)
 }
 
-impl<P: Plant + Clone, V: Valve + Clone> Core<P, V> {
-    /// From a copy of this switch-on state, the rest of the rollout with `setting`.
-    fn resume(
-        &self,
-        cfg: &LoopConfig,
-        exo: &Exogenous,
-        setting: Option<KnockerSetting>,
-    ) -> Result<RolloutStats, SimError> {
-        let mut c = self.clone();
-        if let Some(s) = setting {
-            c.kn.reconfigure(s);
+/// The instruction set the lanes run on. [`Isa::detect`] picks the widest this CPU has; the
+/// release binary is built for baseline x86-64 and carries each variant, chosen at run time.
+/// Every choice gives bit-identical results (no fused multiply-add is ever formed: Rust
+/// does not contract `a * b + c`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Isa {
+    /// No lanes: one rollout after another (the reference path).
+    Scalar,
+    /// Lanes on the baseline target (SSE2 on x86-64; the portable path elsewhere).
+    Baseline,
+    /// Lanes compiled for AVX2 (x86-64).
+    Avx2,
+    /// Lanes compiled for AVX-512 F/DQ/VL (x86-64).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest instruction set this CPU supports.
+    pub fn detect() -> Isa {
+        [Isa::Avx512, Isa::Avx2]
+            .into_iter()
+            .find(|i| i.available())
+            .unwrap_or(Isa::Baseline)
+    }
+    /// Whether this CPU can run `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Scalar | Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                is_x86_feature_detected!("avx512f")
+                    && is_x86_feature_detected!("avx512dq")
+                    && is_x86_feature_detected!("avx512vl")
+                    && Isa::Avx2.available()
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
         }
-        c.finish(cfg, exo, setting.is_some(), &mut NoTrace)
+    }
+    /// Settings per lane group.
+    pub fn lanes(self) -> usize {
+        match self {
+            Isa::Scalar => 1,
+            Isa::Baseline => LANES_BASELINE,
+            Isa::Avx2 => LANES_AVX2,
+            Isa::Avx512 => LANES_AVX512,
+        }
+    }
+    /// Short name (`scalar`, `baseline`, `avx2`, `avx512`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Scalar => "scalar",
+            Isa::Baseline => "baseline",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
     }
 }
 
-impl<P: Plant, V: Valve> Core<P, V> {
-    /// Samples from the switch-on time to the end, with or without the knocker.
-    fn finish<R: Recorder>(
-        &mut self,
-        cfg: &LoopConfig,
-        exo: &Exogenous,
-        knock: bool,
-        rec: &mut R,
-    ) -> Result<RolloutStats, SimError> {
-        let t = &cfg.timing;
-        if knock {
-            self.run_phase::<true, false, R>(exo, t.k_on..t.k_score, rec)?;
-            self.run_phase::<true, true, R>(exo, t.k_score..t.n_steps, rec)?;
-        } else {
-            self.run_phase::<false, false, R>(exo, t.k_on..t.k_score, rec)?;
-            self.run_phase::<false, true, R>(exo, t.k_score..t.n_steps, rec)?;
+const LANES_BASELINE: usize = 4;
+const LANES_AVX2: usize = 8;
+const LANES_AVX512: usize = 8;
+
+type Chunk<P, V, const K: usize> = fn(
+    &Core<P, V, 1>,
+    &LoopConfig,
+    &Exogenous,
+    &[KnockerSetting; K],
+    bool,
+) -> Option<[RolloutStats; K]>;
+
+fn chunk_baseline<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[KnockerSetting; K],
+    from_start: bool,
+) -> Option<[RolloutStats; K]> {
+    core.lanes(cfg, exo, settings, from_start)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn lanes_avx2<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[KnockerSetting; K],
+    from_start: bool,
+) -> Option<[RolloutStats; K]> {
+    core.lanes(cfg, exo, settings, from_start)
+}
+
+#[cfg(target_arch = "x86_64")]
+fn chunk_avx2<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[KnockerSetting; K],
+    from_start: bool,
+) -> Option<[RolloutStats; K]> {
+    // SAFETY: chosen only when `Isa::Avx2.available()` (batch asserts it).
+    unsafe { lanes_avx2(core, cfg, exo, settings, from_start) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+fn lanes_avx512<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[KnockerSetting; K],
+    from_start: bool,
+) -> Option<[RolloutStats; K]> {
+    core.lanes(cfg, exo, settings, from_start)
+}
+
+#[cfg(target_arch = "x86_64")]
+fn chunk_avx512<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[KnockerSetting; K],
+    from_start: bool,
+) -> Option<[RolloutStats; K]> {
+    // SAFETY: chosen only when `Isa::Avx512.available()` (batch asserts it).
+    unsafe { lanes_avx512(core, cfg, exo, settings, from_start) }
+}
+
+/// How a batch of settings on one scenario is run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchOptions {
+    /// Simulate the knocker-off prefix once and continue every setting from it (default
+    /// true); false runs each lane group from `t = 0` (full rollouts, for benches).
+    pub share_prefix: bool,
+    /// Instruction set of the lanes (default [`Isa::detect`]).
+    pub isa: Isa,
+}
+
+impl Default for BatchOptions {
+    fn default() -> Self {
+        BatchOptions {
+            share_prefix: true,
+            isa: Isa::detect(),
         }
-        Ok(self.st)
+    }
+}
+
+/// Settings of one scenario in lane groups of `K` (in parallel), the knocker-off ones and
+/// the lanes of a diverged group alone; results in input order.
+fn batch_k<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[Option<KnockerSetting>],
+    from_start: bool,
+    chunk: Chunk<P, V, K>,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Result<RolloutStats, SimError>> {
+    use rayon::prelude::*;
+    let alone = |s: Option<KnockerSetting>| {
+        let r = if from_start {
+            let mut c = core.clone();
+            if let Some(s) = s {
+                c.kn = c.kn.widen(&[s]);
+            }
+            c.run_phase::<false, false, NoTrace>(exo, 0..cfg.timing.k_on, &mut NoTrace)
+                .and_then(|_| c.finish(cfg, exo, s.is_some(), &mut NoTrace))
+                .map(|_| c.st.lane(0))
+        } else {
+            core.resume(cfg, exo, s)
+        };
+        progress();
+        r
+    };
+    if K == 1 {
+        return settings.par_iter().map(|s| alone(*s)).collect();
+    }
+    let on: Vec<usize> = (0..settings.len())
+        .filter(|&i| settings[i].is_some())
+        .collect();
+    let mut out: Vec<Option<Result<RolloutStats, SimError>>> = vec![None; settings.len()];
+    let groups: Vec<Vec<(usize, Result<RolloutStats, SimError>)>> = on
+        .par_chunks(K)
+        .map(|idx| {
+            let last = settings[idx[idx.len() - 1]].expect("knocker on");
+            let arr: [KnockerSetting; K] =
+                std::array::from_fn(|l| idx.get(l).map_or(last, |&i| settings[i].expect("on")));
+            match chunk(core, cfg, exo, &arr, from_start) {
+                Some(st) => idx
+                    .iter()
+                    .zip(st)
+                    .map(|(&i, st)| {
+                        progress();
+                        (i, Ok(st))
+                    })
+                    .collect(),
+                None => idx.iter().map(|&i| (i, alone(settings[i]))).collect(),
+            }
+        })
+        .collect();
+    for (i, r) in groups.into_iter().flatten() {
+        out[i] = Some(r);
+    }
+    let off: Vec<(usize, Result<RolloutStats, SimError>)> = (0..settings.len())
+        .into_par_iter()
+        .filter(|&i| settings[i].is_none())
+        .map(|i| (i, alone(None)))
+        .collect();
+    for (i, r) in off {
+        out[i] = Some(r);
+    }
+    out.into_iter()
+        .map(|r| r.expect("every setting run"))
+        .collect()
+}
+
+fn batch<P: LanePlant<1>, V: LaneValve<1>>(
+    core: &Core<P, V, 1>,
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[Option<KnockerSetting>],
+    opts: BatchOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Result<RolloutStats, SimError>> {
+    let fs = !opts.share_prefix;
+    let isa = if opts.isa.available() {
+        opts.isa
+    } else {
+        Isa::Baseline
+    };
+    match isa {
+        Isa::Scalar => batch_k::<P, V, 1>(core, cfg, exo, settings, fs, chunk_baseline, progress),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => {
+            batch_k::<P, V, LANES_AVX2>(core, cfg, exo, settings, fs, chunk_avx2, progress)
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            batch_k::<P, V, LANES_AVX512>(core, cfg, exo, settings, fs, chunk_avx512, progress)
+        }
+        _ => {
+            batch_k::<P, V, LANES_BASELINE>(core, cfg, exo, settings, fs, chunk_baseline, progress)
+        }
     }
 }
 
@@ -298,12 +689,7 @@ impl<P: Plant, V: Valve> Core<P, V> {
 /// knocker-off prefix.
 trait Job {
     type Out;
-    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
-        self,
-        plant: P,
-        valve: V,
-        x0: f64,
-    ) -> Self::Out;
+    fn go<P: LanePlant<1>, V: LaneValve<1>>(self, plant: P, valve: V, x0: f64) -> Self::Out;
 }
 
 struct Single<'a, R> {
@@ -315,15 +701,11 @@ struct Single<'a, R> {
 
 impl<R: Recorder> Job for Single<'_, R> {
     type Out = Result<RolloutStats, SimError>;
-    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
-        self,
-        plant: P,
-        valve: V,
-        x0: f64,
-    ) -> Self::Out {
+    fn go<P: LanePlant<1>, V: LaneValve<1>>(self, plant: P, valve: V, x0: f64) -> Self::Out {
         let mut core = new_core(plant, valve, self.cfg, self.setting, x0);
         core.run_phase::<false, false, R>(self.exo, 0..self.cfg.timing.k_on, self.rec)?;
-        core.finish(self.cfg, self.exo, self.setting.is_some(), self.rec)
+        core.finish(self.cfg, self.exo, self.setting.is_some(), self.rec)?;
+        Ok(core.st.lane(0))
     }
 }
 
@@ -331,48 +713,44 @@ struct Many<'a> {
     cfg: &'a LoopConfig,
     exo: &'a Exogenous,
     settings: &'a [Option<KnockerSetting>],
+    opts: BatchOptions,
     progress: &'a (dyn Fn() + Sync),
 }
 
 impl Job for Many<'_> {
     type Out = Vec<Result<RolloutStats, SimError>>;
-    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
-        self,
-        plant: P,
-        valve: V,
-        x0: f64,
-    ) -> Self::Out {
-        use rayon::prelude::*;
-        let core = match prefix(plant, valve, self.cfg, self.exo, x0) {
-            Ok(c) => c,
-            Err(e) => return vec![Err(e); self.settings.len()],
+    fn go<P: LanePlant<1>, V: LaneValve<1>>(self, plant: P, valve: V, x0: f64) -> Self::Out {
+        let core = if self.opts.share_prefix {
+            prefix(plant, valve, self.cfg, self.exo, x0)
+        } else {
+            Ok(new_core(plant, valve, self.cfg, None, x0))
         };
-        let core = &core;
-        self.settings
-            .par_iter()
-            .map(|s| {
-                let r = core.resume(self.cfg, self.exo, *s);
-                (self.progress)();
-                r
-            })
-            .collect()
+        match core {
+            Ok(c) => batch(
+                &c,
+                self.cfg,
+                self.exo,
+                self.settings,
+                self.opts,
+                self.progress,
+            ),
+            Err(e) => vec![Err(e); self.settings.len()],
+        }
     }
 }
 
-fn with_valve<P: Plant + Clone + Send + Sync + 'static, J: Job>(
-    plant: P,
-    cfg: &LoopConfig,
-    job: J,
-) -> J::Out {
+fn with_valve<P: LanePlant<1>, J: Job>(plant: P, cfg: &LoopConfig, job: J) -> J::Out {
     let x0 = cfg.controller.bias;
     let (lo, hi) = (cfg.controller.op_min, cfg.controller.op_max);
     let h = cfg.timing.h;
     match &cfg.valve {
         ValveConfig::Linear => job.go(plant, LinearValve::new(x0), x0),
         ValveConfig::OneParameter { d } => job.go(plant, OneParameter::new(*d, x0), x0),
-        ValveConfig::Asymmetric { d_up, d_down } => {
-            job.go(plant, Asymmetric::new(*d_up, *d_down, x0), x0)
-        }
+        ValveConfig::Asymmetric { d_up, d_down } => job.go(
+            plant,
+            Replicated::one(Asymmetric::new(*d_up, *d_down, x0)),
+            x0,
+        ),
         ValveConfig::TimeVarying {
             d0,
             drift,
@@ -380,14 +758,20 @@ fn with_valve<P: Plant + Clone + Send + Sync + 'static, J: Job>(
             stroke,
         } => job.go(
             plant,
-            TimeVarying::new(*d0, *drift, schedule, stroke, h, x0),
+            Replicated::one(TimeVarying::new(*d0, *drift, schedule, stroke, h, x0)),
             x0,
         ),
-        ValveConfig::Kano { s, j } => job.go(plant, Kano::new(*s, *j, x0, lo, hi), x0),
+        ValveConfig::Kano { s, j } => {
+            job.go(plant, Replicated::one(Kano::new(*s, *j, x0, lo, hi)), x0)
+        }
         ValveConfig::Physical(p) => {
             let xs = physical_static_position(p, x0);
             let secs = h * cfg.timing.time_unit.seconds();
-            job.go(plant, Physical::new(*p, secs, xs, lo, hi), xs)
+            job.go(
+                plant,
+                Replicated::one(Physical::new(*p, secs, xs, lo, hi)),
+                xs,
+            )
         }
     }
 }
@@ -398,7 +782,7 @@ struct Prepare<'a> {
 }
 
 struct PreparedCore<P, V> {
-    core: Core<P, V>,
+    core: Core<P, V, 1>,
     cfg: LoopConfig,
     exo: Exogenous,
 }
@@ -406,22 +790,33 @@ struct PreparedCore<P, V> {
 /// A rollout stopped at the knocker's switch-on time, ready to continue with any setting.
 trait Resume: Send + Sync {
     fn resume(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError>;
+    fn resume_many(
+        &self,
+        settings: &[Option<KnockerSetting>],
+        isa: Isa,
+    ) -> Vec<Result<RolloutStats, SimError>>;
 }
 
-impl<P: Plant + Clone + Send + Sync, V: Valve + Clone + Send + Sync> Resume for PreparedCore<P, V> {
+impl<P: LanePlant<1>, V: LaneValve<1>> Resume for PreparedCore<P, V> {
     fn resume(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError> {
         self.core.resume(&self.cfg, &self.exo, setting)
+    }
+    fn resume_many(
+        &self,
+        settings: &[Option<KnockerSetting>],
+        isa: Isa,
+    ) -> Vec<Result<RolloutStats, SimError>> {
+        let opts = BatchOptions {
+            share_prefix: true,
+            isa,
+        };
+        batch(&self.core, &self.cfg, &self.exo, settings, opts, &|| {})
     }
 }
 
 impl Job for Prepare<'_> {
     type Out = Result<Prepared, SimError>;
-    fn go<P: Plant + Clone + Send + Sync + 'static, V: Valve + Clone + Send + Sync + 'static>(
-        self,
-        plant: P,
-        valve: V,
-        x0: f64,
-    ) -> Self::Out {
+    fn go<P: LanePlant<1>, V: LaneValve<1>>(self, plant: P, valve: V, x0: f64) -> Self::Out {
         let core = prefix(plant, valve, self.cfg, self.exo, x0)?;
         Ok(Prepared(Box::new(PreparedCore {
             core,
@@ -452,6 +847,15 @@ impl Prepared {
     pub fn run(&self, setting: Option<KnockerSetting>) -> Result<RolloutStats, SimError> {
         self.0.resume(setting)
     }
+    /// [`Prepared::run`] for many settings at once, in SIMD lanes on `isa` (groups in
+    /// parallel); each result bit-identical to `run` with that setting.
+    pub fn run_many(
+        &self,
+        settings: &[Option<KnockerSetting>],
+        isa: Isa,
+    ) -> Vec<Result<RolloutStats, SimError>> {
+        self.0.resume_many(settings, isa)
+    }
 }
 
 fn check_exo(cfg: &LoopConfig, exo: &Exogenous) -> Result<(), SimError> {
@@ -480,10 +884,10 @@ fn dispatch<J: Job>(cfg: &LoopConfig, job: J) -> J::Out {
                 (1, true) => with_valve(LtiFixed::<1, true>::new(l, u0, g), cfg, job),
                 (2, true) => with_valve(LtiFixed::<2, true>::new(l, u0, g), cfg, job),
                 (3, true) => with_valve(LtiFixed::<3, true>::new(l, u0, g), cfg, job),
-                _ => with_valve(LtiDyn::new(l, u0, g), cfg, job),
+                _ => with_valve(Replicated::one(LtiDyn::new(l, u0, g)), cfg, job),
             }
         }
-        ProcessConfig::Cstr(p) => with_valve(Cstr::new(p, g), cfg, job),
+        ProcessConfig::Cstr(p) => with_valve(Replicated::one(Cstr::new(p, g)), cfg, job),
     }
 }
 
@@ -508,17 +912,19 @@ pub fn rollout<R: Recorder>(
     )
 }
 
-/// Rollouts of many settings on one scenario, in parallel (rayon), results in input order.
+/// Rollouts of many settings on one scenario, in SIMD lanes and in parallel (rayon),
+/// results in input order.
 ///
 /// The knocker-off prefix `[0, knocker_on)` is the same for every setting, so it is
-/// simulated once and each setting continues from a copy of the loop's state at switch-on.
-/// Each result is bit-identical to [`rollout`] with that setting.
+/// simulated once and each setting continues from a copy of the loop's state at switch-on;
+/// settings with the knocker on run in lane groups on the CPU's widest instruction set
+/// ([`Isa::detect`]). Each result is bit-identical to [`rollout`] with that setting.
 pub fn rollout_many(
     cfg: &LoopConfig,
     exo: &Exogenous,
     settings: &[Option<KnockerSetting>],
 ) -> Vec<Result<RolloutStats, SimError>> {
-    rollout_many_with_progress(cfg, exo, settings, &|| {})
+    rollout_batch(cfg, exo, settings, BatchOptions::default(), &|| {})
 }
 
 /// [`rollout_many`] calling `progress` once per finished rollout (from worker threads).
@@ -526,6 +932,17 @@ pub fn rollout_many_with_progress(
     cfg: &LoopConfig,
     exo: &Exogenous,
     settings: &[Option<KnockerSetting>],
+    progress: &(dyn Fn() + Sync),
+) -> Vec<Result<RolloutStats, SimError>> {
+    rollout_batch(cfg, exo, settings, BatchOptions::default(), progress)
+}
+
+/// [`rollout_many`] with the prefix sharing and the instruction set chosen (`opts`).
+pub fn rollout_batch(
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    settings: &[Option<KnockerSetting>],
+    opts: BatchOptions,
     progress: &(dyn Fn() + Sync),
 ) -> Vec<Result<RolloutStats, SimError>> {
     if let Err(e) = check_exo(cfg, exo) {
@@ -537,6 +954,7 @@ pub fn rollout_many_with_progress(
             cfg,
             exo,
             settings,
+            opts,
             progress,
         },
     )

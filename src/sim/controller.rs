@@ -18,23 +18,55 @@ use crate::problem::{Action, AntiWindup, Integration, PiConfig};
 /// For speed the rollout feeds the controller `Kc e` split into a reference part
 /// `kref = Kc sign (sp - y0 - disturbance - noise)` and the plant's scaled output
 /// `w = Kc sign (pv_model - y0)`, so `Kc e = kref - w`.
+///
+/// `K` controllers with the same tuning step in lockstep (the rollout's lanes, one per
+/// knocker setting); each lane's state follows the one law [`Law::step`], so a lane is
+/// bit-identical to a lone controller. `Pi` alone is `Pi<1>`.
 #[derive(Debug, Clone)]
-pub struct Pi {
+pub struct Pi<const K: usize = 1> {
+    law: Law,
+    integ: [f64; K],
+    /// `Kc sign e` of the previous step.
+    ke_prev: [f64; K],
+}
+
+/// The tuning and discretisation of a PI, resolved once (no branch per step on the form).
+#[derive(Debug, Clone, Copy)]
+struct Law {
     kcs: f64,
     bias: f64,
     lo: f64,
     hi: f64,
-    integ: f64,
     back_calc: bool,
     h_tt: f64,
     /// The step's integral increment is `c_now Kc e_k + c_prev Kc e_{k-1}` (both `h/Ti` or
     /// `h/(2 Ti)`), in the output at once when `in_output` is 1 (backward, trapezoidal) and
-    /// from the next step when 0 (forward): the form resolved once, no branch per step.
+    /// from the next step when 0 (forward).
     c_now: f64,
     c_prev: f64,
     in_output: f64,
-    /// `Kc sign e` of the previous step.
-    ke_prev: f64,
+}
+
+impl Law {
+    /// One sample of one controller with integral `integ` and previous `Kc sign e` `ke_prev`.
+    #[inline(always)]
+    fn step(&self, integ: &mut f64, ke_prev: &mut f64, kref: f64, w: f64) -> f64 {
+        let ke = kref - w;
+        let inc = self.c_now * ke + self.c_prev * *ke_prev;
+        *ke_prev = ke;
+        let v0 = self.bias + *integ + kref - w;
+        let v = v0 + self.in_output * inc;
+        if self.back_calc {
+            let u = v.clamp(self.lo, self.hi);
+            *integ += inc + self.h_tt * (u - v);
+            u
+        } else {
+            // Winding: the increment is dropped, from the integral and from the output.
+            let wind = (v > self.hi && ke > 0.0) || (v < self.lo && ke < 0.0);
+            *integ += if wind { 0.0 } else { inc };
+            (if wind { v0 } else { v }).clamp(self.lo, self.hi)
+        }
+    }
 }
 
 impl Pi {
@@ -42,62 +74,75 @@ impl Pi {
     pub fn new(c: &PiConfig, h: f64) -> Self {
         let ki_h = c.ti.map_or(0.0, |ti| h / ti);
         Pi {
-            kcs: c.kc * action_sign(c.action),
-            bias: c.bias,
-            lo: c.op_min,
-            hi: c.op_max,
-            integ: 0.0,
-            back_calc: c.anti_windup == AntiWindup::BackCalculation,
-            h_tt: h / c.tt,
-            c_now: match c.integration {
-                Integration::Trapezoidal => 0.5 * ki_h,
-                _ => ki_h,
+            law: Law {
+                kcs: c.kc * action_sign(c.action),
+                bias: c.bias,
+                lo: c.op_min,
+                hi: c.op_max,
+                back_calc: c.anti_windup == AntiWindup::BackCalculation,
+                h_tt: h / c.tt,
+                c_now: match c.integration {
+                    Integration::Trapezoidal => 0.5 * ki_h,
+                    _ => ki_h,
+                },
+                c_prev: match c.integration {
+                    Integration::Trapezoidal => 0.5 * ki_h,
+                    _ => 0.0,
+                },
+                in_output: match c.integration {
+                    Integration::Forward => 0.0,
+                    _ => 1.0,
+                },
             },
-            c_prev: match c.integration {
-                Integration::Trapezoidal => 0.5 * ki_h,
-                _ => 0.0,
-            },
-            in_output: match c.integration {
-                Integration::Forward => 0.0,
-                _ => 1.0,
-            },
-            ke_prev: 0.0,
+            integ: [0.0],
+            ke_prev: [0.0],
         }
-    }
-
-    /// `Kc * sign(action)`: the scale the plant output is given.
-    pub(crate) fn signed_gain(&self) -> f64 {
-        self.kcs
     }
 
     /// Controller output from `kref = Kc sign (sp - y0 - d - n)` and `w = Kc sign (y - y0)`.
     #[inline(always)]
     pub(crate) fn step_scaled(&mut self, kref: f64, w: f64) -> f64 {
-        let ke = kref - w;
-        let inc = self.c_now * ke + self.c_prev * self.ke_prev;
-        self.ke_prev = ke;
-        let v0 = self.bias + self.integ + kref - w;
-        let v = v0 + self.in_output * inc;
-        if self.back_calc {
-            let u = v.clamp(self.lo, self.hi);
-            self.integ += inc + self.h_tt * (u - v);
-            u
-        } else {
-            // Winding: the increment is dropped, from the integral and from the output.
-            let wind = (v > self.hi && ke > 0.0) || (v < self.lo && ke < 0.0);
-            self.integ += if wind { 0.0 } else { inc };
-            (if wind { v0 } else { v }).clamp(self.lo, self.hi)
-        }
+        self.step_lanes(kref, &[w])[0]
     }
 
     /// Controller output for set point `sp` and measurement `y` (convenience form).
     pub fn step(&mut self, sp: f64, y: f64) -> f64 {
-        self.step_scaled(self.kcs * sp, self.kcs * y)
+        self.step_scaled(self.law.kcs * sp, self.law.kcs * y)
     }
 
     /// Current integral term (% of span).
     pub fn integral(&self) -> f64 {
-        self.integ
+        self.integ[0]
+    }
+}
+
+impl<const K: usize> Pi<K> {
+    /// `Kc * sign(action)`: the scale the plant output is given.
+    pub(crate) fn signed_gain(&self) -> f64 {
+        self.law.kcs
+    }
+
+    /// `M` copies of lane 0's state.
+    pub(crate) fn widen<const M: usize>(&self) -> Pi<M> {
+        Pi {
+            law: self.law,
+            integ: [self.integ[0]; M],
+            ke_prev: [self.ke_prev[0]; M],
+        }
+    }
+
+    /// One sample of every lane: a shared reference `kref`, each lane's plant output `w`.
+    // Lane loops index several per-lane arrays in step: an index reads best.
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    pub(crate) fn step_lanes(&mut self, kref: f64, w: &[f64; K]) -> [f64; K] {
+        let mut u = [0.0; K];
+        for l in 0..K {
+            u[l] = self
+                .law
+                .step(&mut self.integ[l], &mut self.ke_prev[l], kref, w[l]);
+        }
+        u
     }
 }
 

@@ -10,8 +10,8 @@ pub mod process;
 pub mod valve;
 
 pub use closed_loop::{
-    NoTrace, Prepared, Recorder, RolloutStats, Trace, effective_setting, rollout, rollout_many,
-    rollout_many_with_progress,
+    BatchOptions, Isa, NoTrace, Prepared, Recorder, RolloutStats, Trace, effective_setting,
+    rollout, rollout_batch, rollout_many, rollout_many_with_progress,
 };
 pub use noise::Exogenous;
 

@@ -34,10 +34,54 @@ pub trait Plant {
     fn step(&mut self, x: f64, d_in: f64);
 }
 
-/// Power-of-two ring buffer of past stem positions for dead time.
+/// `K` copies of a plant stepped in lockstep: the rollout's lanes, one per knocker setting,
+/// all on the same scenario (the same input disturbance). Each lane follows the arithmetic
+/// of the lone plant exactly, so a lane's trajectory is bit-identical to a scalar rollout's.
+pub trait LanePlant<const K: usize>: Clone + Send + Sync + 'static {
+    /// The same plant with `M` lanes.
+    type Wide<const M: usize>: LanePlant<M>;
+    /// `M` lanes, each a copy of lane 0's current state.
+    fn widen<const M: usize>(&self) -> Self::Wide<M>;
+    /// Every lane's scaled output deviation (see [`Plant::output`]).
+    fn output(&self) -> [f64; K];
+    /// Advance every lane one sample with its stem position `x[l]` and the shared `d_in`.
+    fn step(&mut self, x: &[f64; K], d_in: f64);
+}
+
+/// `K` independent copies of any plant or valve: lanes for the models with no vectorised
+/// form (the general LTI plant, the CSTR, the valves with branching state), stepped one
+/// after another within each sample.
 #[derive(Debug, Clone)]
-pub struct DelayLine {
-    buf: Box<[f64]>,
+pub struct Replicated<T, const K: usize>(pub [T; K]);
+
+impl<T: Clone> Replicated<T, 1> {
+    /// One lane holding `t`.
+    pub fn one(t: T) -> Self {
+        Replicated([t])
+    }
+}
+
+impl<P: Plant + Clone + Send + Sync + 'static, const K: usize> LanePlant<K> for Replicated<P, K> {
+    type Wide<const M: usize> = Replicated<P, M>;
+    fn widen<const M: usize>(&self) -> Replicated<P, M> {
+        Replicated(std::array::from_fn(|_| self.0[0].clone()))
+    }
+    #[inline(always)]
+    fn output(&self) -> [f64; K] {
+        std::array::from_fn(|l| self.0[l].output())
+    }
+    #[inline(always)]
+    fn step(&mut self, x: &[f64; K], d_in: f64) {
+        for (p, &x) in self.0.iter_mut().zip(x) {
+            p.step(x, d_in);
+        }
+    }
+}
+
+/// Power-of-two ring buffer of past stem positions for dead time (`K` lanes per slot).
+#[derive(Debug, Clone)]
+pub struct DelayLine<const K: usize = 1> {
+    buf: Box<[[f64; K]]>,
     mask: usize,
     head: usize,
     n: usize,
@@ -48,7 +92,7 @@ impl DelayLine {
     pub fn new(n: usize, init: f64) -> Self {
         let cap = (n + 2).next_power_of_two();
         DelayLine {
-            buf: vec![init; cap].into_boxed_slice(),
+            buf: vec![[init]; cap].into_boxed_slice(),
             mask: cap - 1,
             head: 0,
             n,
@@ -57,32 +101,52 @@ impl DelayLine {
     /// Push `x_k` and return `(x_{k-N-1}, x_{k-N})`.
     #[inline(always)]
     pub fn push(&mut self, x: f64) -> (f64, f64) {
+        let (a, b) = self.push_lanes(&[x]);
+        (a[0], b[0])
+    }
+}
+
+impl<const K: usize> DelayLine<K> {
+    /// `M` lanes, each holding lane 0's history.
+    fn widen<const M: usize>(&self) -> DelayLine<M> {
+        DelayLine {
+            buf: self.buf.iter().map(|s| [s[0]; M]).collect(),
+            mask: self.mask,
+            head: self.head,
+            n: self.n,
+        }
+    }
+    /// Push every lane's `x_k` and return `(x_{k-N-1}, x_{k-N})` per lane.
+    #[inline(always)]
+    fn push_lanes(&mut self, x: &[f64; K]) -> ([f64; K], [f64; K]) {
         self.head = self.head.wrapping_add(1);
         let m = self.mask;
-        self.buf[self.head & m] = x;
+        self.buf[self.head & m] = *x;
         let xb = self.buf[self.head.wrapping_sub(self.n) & m];
         let xa = self.buf[self.head.wrapping_sub(self.n + 1) & m];
         (xa, xb)
     }
 }
 
-/// Fixed-order LTI plant (orders 1..=4 in the hot loop), optional dead time.
+/// Fixed-order LTI plant (orders 1..=4 in the hot loop), optional dead time, `K` lanes
+/// (`K = 1`: the lone plant).
 ///
 /// Besides the state it keeps the (scaled) output of the next sample, computed from the
 /// row `C Phi` and the scalars `C Gamma`, so that the new stem position reaches the output
 /// through one multiply-add.
 #[derive(Debug, Clone)]
-pub struct LtiFixed<const N: usize, const DELAY: bool> {
+pub struct LtiFixed<const N: usize, const DELAY: bool, const K: usize = 1> {
     phi: [[f64; N]; N],
     ga: [f64; N],
     gb: [f64; N],
     cphi: [f64; N],
     cga: f64,
     cgb: f64,
-    s: [f64; N],
-    out: f64,
+    /// `s[i][lane]`.
+    s: [[f64; K]; N],
+    out: [f64; K],
     u0: f64,
-    line: DelayLine,
+    line: DelayLine<K>,
 }
 
 impl<const N: usize, const DELAY: bool> LtiFixed<N, DELAY> {
@@ -112,8 +176,8 @@ impl<const N: usize, const DELAY: bool> LtiFixed<N, DELAY> {
             cphi,
             cga,
             cgb,
-            s: [0.0; N],
-            out: 0.0,
+            s: [[0.0]; N],
+            out: [0.0],
             u0,
             line: DelayLine::new(if DELAY { l.delay_samples } else { 0 }, 0.0),
         }
@@ -123,38 +187,74 @@ impl<const N: usize, const DELAY: bool> LtiFixed<N, DELAY> {
 impl<const N: usize, const DELAY: bool> Plant for LtiFixed<N, DELAY> {
     #[inline(always)]
     fn output(&self) -> f64 {
-        self.out
+        self.out[0]
     }
     #[inline(always)]
     fn step(&mut self, x: f64, d_in: f64) {
+        LanePlant::step(self, &[x], d_in);
+    }
+}
+
+impl<const N: usize, const DELAY: bool, const K: usize> LanePlant<K> for LtiFixed<N, DELAY, K> {
+    type Wide<const M: usize> = LtiFixed<N, DELAY, M>;
+    fn widen<const M: usize>(&self) -> LtiFixed<N, DELAY, M> {
+        LtiFixed {
+            phi: self.phi,
+            ga: self.ga,
+            gb: self.gb,
+            cphi: self.cphi,
+            cga: self.cga,
+            cgb: self.cgb,
+            s: self.s.map(|si| [si[0]; M]),
+            out: [self.out[0]; M],
+            u0: self.u0,
+            line: self.line.widen(),
+        }
+    }
+    #[inline(always)]
+    fn output(&self) -> [f64; K] {
+        self.out
+    }
+    // Lane loops index several per-lane arrays in step: an index reads best.
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn step(&mut self, x: &[f64; K], d_in: f64) {
         // Deviation input; for the undelayed plant the subtraction of u0 and the disturbance
         // are folded into an offset so that x enters through a single multiply-add.
         let (xa, xb, off) = if DELAY {
-            let (a, b) = self.line.push(x + d_in - self.u0);
+            let mut dev = [0.0; K];
+            for l in 0..K {
+                dev[l] = x[l] + d_in - self.u0;
+            }
+            let (a, b) = self.line.push_lanes(&dev);
             (a, b, 0.0)
         } else {
-            (0.0, x, d_in - self.u0)
+            ([0.0; K], *x, d_in - self.u0)
         };
-        let mut ns = [0.0; N];
+        let mut ns = [[0.0; K]; N];
         for (i, nsi) in ns.iter_mut().enumerate() {
-            let mut acc = self.gb[i] * off;
+            for l in 0..K {
+                let mut acc = self.gb[i] * off;
+                if DELAY {
+                    acc += self.ga[i] * xa[l];
+                }
+                for j in 0..N {
+                    acc += self.phi[i][j] * self.s[j][l];
+                }
+                nsi[l] = acc + self.gb[i] * xb[l];
+            }
+        }
+        for l in 0..K {
+            let mut o = self.cgb * off;
             if DELAY {
-                acc += self.ga[i] * xa;
+                o += self.cga * xa[l];
             }
             for j in 0..N {
-                acc += self.phi[i][j] * self.s[j];
+                o += self.cphi[j] * self.s[j][l];
             }
-            *nsi = acc + self.gb[i] * xb;
-        }
-        let mut o = self.cgb * off;
-        if DELAY {
-            o += self.cga * xa;
-        }
-        for j in 0..N {
-            o += self.cphi[j] * self.s[j];
+            self.out[l] = o + self.cgb * xb[l];
         }
         self.s = ns;
-        self.out = o + self.cgb * xb;
     }
 }
 

@@ -2,6 +2,7 @@
 //! stem position `x` (% of span), one sample at a time.
 
 use crate::problem::{PhysicalValveParams, ValveConfig};
+use crate::sim::process::Replicated;
 
 /// A valve the rollout can step (static dispatch).
 pub trait Valve {
@@ -11,27 +12,60 @@ pub trait Valve {
     fn position(&self) -> f64;
 }
 
-/// No stiction.
+/// `K` valves of one model and one set of parameters stepped in lockstep (the rollout's
+/// lanes, one per knocker setting); each lane follows the lone valve's update exactly.
+pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
+    /// The same valve with `M` lanes.
+    type Wide<const M: usize>: LaneValve<M>;
+    /// `M` lanes, each a copy of lane 0's current state.
+    fn widen<const M: usize>(&self) -> Self::Wide<M>;
+    /// New stem position of every lane for its input `u[l]`.
+    fn step(&mut self, u: &[f64; K]) -> [f64; K];
+}
+
+impl<V: Valve + Clone + Send + Sync + 'static, const K: usize> LaneValve<K> for Replicated<V, K> {
+    type Wide<const M: usize> = Replicated<V, M>;
+    fn widen<const M: usize>(&self) -> Replicated<V, M> {
+        Replicated(std::array::from_fn(|_| self.0[0].clone()))
+    }
+    #[inline(always)]
+    fn step(&mut self, u: &[f64; K]) -> [f64; K] {
+        std::array::from_fn(|l| self.0[l].step(u[l]))
+    }
+}
+
+/// No stiction (`K` lanes; `LinearValve` alone is one).
 #[derive(Debug, Clone)]
-pub struct LinearValve {
-    x: f64,
+pub struct LinearValve<const K: usize = 1> {
+    x: [f64; K],
 }
 
 impl LinearValve {
     /// At position `x0`.
     pub fn new(x0: f64) -> Self {
-        LinearValve { x: x0 }
+        LinearValve { x: [x0] }
     }
 }
 
 impl Valve for LinearValve {
     #[inline(always)]
     fn step(&mut self, u: f64) -> f64 {
-        self.x = u;
-        u
+        LaneValve::step(self, &[u])[0]
     }
     fn position(&self) -> f64 {
-        self.x
+        self.x[0]
+    }
+}
+
+impl<const K: usize> LaneValve<K> for LinearValve<K> {
+    type Wide<const M: usize> = LinearValve<M>;
+    fn widen<const M: usize>(&self) -> LinearValve<M> {
+        LinearValve { x: [self.x[0]; M] }
+    }
+    #[inline(always)]
+    fn step(&mut self, u: &[f64; K]) -> [f64; K] {
+        self.x = *u;
+        *u
     }
 }
 
@@ -52,27 +86,46 @@ pub fn eq1(x: f64, u: f64, d: f64) -> f64 {
     if (u - x).abs() <= d { x } else { u }
 }
 
-/// Eq 1: `x_t = x_{t-1}` if `|u_t - x_{t-1}| <= d`, else `u_t` ([`eq1`]).
+/// Eq 1: `x_t = x_{t-1}` if `|u_t - x_{t-1}| <= d`, else `u_t` ([`eq1`]); `K` lanes with
+/// one band (`OneParameter` alone is one).
 #[derive(Debug, Clone)]
-pub struct OneParameter {
+pub struct OneParameter<const K: usize = 1> {
     d: f64,
-    x: f64,
+    x: [f64; K],
 }
 
 impl OneParameter {
     /// Band `d` (%), stem at `x0`.
     pub fn new(d: f64, x0: f64) -> Self {
-        OneParameter { d, x: x0 }
+        OneParameter { d, x: [x0] }
     }
 }
 
 impl Valve for OneParameter {
     #[inline(always)]
     fn step(&mut self, u: f64) -> f64 {
-        self.x = eq1(self.x, u, self.d);
-        self.x
+        LaneValve::step(self, &[u])[0]
     }
     fn position(&self) -> f64 {
+        self.x[0]
+    }
+}
+
+impl<const K: usize> LaneValve<K> for OneParameter<K> {
+    type Wide<const M: usize> = OneParameter<M>;
+    fn widen<const M: usize>(&self) -> OneParameter<M> {
+        OneParameter {
+            d: self.d,
+            x: [self.x[0]; M],
+        }
+    }
+    // Lane loops index several per-lane arrays in step: an index reads best.
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn step(&mut self, u: &[f64; K]) -> [f64; K] {
+        for l in 0..K {
+            self.x[l] = eq1(self.x[l], u[l], self.d);
+        }
         self.x
     }
 }
@@ -465,12 +518,12 @@ impl AnyValve {
 impl Valve for AnyValve {
     fn step(&mut self, u: f64) -> f64 {
         match self {
-            AnyValve::Linear(v) => v.step(u),
-            AnyValve::OneParameter(v) => v.step(u),
-            AnyValve::Asymmetric(v) => v.step(u),
-            AnyValve::TimeVarying(v) => v.step(u),
-            AnyValve::Kano(v) => v.step(u),
-            AnyValve::Physical(v) => v.step(u),
+            AnyValve::Linear(v) => Valve::step(v, u),
+            AnyValve::OneParameter(v) => Valve::step(v, u),
+            AnyValve::Asymmetric(v) => Valve::step(v, u),
+            AnyValve::TimeVarying(v) => Valve::step(v, u),
+            AnyValve::Kano(v) => Valve::step(v, u),
+            AnyValve::Physical(v) => Valve::step(v, u),
         }
     }
     fn position(&self) -> f64 {
