@@ -11,7 +11,7 @@ use crate::error::{ScenarioError, SimError};
 use crate::metrics::Metrics;
 use crate::optimize::OptimizeConfig;
 use crate::problem::{KnockerSetting, LoopConfig};
-use crate::sim::{Exogenous, Prepared};
+use crate::sim::{Exogenous, Isa, Prepared};
 
 /// One scenario: a variant of the loop (band scale, asymmetric) with one noise seed,
 /// simulated once up to the switch-on time.
@@ -173,6 +173,60 @@ impl Evaluator {
                 scenario: sc.label.clone(),
                 source: e,
             })
+    }
+
+    /// Score every setting of `settings` on scenario `i`, in SIMD lanes (bit-identical to
+    /// [`Self::run_one`] for each).
+    pub(crate) fn run_many(
+        &self,
+        i: usize,
+        settings: &[KnockerSetting],
+    ) -> Vec<Result<Metrics, ScenarioError>> {
+        let sc = &self.scenarios[i];
+        let opt: Vec<Option<KnockerSetting>> = settings.iter().map(|s| Some(*s)).collect();
+        sc.prepared
+            .run_many(&opt, Isa::detect())
+            .into_iter()
+            .zip(settings)
+            .map(|(r, s)| {
+                r.map(|st| Metrics::from_stats(&st, &sc.cfg, Some(*s)))
+                    .map_err(|e| ScenarioError {
+                        scenario: sc.label.clone(),
+                        source: e,
+                    })
+            })
+            .collect()
+    }
+
+    /// Per setting, its results on every scenario (in scenario order): the settings in SIMD
+    /// lanes, scenarios and lane groups in parallel.
+    pub(crate) fn run_all(
+        &self,
+        settings: &[KnockerSetting],
+    ) -> Vec<Vec<Result<Metrics, ScenarioError>>> {
+        let per: Vec<Vec<Result<Metrics, ScenarioError>>> = (0..self.scenarios.len())
+            .into_par_iter()
+            .map(|i| self.run_many(i, settings))
+            .collect();
+        let mut by_setting: Vec<Vec<Result<Metrics, ScenarioError>>> = (0..settings.len())
+            .map(|_| Vec::with_capacity(per.len()))
+            .collect();
+        for scenario in per {
+            for (j, r) in scenario.into_iter().enumerate() {
+                by_setting[j].push(r);
+            }
+        }
+        by_setting
+    }
+
+    /// [`Self::evaluate`] for many settings at once (in lanes; each result identical to
+    /// `evaluate(settings[j], index)`).
+    pub fn evaluate_many(&self, settings: &[KnockerSetting], index: usize) -> Vec<Evaluation> {
+        self.run_all(settings)
+            .iter()
+            .zip(settings)
+            .map(|(per, s)| self.combine(*s, index, per))
+            .collect()
     }
 
     /// Score `s` on every scenario (in parallel), combine, and classify.

@@ -126,7 +126,7 @@ impl<'a> Driver<'a> {
         todo.truncate(self.remaining());
         let n = todo.len();
         let ev = self.ev;
-        let res: Vec<Evaluation> = todo.into_par_iter().map(|s| ev.evaluate(s, 0)).collect();
+        let res: Vec<Evaluation> = ev.evaluate_many(&todo, 0);
         for e in res {
             self.push(e);
         }

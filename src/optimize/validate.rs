@@ -12,7 +12,6 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::ScenarioError;
@@ -284,15 +283,10 @@ pub fn figures(
 /// Evaluate `settings` on every scenario of `ev` (in parallel over settings x scenarios;
 /// the result does not depend on the thread count).
 pub fn evaluate_all(ev: &Evaluator, settings: &[KnockerSetting]) -> Vec<Figures> {
-    let n = ev.scenarios.len();
-    let per: Vec<Result<Metrics, ScenarioError>> = (0..settings.len() * n)
-        .into_par_iter()
-        .map(|k| ev.run_one(k % n, settings[k / n]))
-        .collect();
-    settings
+    ev.run_all(settings)
         .iter()
-        .enumerate()
-        .map(|(i, s)| figures(ev, *s, &per[i * n..(i + 1) * n]))
+        .zip(settings)
+        .map(|(per, s)| figures(ev, *s, per))
         .collect()
 }
 
