@@ -229,16 +229,21 @@ impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
         let r_true = &exo.r_true[range.clone()];
         let dout = &exo.d_out[range.clone()];
         let din = &exo.d_in[range];
+        // The state lives in locals for the loop (written back at the end): kept in
+        // registers, not stored to and reloaded from the core on the dependency chain.
         let mut st = self.st;
         let mut x_prev = self.x_prev;
         let mut last_dx = self.last_dx;
+        let mut plant = self.plant.clone();
+        let mut valve = self.valve.clone();
+        let mut pi = self.pi.clone();
         let (lo, hi, eps, bias) = (self.lo, self.hi, self.min_move, self.bias);
         let kcs = self.pi.signed_gain();
         let inv_kcs = 1.0 / kcs;
         let w_limit = self.limit * kcs.abs();
         let iter = r_meas.iter().zip(r_true).zip(dout).zip(din).enumerate();
         for (i, (((&rm, &rt), &dout), &din)) in iter {
-            let w = self.plant.output();
+            let w = plant.output();
             // `bounded` is false for NaN too.
             let mut bounded = true;
             for &wl in &w {
@@ -257,7 +262,7 @@ impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
                     limit: self.limit,
                 });
             }
-            let u = self.pi.step_lanes(kcs * rm, &w);
+            let u = pi.step_lanes(kcs * rm, &w);
             self.kn.push_lanes(&u);
             let uc = if KNOCK {
                 if SCORE {
@@ -275,8 +280,8 @@ impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
             } else {
                 u
             };
-            let x = self.valve.step(&uc);
-            self.plant.step(&x, din);
+            let x = valve.step(&uc);
+            plant.step(&x, din);
             for l in 0..K {
                 let dx = x[l] - x_prev[l];
                 x_prev[l] = x[l];
@@ -309,6 +314,9 @@ impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
         self.st = st;
         self.x_prev = x_prev;
         self.last_dx = last_dx;
+        self.plant = plant;
+        self.valve = valve;
+        self.pi = pi;
         Ok(())
     }
 

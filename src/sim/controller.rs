@@ -40,22 +40,32 @@ struct Law {
     back_calc: bool,
     h_tt: f64,
     /// The step's integral increment is `c_now Kc e_k + c_prev Kc e_{k-1}` (both `h/Ti` or
-    /// `h/(2 Ti)`), in the output at once when `in_output` is 1 (backward, trapezoidal) and
-    /// from the next step when 0 (forward).
+    /// `h/(2 Ti)`), in the output at once in the backward and trapezoidal forms and from the
+    /// next step in the forward form.
     c_now: f64,
     c_prev: f64,
-    in_output: f64,
+    /// The increment's share of this step's output: `c_now`, `c_prev` when it is in the
+    /// output at once, 0 in the forward form.
+    o_now: f64,
+    o_prev: f64,
 }
 
 impl Law {
     /// One sample of one controller with integral `integ` and previous `Kc sign e` `ke_prev`.
+    ///
+    /// The plant output `w` is the sample-to-sample dependency chain's only input here, so
+    /// the output is written to reach it in two operations: `v = (base + o_now kref +
+    /// o_prev ke_prev) - w - o_now w`, the increment's share expanded. In the forward form
+    /// (`o_now = o_prev = 0`) that is `v0 = base - w` exactly.
     #[inline(always)]
     fn step(&self, integ: &mut f64, ke_prev: &mut f64, kref: f64, w: f64) -> f64 {
         let ke = kref - w;
         let inc = self.c_now * ke + self.c_prev * *ke_prev;
+        let base = self.bias + *integ + kref;
+        let ahead = base + (self.o_now * kref + self.o_prev * *ke_prev);
         *ke_prev = ke;
-        let v0 = self.bias + *integ + kref - w;
-        let v = v0 + self.in_output * inc;
+        let v0 = base - w;
+        let v = (ahead - w) - self.o_now * w;
         if self.back_calc {
             let u = v.clamp(self.lo, self.hi);
             *integ += inc + self.h_tt * (u - v);
@@ -89,9 +99,14 @@ impl Pi {
                     Integration::Trapezoidal => 0.5 * ki_h,
                     _ => 0.0,
                 },
-                in_output: match c.integration {
+                o_now: match c.integration {
                     Integration::Forward => 0.0,
-                    _ => 1.0,
+                    Integration::Backward => ki_h,
+                    Integration::Trapezoidal => 0.5 * ki_h,
+                },
+                o_prev: match c.integration {
+                    Integration::Trapezoidal => 0.5 * ki_h,
+                    _ => 0.0,
                 },
             },
             integ: [0.0],
