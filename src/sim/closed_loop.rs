@@ -2,6 +2,18 @@
 //! on the fly. The loop body is monomorphised for each (process, valve, recorder) and split
 //! into three phases (knocker off / knocker on but not scored / scored) so that the inner
 //! loop has no per-step dispatch and no per-step allocation.
+//!
+//! **Lanes.** The same body steps `K` knocker settings of one scenario in lockstep (same
+//! plant, noise and disturbances; per-lane PI, knocker, valve and plant state, held as
+//! `[f64; K]` arrays that the compiler vectorises). One rollout is a single step's chain of
+//! dependent operations (plant output -> PI -> clamp -> pulse -> clamp -> valve -> plant),
+//! so one lane leaves most of the core idle; `K` independent chains fill it. The lone
+//! rollout is `K = 1` of the same code, so every lane is bit-identical to it by
+//! construction (and tested, `tests/lanes.rs`). The batch entry points compile the lanes
+//! for the baseline target and, on x86-64, for AVX2 and AVX-512 through
+//! `#[target_feature]`, and pick one at run time ([`Isa::detect`]). Lane counts (4 on the
+//! baseline, 8 on AVX2 and AVX-512) were chosen by `cargo bench --bench sweep` against 2/4/8
+//! and 8/16/16.
 
 use crate::error::SimError;
 use crate::problem::{KnockerSetting, LoopConfig, ProcessConfig, ValveConfig};
@@ -581,7 +593,9 @@ pub struct BatchOptions {
     /// Simulate the knocker-off prefix once and continue every setting from it (default
     /// true); false runs each lane group from `t = 0` (full rollouts, for benches).
     pub share_prefix: bool,
-    /// Instruction set of the lanes (default [`Isa::detect`]).
+    /// Instruction set of the lanes (default [`Isa::detect`]; one not available on this CPU
+    /// falls back to [`Isa::Baseline`]). Rollouts with the physical valve or the CSTR always
+    /// run one after another ([`crate::sim::valve::Valve::HEAVY`]): lanes measured slower.
     pub isa: Isa,
 }
 
@@ -672,7 +686,9 @@ fn batch<P: LanePlant<1>, V: LaneValve<1>>(
     progress: &(dyn Fn() + Sync),
 ) -> Vec<Result<RolloutStats, SimError>> {
     let fs = !opts.share_prefix;
-    let isa = if opts.isa.available() {
+    let isa = if !P::LANES_PAY || !V::LANES_PAY {
+        Isa::Scalar
+    } else if opts.isa.available() {
         opts.isa
     } else {
         Isa::Baseline

@@ -10,11 +10,17 @@ pub trait Valve {
     fn step(&mut self, u: f64) -> f64;
     /// Current stem position.
     fn position(&self) -> f64;
+    /// Whether one sample costs so much (sub-stepped mechanics) that stepping lanes side by
+    /// side gains nothing: rollouts with such a valve run one after another (measured:
+    /// `cargo bench --bench rollout`, the `foptd-physical-valve` rows).
+    const HEAVY: bool = false;
 }
 
 /// `K` valves of one model and one set of parameters stepped in lockstep (the rollout's
 /// lanes, one per knocker setting); each lane follows the lone valve's update exactly.
 pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
+    /// Whether lanes pay for this valve (see [`Valve::HEAVY`]).
+    const LANES_PAY: bool = true;
     /// The same valve with `M` lanes.
     type Wide<const M: usize>: LaneValve<M>;
     /// `M` lanes, each a copy of lane 0's current state.
@@ -24,6 +30,7 @@ pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
 }
 
 impl<V: Valve + Clone + Send + Sync + 'static, const K: usize> LaneValve<K> for Replicated<V, K> {
+    const LANES_PAY: bool = !V::HEAVY;
     type Wide<const M: usize> = Replicated<V, M>;
     fn widen<const M: usize>(&self) -> Replicated<V, M> {
         Replicated(std::array::from_fn(|_| self.0[0].clone()))
@@ -437,6 +444,7 @@ impl Physical {
 }
 
 impl Valve for Physical {
+    const HEAVY: bool = true;
     fn step(&mut self, u: f64) -> f64 {
         let p = self.p;
         let inv_m = 1.0 / p.m;
