@@ -594,8 +594,9 @@ pub struct BatchOptions {
     /// true); false runs each lane group from `t = 0` (full rollouts, for benches).
     pub share_prefix: bool,
     /// Instruction set of the lanes (default [`Isa::detect`]; one not available on this CPU
-    /// falls back to [`Isa::Baseline`]). Rollouts with the physical valve or the CSTR always
-    /// run one after another ([`crate::sim::valve::Valve::HEAVY`]): lanes measured slower.
+    /// falls back to [`Isa::Baseline`]). Only the fixed-order LTI plants with the eq 1 or the
+    /// linear valve run in lanes; other models run one after another
+    /// ([`crate::sim::process::LanePlant::LANES_PAY`]).
     pub isa: Isa,
 }
 
@@ -686,9 +687,11 @@ fn batch<P: LanePlant<1>, V: LaneValve<1>>(
     progress: &(dyn Fn() + Sync),
 ) -> Vec<Result<RolloutStats, SimError>> {
     let fs = !opts.share_prefix;
-    let isa = if !P::LANES_PAY || !V::LANES_PAY {
-        Isa::Scalar
-    } else if opts.isa.available() {
+    if !P::LANES_PAY || !V::LANES_PAY {
+        // A constant per (plant, valve): the lane variants below are not built for them.
+        return batch_k::<P, V, 1>(core, cfg, exo, settings, fs, chunk_baseline, progress);
+    }
+    let isa = if opts.isa.available() {
         opts.isa
     } else {
         Isa::Baseline

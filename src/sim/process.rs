@@ -32,17 +32,16 @@ pub trait Plant {
     fn output(&self) -> f64;
     /// Advance one sample with stem position `x` (%) held and input disturbance `d_in` (%).
     fn step(&mut self, x: f64, d_in: f64);
-    /// Whether one sample costs so much (an ODE integrated on sub-steps) that stepping
-    /// lanes side by side gains nothing: such plants run one rollout after another
-    /// (measured: `cargo bench --bench rollout`, the `cstr` rows).
-    const HEAVY: bool = false;
 }
 
 /// `K` copies of a plant stepped in lockstep: the rollout's lanes, one per knocker setting,
 /// all on the same scenario (the same input disturbance). Each lane follows the arithmetic
 /// of the lone plant exactly, so a lane's trajectory is bit-identical to a scalar rollout's.
 pub trait LanePlant<const K: usize>: Clone + Send + Sync + 'static {
-    /// Whether lanes pay for this plant (see [`Plant::HEAVY`]).
+    /// Whether batches run this plant in lanes (false: one rollout after another). Lanes
+    /// are kept to the models measured to gain from them (`cargo bench --bench rollout`:
+    /// the fixed-order LTI plant with eq 1 gains 2-2.7x; the physical valve and the CSTR,
+    /// replicated, lost or gained nothing).
     const LANES_PAY: bool = true;
     /// The same plant with `M` lanes.
     type Wide<const M: usize>: LanePlant<M>;
@@ -68,7 +67,10 @@ impl<T: Clone> Replicated<T, 1> {
 }
 
 impl<P: Plant + Clone + Send + Sync + 'static, const K: usize> LanePlant<K> for Replicated<P, K> {
-    const LANES_PAY: bool = !P::HEAVY;
+    // Lanes are kept to the models measured to gain from them (the fixed-order LTI plant
+    // with eq 1 or the linear valve); replicated models run one rollout after another,
+    // which also keeps their lane variants out of the build.
+    const LANES_PAY: bool = false;
     type Wide<const M: usize> = Replicated<P, M>;
     fn widen<const M: usize>(&self) -> Replicated<P, M> {
         Replicated(std::array::from_fn(|_| self.0[0].clone()))
@@ -355,7 +357,6 @@ impl Cstr {
 }
 
 impl Plant for Cstr {
-    const HEAVY: bool = true;
     #[inline]
     fn output(&self) -> f64 {
         self.scale * (self.s[2] - self.p.ts)

@@ -10,16 +10,12 @@ pub trait Valve {
     fn step(&mut self, u: f64) -> f64;
     /// Current stem position.
     fn position(&self) -> f64;
-    /// Whether one sample costs so much (sub-stepped mechanics) that stepping lanes side by
-    /// side gains nothing: rollouts with such a valve run one after another (measured:
-    /// `cargo bench --bench rollout`, the `foptd-physical-valve` rows).
-    const HEAVY: bool = false;
 }
 
 /// `K` valves of one model and one set of parameters stepped in lockstep (the rollout's
 /// lanes, one per knocker setting); each lane follows the lone valve's update exactly.
 pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
-    /// Whether lanes pay for this valve (see [`Valve::HEAVY`]).
+    /// Whether batches run this valve in lanes (see [`LanePlant::LANES_PAY`]).
     const LANES_PAY: bool = true;
     /// The same valve with `M` lanes.
     type Wide<const M: usize>: LaneValve<M>;
@@ -30,7 +26,8 @@ pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
 }
 
 impl<V: Valve + Clone + Send + Sync + 'static, const K: usize> LaneValve<K> for Replicated<V, K> {
-    const LANES_PAY: bool = !V::HEAVY;
+    // See `Replicated`'s `LanePlant` impl: lanes only where measured to pay.
+    const LANES_PAY: bool = false;
     type Wide<const M: usize> = Replicated<V, M>;
     fn widen<const M: usize>(&self) -> Replicated<V, M> {
         Replicated(std::array::from_fn(|_| self.0[0].clone()))
@@ -444,7 +441,6 @@ impl Physical {
 }
 
 impl Valve for Physical {
-    const HEAVY: bool = true;
     fn step(&mut self, u: f64) -> f64 {
         let p = self.p;
         let inv_m = 1.0 / p.m;
