@@ -559,7 +559,7 @@ fn chunk_avx2<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
     settings: &[KnockerSetting; K],
     from_start: bool,
 ) -> Option<[RolloutStats; K]> {
-    // SAFETY: chosen only when `Isa::Avx2.available()` (batch asserts it).
+    // SAFETY: `batch` picks this variant only when `Isa::Avx2.available()` holds.
     unsafe { lanes_avx2(core, cfg, exo, settings, from_start) }
 }
 
@@ -583,7 +583,7 @@ fn chunk_avx512<P: LanePlant<1>, V: LaneValve<1>, const K: usize>(
     settings: &[KnockerSetting; K],
     from_start: bool,
 ) -> Option<[RolloutStats; K]> {
-    // SAFETY: chosen only when `Isa::Avx512.available()` (batch asserts it).
+    // SAFETY: `batch` picks this variant only when `Isa::Avx512.available()` holds.
     unsafe { lanes_avx512(core, cfg, exo, settings, from_start) }
 }
 
