@@ -159,9 +159,18 @@ fn sweep_settings_build_the_grid_or_name_the_field() {
     );
     let sw = sweep(&cfg, &s, &|| {}).unwrap();
     assert_eq!((sw.points.len(), sw.seeds.clone()), (2, vec![0, 1]));
-    // Defaults: the problem's seed, 20 amplitudes, widths 1-5, periods 2-10.
+    // Defaults: the optimiser's 16 validation seeds (after the 4 training seeds from the
+    // problem's seed 11), 20 amplitudes, widths 1-5, periods 2-10.
     let def = SweepSettings::default();
-    assert_eq!(def.seeds(&cfg), vec![cfg.seed]);
+    assert_eq!(cfg.seed, 11);
+    assert_eq!(def.seeds(&cfg), (15..=30).collect::<Vec<u64>>());
+    assert_eq!(
+        def.seeds(&cfg),
+        knockopt::optimize::run::OptimizeSettings::default()
+            .check(&cfg)
+            .unwrap()
+            .validation_seeds
+    );
     assert_eq!((def.a.len(), def.tau.len(), def.hk.len()), (20, 5, 9));
     let field = |s: SweepSettings| s.grid(&cfg).unwrap_err().field;
     assert_eq!(

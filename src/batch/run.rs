@@ -357,6 +357,39 @@ fn to_csv(rows: &[Row]) -> String {
     s
 }
 
+/// `summary.html`: the loops in a table sortable by any column (by default by the hourly
+/// cost the recommendation saves against the knocker-off loop), see [`crate::output::html`].
+fn write_html(path: &Path, rows: &[Row]) -> Result<(), BatchError> {
+    #[derive(serde::Serialize)]
+    struct HtmlRow<'a> {
+        #[serde(flatten)]
+        row: &'a Row,
+        saved_per_hour: Option<f64>,
+    }
+    #[derive(serde::Serialize)]
+    struct Page<'a> {
+        kind: &'static str,
+        software: String,
+        rows: Vec<HtmlRow<'a>>,
+    }
+    let page = Page {
+        kind: "batch",
+        software: format!("knockopt {}", env!("CARGO_PKG_VERSION")),
+        rows: rows
+            .iter()
+            .map(|r| HtmlRow {
+                row: r,
+                saved_per_hour: match (r.off_cost_per_hour, r.cost_per_hour) {
+                    (Some(off), Some(c)) => crate::output::finite(off - c),
+                    _ => None,
+                },
+            })
+            .collect(),
+    };
+    crate::output::html::write_page(path, "knockopt batch summary", &page)?;
+    Ok(())
+}
+
 fn to_md(rows: &[Row]) -> String {
     let mut s = String::from(
         "| loop | process | valve / verdict | d (%) | recommended a (%), tau, hk (samples) | ISE ratio | reversals/h | cost/h | knocker off reversals/h | heuristic ISE ratio, reversals/h | basis | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -470,6 +503,7 @@ fn run_loop_inner(id: &str, file: &Path, dir: &Path, a: &BatchSettings) -> Row {
     };
     let v = &run.validation;
     row.off_reversals_per_hour = Some(v.baseline_reversals_per_hour);
+    row.off_cost_per_hour = Some(a.costs.hourly(v.baseline_reversals_per_hour, 1.0));
     if let Some(i) = v.heuristic {
         let f = run.reported(i);
         row.heuristic_ise_ratio = Some(f.ise_ratio.mean);
@@ -562,6 +596,7 @@ fn run_data_loop(id: &str, file: &Path, job: &DataJob, dir: &Path, a: &BatchSett
         row.process = format!("data ({loop_type}): {p}");
     }
     row.off_reversals_per_hour = t.off_reversals;
+    row.off_cost_per_hour = t.off_reversals.map(|r| cost.hourly(r, 1.0));
     if let Some(h) = &t.heuristic {
         row.heuristic_ise_ratio = Some(h.ise_ratio).filter(|x| x.is_finite());
         row.heuristic_reversals_per_hour = Some(h.reversals_per_hour).filter(|x| x.is_finite());
@@ -671,6 +706,7 @@ pub(crate) fn empty_row(id: &str, file: &Path) -> Row {
         reversals_per_hour: None,
         cost_per_hour: None,
         off_reversals_per_hour: None,
+        off_cost_per_hour: None,
         heuristic_ise_ratio: None,
         heuristic_reversals_per_hour: None,
         basis: String::new(),
@@ -782,6 +818,7 @@ pub(crate) fn write_summary(
 ) -> Result<(), BatchError> {
     write_atomic(&out.join(format!("{name}.csv")), to_csv(rows).as_bytes())?;
     write_atomic(&out.join(format!("{name}.md")), to_md(rows).as_bytes())?;
+    write_html(&out.join(format!("{name}.html")), rows)?;
     // Every recommended setting, coloured by its loop's band; up to 12 loops also get a
     // labelled marker (process type and id).
     let pts: Vec<(f64, f64, f64)> = rows

@@ -29,6 +29,10 @@ pub struct Row {
     pub cost_per_hour: Option<f64>,
     /// Knocker-off reversals per hour.
     pub off_reversals_per_hour: Option<f64>,
+    /// Hourly cost of the knocker-off loop under the batch's costs (its variability at ratio
+    /// 1 and its own reversals); `cost_per_hour` below it is what the recommendation saves.
+    #[serde(default)]
+    pub off_cost_per_hour: Option<f64>,
     /// The paper's heuristic: ISE ratio.
     pub heuristic_ise_ratio: Option<f64>,
     /// The paper's heuristic: reversals per hour.

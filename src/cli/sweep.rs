@@ -28,7 +28,7 @@ pub struct Args {
     #[arg(long)]
     pub time: bool,
     /// Noise seeds to average: `A..B` (B excluded), `A..=B`, or a list `1,5,9`.
-    /// Default: the problem's seed.
+    /// Default: the optimiser's validation seeds for the problem (16 by default).
     #[arg(long)]
     pub seeds: Option<String>,
     /// Output directory (created): sweep.csv, sweep.json and plots.

@@ -4,8 +4,10 @@
 use crate::fmt::fmt_num;
 use crate::output::plot::{LinePanel, LinePlots, Series};
 
-/// Cycles of `v` over `ranges` (at most `max` of them) as series of phase (0..1) against
-/// the normalised cycle, plus the template of the most common class drawn on top.
+/// Cycles of `v` over `ranges` (at most `max` of them) as the classifier sees them
+/// (resampled to [`CLASSIFY_SAMPLES`] points, normalised), each with the template of its own
+/// class warped onto it along their DTW path (the template value matched to each sample,
+/// averaged where the path matches several): what the verdict rests on.
 fn cycle_panel(
     caption: &str,
     v: &[f64],
@@ -13,53 +15,63 @@ fn cycle_panel(
     classes: &[crate::estimate::shape::Shape],
     max: usize,
 ) -> LinePanel {
-    use crate::estimate::shape::{SHAPES, normalize, template};
-    let mut series: Vec<Series> = ranges
-        .iter()
-        .take(max)
-        .enumerate()
-        .map(|(i, &(a, b))| {
-            let c = normalize(&v[a..b]);
-            let n = c.len() as f64;
-            Series {
-                label: if i == 0 {
-                    "cycles (normalised)".into()
-                } else {
-                    String::new()
-                },
-                points: c
-                    .iter()
-                    .enumerate()
-                    .map(|(k, y)| (k as f64 / n, *y))
-                    .collect(),
-                color: 5,
-                markers: false,
-            }
-        })
-        .collect();
-    let common = SHAPES
-        .iter()
-        .copied()
-        .max_by_key(|s| classes.iter().filter(|c| *c == s).count());
-    if let Some(s) = common.filter(|_| !classes.is_empty()) {
-        let t = template(s, 128);
+    use crate::estimate::shape::{CLASSIFY_SAMPLES, dtw_path, normalize, resample, template};
+    const N: usize = CLASSIFY_SAMPLES;
+    let mut series = Vec::new();
+    for (i, (&(a, b), cls)) in ranges.iter().zip(classes).take(max).enumerate() {
+        let c = normalize(&resample(&v[a..b], N));
+        let t = template(*cls, N);
+        let (path, _) = dtw_path(&c, &t, N / 10);
+        let mut sum = vec![0.0; N];
+        let mut cnt = vec![0usize; N];
+        for (ci, tj) in path {
+            sum[ci] += t[tj];
+            cnt[ci] += 1;
+        }
+        let phase = |k: usize| k as f64 / N as f64;
         series.push(Series {
-            label: format!("template: {s:?}"),
-            points: t
-                .iter()
-                .enumerate()
-                .map(|(k, y)| (k as f64 / 128.0, *y))
+            label: if i == 0 {
+                "cycles (resampled, normalised)".into()
+            } else {
+                String::new()
+            },
+            points: c.iter().enumerate().map(|(k, y)| (phase(k), *y)).collect(),
+            color: 5,
+            markers: false,
+        });
+        series.push(Series {
+            label: if i == 0 {
+                "template (DTW-aligned)".into()
+            } else {
+                String::new()
+            },
+            points: (0..N)
+                .map(|k| (phase(k), sum[k] / cnt[k].max(1) as f64))
                 .collect(),
             color: 1,
             markers: false,
         });
     }
+    let mut counts: Vec<(crate::estimate::shape::Shape, usize)> = Vec::new();
+    for c in classes {
+        match counts.iter_mut().find(|x| x.0 == *c) {
+            Some(x) => x.1 += 1,
+            None => counts.push((*c, 1)),
+        }
+    }
+    counts.sort_by_key(|c| std::cmp::Reverse(c.1));
+    let classes_text = counts
+        .iter()
+        .map(|(s, n)| format!("{s:?} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ");
     LinePanel {
-        caption: caption.into(),
+        caption: format!("{caption}: {classes_text}"),
         x_label: "phase (cycle from its upward crossing)".into(),
         y_label: "normalised".into(),
         series,
         vlines: vec![],
+        bands: vec![],
     }
 }
 
@@ -109,6 +121,7 @@ pub fn estimate_figure(
             markers: false,
         }],
         vlines: vec![],
+        bands: vec![],
     });
     if let Some(m) = &est.model {
         panels.push(LinePanel {
@@ -127,6 +140,7 @@ pub fn estimate_figure(
                 markers: true,
             }],
             vlines: vec![(m.d, format!("d = {}", fmt_num(m.d)))],
+            bands: vec![],
         });
     }
     LinePlots {

@@ -204,9 +204,59 @@ pub fn dtw(a: &[f64], b: &[f64], w: usize) -> f64 {
     prev[m]
 }
 
+/// The alignment behind [`dtw`]: the warping path from `(0, 0)` to `(len a - 1, len b - 1)`
+/// as index pairs `(i, j)` (`a[i]` matched with `b[j]`), and its cost, equal to
+/// `dtw(a, b, w)`. Ties prefer the diagonal step. Empty inputs give an empty path.
+pub fn dtw_path(a: &[f64], b: &[f64], w: usize) -> (Vec<(usize, usize)>, f64) {
+    let (n, m) = (a.len(), b.len());
+    if n == 0 || m == 0 {
+        return (Vec::new(), if n == m { 0.0 } else { f64::INFINITY });
+    }
+    let w = w.max(n.abs_diff(m));
+    let inf = f64::INFINITY;
+    let at = |i: usize, j: usize| i * (m + 1) + j;
+    let mut d = vec![inf; (n + 1) * (m + 1)];
+    d[0] = 0.0;
+    for i in 1..=n {
+        let lo = i.saturating_sub(w).max(1);
+        let hi = (i + w).min(m);
+        for j in lo..=hi {
+            let c = (a[i - 1] - b[j - 1]).abs();
+            d[at(i, j)] = c + d[at(i - 1, j)]
+                .min(d[at(i, j - 1)])
+                .min(d[at(i - 1, j - 1)]);
+        }
+    }
+    let mut path = vec![(n - 1, m - 1)];
+    let (mut i, mut j) = (n, m);
+    while (i, j) != (1, 1) {
+        let diag = if i > 1 && j > 1 {
+            d[at(i - 1, j - 1)]
+        } else {
+            inf
+        };
+        let up = if i > 1 { d[at(i - 1, j)] } else { inf };
+        let left = if j > 1 { d[at(i, j - 1)] } else { inf };
+        if diag <= up && diag <= left {
+            i -= 1;
+            j -= 1;
+        } else if up <= left {
+            i -= 1;
+        } else {
+            j -= 1;
+        }
+        path.push((i - 1, j - 1));
+    }
+    path.reverse();
+    (path, d[at(n, m)])
+}
+
+/// Samples per cycle at which [`classify`] compares a cycle with the templates.
+pub const CLASSIFY_SAMPLES: usize = 64;
+
 /// The closest template of a cycle and its DTW distance.
 pub fn classify(cycle: &[f64]) -> (Shape, f64) {
-    const N: usize = 64;
+    const N: usize = CLASSIFY_SAMPLES;
     let c = normalize(&resample(cycle, N));
     SHAPES
         .iter()
@@ -287,5 +337,40 @@ pub fn analyse(
         d_median: if s.is_empty() { 0.0 } else { s[s.len() / 2] },
         op_cycles: co[..pairs].to_vec(),
         pv_cycles: cp[..pairs].to_vec(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dtw_path_is_a_warping_path_whose_cost_is_the_dtw_distance() {
+        // Deterministic pseudo-random cycles of several lengths.
+        let mut x = 12345u64;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, m, w) in [(64, 64, 6), (40, 64, 3), (64, 50, 10), (1, 5, 0), (7, 7, 0)] {
+            let a: Vec<f64> = (0..n).map(|_| next()).collect();
+            let b: Vec<f64> = (0..m).map(|_| next()).collect();
+            let (path, cost) = dtw_path(&a, &b, w);
+            assert_eq!(path.first(), Some(&(0, 0)));
+            assert_eq!(path.last(), Some(&(n - 1, m - 1)));
+            for s in path.windows(2) {
+                let (di, dj) = (s[1].0 - s[0].0, s[1].1 - s[0].1);
+                assert!(di <= 1 && dj <= 1 && di + dj >= 1, "{s:?}");
+            }
+            // The cost summed along the path, independently of the recursion.
+            let along: f64 = path.iter().map(|&(i, j)| (a[i] - b[j]).abs()).sum();
+            assert!(
+                (along - cost).abs() <= 1e-12 * along.max(1.0),
+                "{along} {cost}"
+            );
+            assert_eq!(cost.to_bits(), dtw(&a, &b, w).to_bits(), "{n} {m} {w}");
+        }
     }
 }

@@ -6,6 +6,7 @@
 //! `a * tau` (% x time units). See [`search::optimize`].
 
 pub mod figure;
+pub mod html;
 pub mod objective;
 pub mod pareto;
 pub mod pick;
@@ -23,17 +24,17 @@ use crate::error::FieldIssue;
 use crate::problem::{LoopConfig, SearchPhase};
 
 pub use crate::problem::RawOptimize;
+pub use crate::problem::seeds::{
+    DEFAULT_TRAINING_SEEDS, DEFAULT_VALIDATION_SEEDS, default_training_seeds,
+    default_validation_seeds,
+};
 
-/// Default number of validation seeds.
-pub const DEFAULT_VALIDATION_SEEDS: usize = 16;
 /// Largest evaluation budget (the front pass per round is quadratic in the archive).
 pub const MAX_BUDGET: usize = 100_000;
 /// Most integer `(tau, hk)` pairs a box may hold.
 pub const MAX_PAIRS: u64 = 1_000_000;
 /// Default number of hold-out seeds.
 pub const DEFAULT_HOLDOUT_SEEDS: usize = 32;
-/// Default number of training seeds.
-pub const DEFAULT_TRAINING_SEEDS: u64 = 4;
 /// Default number of knocker-off limit-cycle periods a scored window must hold.
 pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
 /// Default cap on a lengthened scored window (samples).
@@ -42,27 +43,6 @@ pub use crate::sim::SCENARIO_BYTES_PER_SAMPLE;
 /// Largest memory the scenarios' input signals of one run may take (MB), checked with the
 /// settings.
 pub const MAX_SCENARIO_MEMORY_MB: f64 = 4096.0;
-
-/// The default training seeds: `seed, seed + 1, ...` (4 of them, wrapping at `u64::MAX`).
-pub fn default_training_seeds(seed: u64) -> Vec<u64> {
-    (0..DEFAULT_TRAINING_SEEDS)
-        .map(|i| seed.wrapping_add(i))
-        .collect()
-}
-
-/// The default validation (or hold-out) seeds: the `n` smallest seeds above the largest of
-/// `training` (wrapping), none of them in `training`.
-pub fn default_validation_seeds(training: &[u64], n: usize) -> Vec<u64> {
-    let mut s = training.iter().copied().max().unwrap_or(0);
-    let mut v = Vec::with_capacity(n);
-    while v.len() < n {
-        s = s.wrapping_add(1);
-        if !training.contains(&s) && !v.contains(&s) {
-            v.push(s);
-        }
-    }
-    v
-}
 
 /// A seed list holds 1 to 1000 seeds, none twice (`noun` names the set in the message).
 fn check_seed_list(bad: &mut impl FnMut(&str, String), field: &str, noun: &str, v: &[u64]) {

@@ -100,6 +100,10 @@ pub struct OptimizeRun {
     /// Print every validated front member (else at most 25 rows).
     #[serde(skip)]
     pub full: bool,
+    /// Short traces of the validated front and the marked settings against the knocker-off
+    /// loop on the first validation scenario, for `report.html` (not in `result.json`).
+    #[serde(skip)]
+    pub traces: Option<crate::optimize::html::Traces>,
 }
 
 /// Every `(tau, hk)` pair of the box x `amplitudes` log-spaced amplitudes on the training
@@ -170,6 +174,19 @@ pub fn run_with_progress(
         v.candidates[*k].holdout = Some(f);
     }
     v.holdout_seeds = oc.holdout_seeds.clone();
+    let mut traced: Vec<usize> = v
+        .front
+        .iter()
+        .copied()
+        .chain(marked.iter().copied())
+        .collect();
+    traced.sort_unstable();
+    traced.dedup();
+    let traced: Vec<_> = traced
+        .into_iter()
+        .map(|k| (k, v.candidates[k].setting))
+        .collect();
+    let traces = crate::optimize::html::traces(&val, &traced);
     v.holdout_baseline_reversals_per_hour = hold.baseline_reversals_per_hour();
     let rule = if s.costs.variability_per_hour.is_some() || s.costs.max_reversals_per_hour.is_some()
     {
@@ -225,6 +242,7 @@ pub fn run_with_progress(
         seconds: t0.elapsed().as_secs_f64(),
         reference_front,
         full: false,
+        traces,
     })
 }
 
@@ -412,8 +430,8 @@ impl OptimizeRun {
     }
 
     /// Write `front.csv`, `evaluations.csv` (the search's training evaluations),
-    /// `result.json` and the front figure (`front.svg` or `.png`) into `dir`; returns the
-    /// names written.
+    /// `result.json`, the front figure (`front.svg` or `.png`) and `report.html`
+    /// ([`crate::output::html`]) into `dir`; returns the names written.
     pub fn write_dir(&self, dir: &Path, fmt: Format) -> Result<Vec<String>, OptimizeError> {
         std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
             path: dir.to_path_buf(),
@@ -432,11 +450,13 @@ impl OptimizeRun {
             &self.marks(),
         );
         save(&fig, &dir.join(format!("front.{ext}")))?;
+        crate::optimize::html::write(self, &dir.join("report.html"))?;
         Ok(vec![
             "front.csv".into(),
             "evaluations.csv".into(),
             "result.json".into(),
             format!("front.{ext}"),
+            "report.html".into(),
         ])
     }
 }

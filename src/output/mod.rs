@@ -1,5 +1,6 @@
 //! Writers: atomic file writes, the time-series CSV and JSON summaries, plots.
 
+pub(crate) mod html;
 pub mod plot;
 
 use std::io::Write;

@@ -12,6 +12,7 @@
 mod check;
 mod describe;
 pub mod schema;
+pub mod seeds;
 
 pub use check::whole_samples;
 pub use schema::*;

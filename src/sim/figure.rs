@@ -58,6 +58,7 @@ pub fn time_series(tr: &Trace, cfg: &LoopConfig, setting: Option<KnockerSetting>
                     },
                 ],
                 vlines: on.clone(),
+                bands: vec![],
             },
             LinePanel {
                 caption: "controller output".into(),
@@ -78,6 +79,7 @@ pub fn time_series(tr: &Trace, cfg: &LoopConfig, setting: Option<KnockerSetting>
                     },
                 ],
                 vlines: on.clone(),
+                bands: vec![],
             },
             LinePanel {
                 caption: "valve stem".into(),
@@ -90,6 +92,7 @@ pub fn time_series(tr: &Trace, cfg: &LoopConfig, setting: Option<KnockerSetting>
                     markers: false,
                 }],
                 vlines: on,
+                bands: vec![],
             },
         ],
         width: 1100,

@@ -205,6 +205,15 @@ pub struct SweepPoint {
     pub ise_reduction_min: f64,
     /// Largest per-seed ISE reduction.
     pub ise_reduction_max: f64,
+    /// 10th percentile over the seeds of the per-seed ISE reduction (linear interpolation
+    /// between order statistics).
+    pub ise_reduction_p10: f64,
+    /// 90th percentile of the per-seed ISE reduction.
+    pub ise_reduction_p90: f64,
+    /// 10th percentile over the seeds of the reversals per hour.
+    pub reversals_per_hour_p10: f64,
+    /// 90th percentile of the reversals per hour.
+    pub reversals_per_hour_p90: f64,
     /// Geometric mean of `IAE_knocker / IAE_PI`.
     pub iae_ratio: f64,
     /// Mean reversals per hour.
@@ -234,6 +243,19 @@ pub struct Sweep {
     pub points: Vec<SweepPoint>,
     /// Combinations skipped because tau >= hk.
     pub skipped: usize,
+}
+
+/// The `p`-quantile of `v` (linear interpolation between order statistics; NaN if empty).
+pub(crate) fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut s: Vec<f64> = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let x = p * (s.len() - 1) as f64;
+    let i = x.floor() as usize;
+    let j = (i + 1).min(s.len() - 1);
+    s[i] + (x - i as f64) * (s[j] - s[i])
 }
 
 fn geo_mean(v: &[f64]) -> f64 {
@@ -294,6 +316,10 @@ pub fn run(
                     ise_reduction: nan,
                     ise_reduction_min: nan,
                     ise_reduction_max: nan,
+                    ise_reduction_p10: nan,
+                    ise_reduction_p90: nan,
+                    reversals_per_hour_p10: nan,
+                    reversals_per_hour_p90: nan,
                     iae_ratio: nan,
                     reversals_per_hour: nan,
                     travel_per_hour: nan,
@@ -304,6 +330,8 @@ pub fn run(
             let n = cs.len() as f64;
             let ratios: Vec<f64> = cs.iter().map(|c| c.ise_ratio).collect();
             let ise_ratio = geo_mean(&ratios);
+            let red: Vec<f64> = cs.iter().map(|c| c.ise_reduction).collect();
+            let rev: Vec<f64> = cs.iter().map(|c| c.knocker.reversals_per_hour).collect();
             SweepPoint {
                 setting: *s,
                 a_rel: if d > 0.0 { s.a / d } else { nan },
@@ -312,6 +340,10 @@ pub fn run(
                 ise_reduction: 1.0 / ise_ratio,
                 ise_reduction_min: cs.iter().map(|c| c.ise_reduction).fold(f64::MAX, f64::min),
                 ise_reduction_max: cs.iter().map(|c| c.ise_reduction).fold(f64::MIN, f64::max),
+                ise_reduction_p10: percentile(&red, 0.1),
+                ise_reduction_p90: percentile(&red, 0.9),
+                reversals_per_hour_p10: percentile(&rev, 0.1),
+                reversals_per_hour_p90: percentile(&rev, 0.9),
                 iae_ratio: geo_mean(&cs.iter().map(|c| c.iae_ratio).collect::<Vec<_>>()),
                 reversals_per_hour: cs.iter().map(|c| c.knocker.reversals_per_hour).sum::<f64>()
                     / n,
@@ -337,12 +369,12 @@ impl Sweep {
     /// CSV, one row per point.
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
-            "a,a_rel,tau_samples,hk_samples,tau,hk,energy,ise_reduction,ise_ratio,ise_reduction_min,ise_reduction_max,iae_ratio,reversals_per_hour,travel_per_hour,saturated_fraction,error\n",
+            "a,a_rel,tau_samples,hk_samples,tau,hk,energy,ise_reduction,ise_ratio,ise_reduction_min,ise_reduction_max,iae_ratio,reversals_per_hour,travel_per_hour,saturated_fraction,error,ise_reduction_p10,ise_reduction_p90,reversals_per_hour_p10,reversals_per_hour_p90\n",
         );
         for p in &self.points {
             let k = p.setting;
             s += &format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 k.a,
                 p.a_rel,
                 k.tau,
@@ -358,7 +390,11 @@ impl Sweep {
                 p.reversals_per_hour,
                 p.travel_per_hour,
                 p.saturated_fraction,
-                p.error.as_deref().unwrap_or("").replace(',', ";")
+                p.error.as_deref().unwrap_or("").replace(',', ";"),
+                p.ise_reduction_p10,
+                p.ise_reduction_p90,
+                p.reversals_per_hour_p10,
+                p.reversals_per_hour_p90,
             );
         }
         s
@@ -390,7 +426,8 @@ pub struct SweepSettings {
     pub hk: Vec<f64>,
     /// Read `tau` and `hk` in the problem's time unit (whole multiples of h). Default false.
     pub time: bool,
-    /// Noise seeds averaged. Default (None): the problem's seed.
+    /// Noise seeds averaged. Default (None): the optimiser's validation seeds for the
+    /// problem ([`SweepSettings::seeds`]).
     pub seeds: Option<Vec<u64>>,
     /// Resource limits.
     pub limits: Limits,
@@ -459,9 +496,14 @@ impl SweepSettings {
         Ok(g)
     }
 
-    /// The seeds: as given, or the problem's.
+    /// The seeds: as given, or else the validation seeds the optimiser uses for `cfg` (its
+    /// `[optimize] validation_seeds`, by default the 16 seeds after the training seeds), so
+    /// that a sweep's means and 10-90 % bands rest on the same noise as the optimiser's
+    /// validated figures, not on one noise sequence ([`crate::problem::seeds::validation_seeds`]).
     pub fn seeds(&self, cfg: &LoopConfig) -> Vec<u64> {
-        self.seeds.clone().unwrap_or_else(|| vec![cfg.seed])
+        self.seeds
+            .clone()
+            .unwrap_or_else(|| crate::problem::seeds::validation_seeds(cfg))
     }
 }
 

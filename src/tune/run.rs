@@ -268,6 +268,7 @@ pub fn run(s: &TuneSettings) -> Result<Tuned, TuneError> {
                 "# {name}: no compensation\n\n{reason}.\n\n## Evidence\n\n```\n{evidence}```\n\n![evidence](estimate.{ext})\n"
             );
             write_atomic(&dir.join("report.md"), md.as_bytes())?;
+            text_page(dir, &format!("{name}: no compensation"), &reason, &evidence)?;
             return Ok(none(
                 reason.clone(),
                 est.d,
@@ -321,6 +322,15 @@ Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %,
                 hs.a
             );
             write_atomic(&dir.join("report.md"), md.as_bytes())?;
+            text_page(
+                dir,
+                &format!("{name}: the paper's heuristic only"),
+                &format!(
+                    "Stiction, d = {d:.3} %. Recommendation: a = d/2 = {:.4} %, tau = 2 samples, hk = 5 samples, with no predicted figures: {reason}.",
+                    hs.a
+                ),
+                &evidence,
+            )?;
             return Ok(none(
                 format!("stiction, d = {d:.3}%"),
                 Some(d),
@@ -455,6 +465,26 @@ Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %,
         truncated_from,
     })
 }
+/// `report.html` of a tuning run that stopped before the optimiser: the outcome and the
+/// estimator's evidence.
+fn text_page(
+    dir: &std::path::Path,
+    title: &str,
+    summary: &str,
+    evidence: &str,
+) -> Result<(), crate::error::OutputError> {
+    crate::output::html::write_page(
+        &dir.join("report.html"),
+        title,
+        &crate::output::html::TextPage {
+            kind: "text",
+            title,
+            summary,
+            text: evidence,
+        },
+    )
+}
+
 #[allow(clippy::too_many_arguments)]
 fn report_md(
     name: &str,
