@@ -236,6 +236,14 @@ fn simulated(cases: &[(&str, LoopType)]) {
 /// flagged as stiction or not.
 fn stick_slip_study() {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
+    // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
+    // seeds 6..12, which no rule was tuned on.
+    let seeds = if std::env::args().any(|a| a == "--fresh") {
+        6..12u64
+    } else {
+        0..6u64
+    };
+    println!("noise seeds 100 + {seeds:?}");
     let cases = [
         ("first-order.toml", LoopType::Flow, 2usize, 0.4),
         ("level-d4.toml", LoopType::Level, 4usize, 2.0),
@@ -250,7 +258,7 @@ fn stick_slip_study() {
             for nx in [1.0, 3.0] {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
                 let mut ratios = Vec::new();
-                for seed in 0..6u64 {
+                for seed in seeds.clone() {
                     let mut h = 0.0;
                     let (full, _) = simulate(file, |p| {
                         h = p.timing.h;
