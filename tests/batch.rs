@@ -105,6 +105,19 @@ fn broken_loop_gets_an_error_row_and_the_rest_finish() {
     assert_eq!(sum.lines().count(), 10);
     assert_eq!(sum.lines().filter(|l| l.contains(",ok,")).count(), 8);
     assert!(out.join("summary.md").exists() && out.join("summary.svg").exists());
+    // summary.html: every row, the broken loop's with its error and no saving; a loop with a
+    // recommendation saves its knocker-off cost less its cost.
+    let page = common::report_data(&out.join("summary.html"));
+    assert_eq!(page["kind"], "batch");
+    let rows = page["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 9);
+    for row in rows {
+        let lib = r.rows.iter().find(|x| x.id == row["id"]).unwrap();
+        match (lib.off_cost_per_hour, lib.cost_per_hour) {
+            (Some(off), Some(c)) => assert_eq!(row["saved_per_hour"].as_f64(), Some(off - c)),
+            _ => assert!(row["saved_per_hour"].is_null(), "{row}"),
+        }
+    }
     assert!(
         !out.join(".knockopt-batch.lock").exists(),
         "lock left behind"

@@ -187,6 +187,22 @@ fn optimize_writes_front_and_reproducible_json() {
     assert!(v["software"].as_str().unwrap().starts_with("knockopt "));
     let evals = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
     assert_eq!(evals.lines().count(), 81);
+    // report.html carries the same validated candidates, front and pick.
+    let page = common::report_data(&a.join("report.html"));
+    assert_eq!(page["kind"], "front");
+    assert_eq!(page["front"], v["validation"]["front"]);
+    assert_eq!(page["pick"], v["pick"]);
+    assert_eq!(
+        page["candidates"].as_array().unwrap().len(),
+        v["validation"]["candidates"].as_array().unwrap().len()
+    );
+    let traced = page["traces"]["members"].as_object().unwrap();
+    for k in v["validation"]["front"].as_array().unwrap() {
+        assert!(
+            traced.contains_key(&k.to_string()),
+            "no trace of front member {k}"
+        );
+    }
     // Same inputs, same front.
     let b = dir.path().join("b");
     run(&b);

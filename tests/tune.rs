@@ -204,6 +204,12 @@ fn tune_on_a_stiction_free_loop_recommends_no_compensation() {
             .unwrap()
             .contains("no compensation")
     );
+    let page = common::report_data(&out_dir.join("report.html"));
+    assert_eq!(page["kind"], "text");
+    assert!(
+        page["title"].as_str().unwrap().contains("no compensation"),
+        "{page}"
+    );
 }
 
 #[test]
@@ -238,4 +244,11 @@ fn demo_runs_end_to_end_and_writes_its_report() {
     ] {
         assert!(d.join(f).is_file(), "{f}");
     }
+    let page = common::report_data(&d.join("report.html"));
+    assert_eq!(page["kind"], "front");
+    assert!(
+        page["recommended"].is_u64(),
+        "the demo recommends a setting: {}",
+        page["recommended"]
+    );
 }

@@ -67,3 +67,14 @@ pub fn plant_data(
     );
     csv
 }
+
+/// The data embedded in a `report.html` / `summary.html` (the JSON of its
+/// `<script type="application/json" id="data">`), parsed; the page must be complete.
+pub fn report_data(path: &std::path::Path) -> serde_json::Value {
+    let page = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(page.starts_with("<!DOCTYPE html>") && page.trim_end().ends_with("</html>"));
+    let open = "<script type=\"application/json\" id=\"data\">";
+    let start = page.find(open).expect("the data element") + open.len();
+    let end = start + page[start..].find("</script>").expect("its end");
+    serde_json::from_str(&page[start..end]).expect("the data is JSON")
+}
