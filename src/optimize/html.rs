@@ -1,5 +1,5 @@
 //! `report.html` of an optimisation run: the data of the `front` page
-//! ([`crate::output::html`]) and the short traces it shows.
+//! (README "The interactive report") and the short traces it shows.
 
 use rayon::prelude::*;
 use serde::Serialize;

@@ -431,7 +431,7 @@ impl OptimizeRun {
 
     /// Write `front.csv`, `evaluations.csv` (the search's training evaluations),
     /// `result.json`, the front figure (`front.svg` or `.png`) and `report.html`
-    /// ([`crate::output::html`]) into `dir`; returns the names written.
+    /// (README "The interactive report") into `dir`; returns the names written.
     pub fn write_dir(&self, dir: &Path, fmt: Format) -> Result<Vec<String>, OptimizeError> {
         std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
             path: dir.to_path_buf(),
