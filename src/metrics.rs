@@ -163,3 +163,15 @@ pub fn stem_motion(stem: &[f64], x_start: f64, min_move: f64) -> StemMotion {
     m.net = prev - x_start;
     m
 }
+
+/// The `p`-quantile of `sorted` (ascending), interpolating linearly between order
+/// statistics; NaN if empty. The spreads of validation and of sweeps both use it.
+pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let x = p * (sorted.len() - 1) as f64;
+    let i = x.floor() as usize;
+    let j = (i + 1).min(sorted.len() - 1);
+    sorted[i] + (sorted[j] - sorted[i]) * (x - i as f64)
+}

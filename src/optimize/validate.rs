@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::error::ScenarioError;
-use crate::metrics::Metrics;
+use crate::metrics::{Metrics, percentile};
 use crate::optimize::objective::{Evaluation, Evaluator, Status};
 use crate::optimize::pareto::{
     dominates, hypervolume_3d, knee, log_ise_hypervolume, non_dominated,
@@ -165,16 +165,6 @@ pub struct Validation {
 pub const DEFAULT_LAYERS: usize = 2;
 /// Most candidates validated (the training front is always validated whole).
 pub const MAX_CANDIDATES: usize = 400;
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let x = p * (sorted.len() - 1) as f64;
-    let i = x.floor() as usize;
-    let j = (i + 1).min(sorted.len() - 1);
-    sorted[i] + (sorted[j] - sorted[i]) * (x - i as f64)
-}
 
 /// 90 % bootstrap interval of the statistic `stat` of `n` scenarios: its 5th and 95th
 /// percentiles over resamples (index sets drawn with replacement from a fixed seed).

@@ -245,19 +245,6 @@ pub struct Sweep {
     pub skipped: usize,
 }
 
-/// The `p`-quantile of `v` (linear interpolation between order statistics; NaN if empty).
-pub(crate) fn percentile(v: &[f64], p: f64) -> f64 {
-    let mut s: Vec<f64> = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    let x = p * (s.len() - 1) as f64;
-    let i = x.floor() as usize;
-    let j = (i + 1).min(s.len() - 1);
-    s[i] + (x - i as f64) * (s[j] - s[i])
-}
-
 fn geo_mean(v: &[f64]) -> f64 {
     (v.iter().map(|x| x.ln()).sum::<f64>() / v.len() as f64).exp()
 }
@@ -330,8 +317,12 @@ pub fn run(
             let n = cs.len() as f64;
             let ratios: Vec<f64> = cs.iter().map(|c| c.ise_ratio).collect();
             let ise_ratio = geo_mean(&ratios);
-            let red: Vec<f64> = cs.iter().map(|c| c.ise_reduction).collect();
-            let rev: Vec<f64> = cs.iter().map(|c| c.knocker.reversals_per_hour).collect();
+            let sorted = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v
+            };
+            let red = sorted(cs.iter().map(|c| c.ise_reduction).collect());
+            let rev = sorted(cs.iter().map(|c| c.knocker.reversals_per_hour).collect());
             SweepPoint {
                 setting: *s,
                 a_rel: if d > 0.0 { s.a / d } else { nan },
@@ -340,10 +331,10 @@ pub fn run(
                 ise_reduction: 1.0 / ise_ratio,
                 ise_reduction_min: cs.iter().map(|c| c.ise_reduction).fold(f64::MAX, f64::min),
                 ise_reduction_max: cs.iter().map(|c| c.ise_reduction).fold(f64::MIN, f64::max),
-                ise_reduction_p10: percentile(&red, 0.1),
-                ise_reduction_p90: percentile(&red, 0.9),
-                reversals_per_hour_p10: percentile(&rev, 0.1),
-                reversals_per_hour_p90: percentile(&rev, 0.9),
+                ise_reduction_p10: crate::metrics::percentile(&red, 0.1),
+                ise_reduction_p90: crate::metrics::percentile(&red, 0.9),
+                reversals_per_hour_p10: crate::metrics::percentile(&rev, 0.1),
+                reversals_per_hour_p90: crate::metrics::percentile(&rev, 0.9),
                 iae_ratio: geo_mean(&cs.iter().map(|c| c.iae_ratio).collect::<Vec<_>>()),
                 reversals_per_hour: cs.iter().map(|c| c.knocker.reversals_per_hour).sum::<f64>()
                     / n,
