@@ -5,7 +5,7 @@
 mod common;
 
 use common::{PAPER_CASES, load_with};
-use knockopt::problem::{KnockerSetting, LoopConfig, RawValve};
+use knockopt::problem::{AntiWindup, Integration, KnockerSetting, LoopConfig, RawValve};
 use knockopt::sim::{
     BatchOptions, Exogenous, Isa, NoTrace, RolloutStats, Trace, rollout, rollout_batch,
 };
@@ -126,6 +126,41 @@ fn every_valve_model_and_a_general_order_plant_in_lanes() {
         .unwrap();
     });
     check("fifth-order", &cfg);
+}
+
+/// The lone rollout takes the PI's and the knocker's output limits, the anti-windup test
+/// and the eq 1 band test as predicted branches, the lanes as branch-free selects: on a loop
+/// held against tight output limits (every anti-windup scheme and integral form) the two
+/// must still agree bit for bit, and the limits must actually be hit.
+#[test]
+fn saturating_loops_agree_between_lanes_and_the_lone_rollout() {
+    for anti_windup in [AntiWindup::Conditional, AntiWindup::BackCalculation] {
+        for integration in [
+            Integration::Forward,
+            Integration::Backward,
+            Integration::Trapezoidal,
+        ] {
+            let cfg = load_with("first-order.toml", |p| {
+                p.controller.op_min = Some(49.7);
+                p.controller.op_max = Some(50.3);
+                p.controller.anti_windup = anti_windup;
+                p.controller.integration = integration;
+            });
+            let exo = Exogenous::new(&cfg, cfg.seed);
+            let saturated: u64 = settings(&cfg)
+                .iter()
+                .map(|s| rollout(&cfg, &exo, *s, &mut NoTrace).map_or(0, |st| st.saturated))
+                .sum();
+            assert!(
+                saturated > 1000,
+                "{anti_windup:?}/{integration:?}: the limits are hit only {saturated} times"
+            );
+            check(
+                &format!("first-order {anti_windup:?} {integration:?}"),
+                &cfg,
+            );
+        }
+    }
 }
 
 #[test]

@@ -181,16 +181,16 @@ pub fn merge(a: &MergeSettings) -> Result<MergeSummary, BatchError> {
         }
         entries.sort();
         for (p, kind) in entries {
-            if let Some(kn) = kind {
-                if let Some(first) = shards.insert(kn, p.clone()) {
-                    return Err(BatchError::Input(format!(
-                        "shard {}/{} is given twice: {} and {}",
-                        kn.0,
-                        kn.1,
-                        first.display(),
-                        p.display()
-                    )));
-                }
+            if let Some(kn) = kind
+                && let Some(first) = shards.insert(kn, p.clone())
+            {
+                return Err(BatchError::Input(format!(
+                    "shard {}/{} is given twice: {} and {}",
+                    kn.0,
+                    kn.1,
+                    first.display(),
+                    p.display()
+                )));
             }
             rows.extend(read_rows(&p, &mut warnings)?);
         }

@@ -286,7 +286,7 @@ impl<P: LanePlant<K>, V: LaneValve<K>, const K: usize> Core<P, V, K> {
                 let p = self.kn.pulse_lanes();
                 let mut uc = [0.0; K];
                 for l in 0..K {
-                    uc[l] = (u[l] + p[l]).clamp(lo, hi);
+                    uc[l] = super::clamp_on(K == 1, u[l] + p[l], lo, hi);
                 }
                 uc
             } else {

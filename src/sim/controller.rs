@@ -1,6 +1,7 @@
 //! PI controller, position form, with output limits, bias, action, anti-windup and the
 //! integral discretised forward, backward or trapezoidally.
 
+use super::clamp_on;
 use crate::problem::{Action, AntiWindup, Integration, PiConfig};
 
 /// PI state, position form, with `e = sp - pv` (reverse action) or `pv - sp` (direct
@@ -57,8 +58,12 @@ impl Law {
     /// the output is written to reach it in two operations: `v = (base + o_now kref +
     /// o_prev ke_prev) - w - o_now w`, the increment's share expanded. In the forward form
     /// (`o_now = o_prev = 0`) that is `v0 = base - w` exactly.
+    ///
+    /// `branch` (the lone rollout) takes the anti-windup test and the clamp as predicted
+    /// branches, off the dependency chain (see [`clamp_on`]); lanes pass false for the
+    /// vectorised selects. Both give the same value bit for bit.
     #[inline(always)]
-    fn step(&self, integ: &mut f64, ke_prev: &mut f64, kref: f64, w: f64) -> f64 {
+    fn step(&self, branch: bool, integ: &mut f64, ke_prev: &mut f64, kref: f64, w: f64) -> f64 {
         let ke = kref - w;
         let inc = self.c_now * ke + self.c_prev * *ke_prev;
         let base = self.bias + *integ + kref;
@@ -67,14 +72,25 @@ impl Law {
         let v0 = base - w;
         let v = (ahead - w) - self.o_now * w;
         if self.back_calc {
-            let u = v.clamp(self.lo, self.hi);
+            let u = clamp_on(branch, v, self.lo, self.hi);
             *integ += inc + self.h_tt * (u - v);
             u
         } else {
             // Winding: the increment is dropped, from the integral and from the output.
             let wind = (v > self.hi && ke > 0.0) || (v < self.lo && ke < 0.0);
-            *integ += if wind { 0.0 } else { inc };
-            (if wind { v0 } else { v }).clamp(self.lo, self.hi)
+            if branch {
+                if wind {
+                    std::hint::cold_path();
+                    *integ += 0.0;
+                    clamp_on(branch, v0, self.lo, self.hi)
+                } else {
+                    *integ += inc;
+                    clamp_on(branch, v, self.lo, self.hi)
+                }
+            } else {
+                *integ += if wind { 0.0 } else { inc };
+                (if wind { v0 } else { v }).clamp(self.lo, self.hi)
+            }
         }
     }
 }
@@ -155,7 +171,7 @@ impl<const K: usize> Pi<K> {
         for l in 0..K {
             u[l] = self
                 .law
-                .step(&mut self.integ[l], &mut self.ke_prev[l], kref, w[l]);
+                .step(K == 1, &mut self.integ[l], &mut self.ke_prev[l], kref, w[l]);
         }
         u
     }

@@ -19,6 +19,8 @@ pub struct Knocker<const K: usize = 1> {
     tau: [u32; K],
     hk: [u32; K],
     window: usize,
+    /// The least-squares weights `j - (L-1)/2`, `j = 0..L` (the rest unused), computed once.
+    weights: [f64; MAX_WINDOW],
     /// `hist[slot][lane]`: one store per sample for all lanes.
     hist: [[f64; K]; MAX_WINDOW],
     idx: usize,
@@ -30,11 +32,14 @@ pub struct Knocker<const K: usize = 1> {
 impl Knocker {
     /// A knocker with `setting` and slope window `window` (2..=64), history filled with `u0`.
     pub fn new(setting: KnockerSetting, window: usize, u0: f64) -> Self {
+        let window = window.clamp(2, MAX_WINDOW);
+        let mid = (window as f64 - 1.0) / 2.0;
         Knocker {
             a: [setting.a],
             tau: [setting.tau],
             hk: [setting.hk],
-            window: window.clamp(2, MAX_WINDOW),
+            window,
+            weights: std::array::from_fn(|j| j as f64 - mid),
             hist: [[u0]; MAX_WINDOW],
             idx: 0,
             phase: [0],
@@ -76,6 +81,7 @@ impl<const K: usize> Knocker<K> {
             tau: settings.map(|s| s.tau),
             hk: settings.map(|s| s.hk),
             window: self.window,
+            weights: self.weights,
             hist,
             idx: self.idx,
             phase: [0; M],
@@ -95,11 +101,10 @@ impl<const K: usize> Knocker<K> {
     #[inline(always)]
     fn slope_numerator_of(&self, l: usize) -> f64 {
         let n = self.window;
-        let mid = (n as f64 - 1.0) / 2.0;
         let mut acc = 0.0;
-        for j in 0..n {
+        for (j, &c) in self.weights[..n].iter().enumerate() {
             let w = self.hist[self.idx.wrapping_sub(n).wrapping_add(j) % MAX_WINDOW][l];
-            acc += (j as f64 - mid) * w;
+            acc += c * w;
         }
         acc
     }

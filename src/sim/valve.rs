@@ -90,6 +90,26 @@ pub fn eq1(x: f64, u: f64, d: f64) -> f64 {
     if (u - x).abs() <= d { x } else { u }
 }
 
+/// [`eq1`] (the same value, bit for bit), written for the lone rollout (`branch`, a constant
+/// where inlined) as a branch the CPU predicts (stuck, the usual sample): the next sample
+/// then starts from the held stem without waiting for the band test, which takes the valve
+/// off the sample-to-sample dependency chain except where the stem slips. Lanes keep the
+/// branch-free select, which vectorises. Measured on the lone rollout (`cargo bench --bench
+/// rollout`, README "Speed").
+#[inline(always)]
+pub(crate) fn eq1_on(branch: bool, x: f64, u: f64, d: f64) -> f64 {
+    if branch {
+        if (u - x).abs() <= d {
+            x
+        } else {
+            std::hint::cold_path();
+            u
+        }
+    } else {
+        eq1(x, u, d)
+    }
+}
+
 /// Eq 1: `x_t = x_{t-1}` if `|u_t - x_{t-1}| <= d`, else `u_t` ([`eq1`]); `K` lanes with
 /// one band (`OneParameter` alone is one).
 #[derive(Debug, Clone)]
@@ -128,7 +148,7 @@ impl<const K: usize> LaneValve<K> for OneParameter<K> {
     #[inline(always)]
     fn step(&mut self, u: &[f64; K]) -> [f64; K] {
         for l in 0..K {
-            self.x[l] = eq1(self.x[l], u[l], self.d);
+            self.x[l] = eq1_on(K == 1, self.x[l], u[l], self.d);
         }
         self.x
     }
