@@ -286,3 +286,28 @@ fn input_and_output_disturbances_enter_where_they_say() {
     let before = tr2.stem[1999];
     assert!((tr2.stem[last] - (before - 1.0)).abs() < 1e-3);
 }
+
+/// A windowed trace keeps exactly the samples `from, from + stride, ...` of the full one.
+#[test]
+fn a_windowed_trace_is_the_full_trace_subsampled() {
+    let cfg = load_with("third-order.toml", |_| {});
+    let exo = Exogenous::new(&cfg, cfg.seed);
+    let setting = cfg.knocker.setting;
+    let mut full = Trace::for_config(&cfg);
+    rollout(&cfg, &exo, setting, &mut full).unwrap();
+    let n = cfg.timing.n_steps;
+    assert_eq!(full.t.len(), n);
+    for (from, stride) in [(0, 1), (n - 2400, 6), (n - 7, 3), (n - 1, 1), (n, 4)] {
+        let mut w = Trace::window(&cfg, from, stride);
+        rollout(&cfg, &exo, setting, &mut w).unwrap();
+        let sub = |v: &[f64]| -> Vec<f64> { v[from..].iter().step_by(stride).copied().collect() };
+        assert_eq!(w.t, sub(&full.t), "from {from}, stride {stride}");
+        assert_eq!(w.pv, sub(&full.pv));
+        assert_eq!(w.pv_true, sub(&full.pv_true));
+        assert_eq!(w.sp, sub(&full.sp));
+        assert_eq!(w.op, sub(&full.op));
+        assert_eq!(w.u_compensated, sub(&full.u_compensated));
+        assert_eq!(w.stem, sub(&full.stem));
+        assert_eq!(w.t.len(), (n - from).div_ceil(stride));
+    }
+}

@@ -64,16 +64,11 @@ pub(crate) fn traces(val: &Evaluator, settings: &[(usize, KnockerSetting)]) -> O
     let stride = len.div_ceil(TRACE_POINTS).max(1);
     let exo = Exogenous::new(cfg, sc.seed);
     let one = |s: Option<KnockerSetting>| -> Option<Signals> {
-        let mut tr = Trace::for_config(cfg);
+        // Only the drawn samples are kept (not the whole rollout, up to 200,000 samples).
+        let mut tr = Trace::window(cfg, k0, stride);
         rollout(cfg, &exo, s, &mut tr).ok()?;
         // Rounded to 1e-4 (units of the signal): the page stays small.
-        let pick = |v: &[f64]| {
-            v[k0..]
-                .iter()
-                .step_by(stride)
-                .map(|x| (x * 1e4).round() / 1e4)
-                .collect()
-        };
+        let pick = |v: &[f64]| v.iter().map(|x| (x * 1e4).round() / 1e4).collect();
         Some(Signals {
             pv: pick(&tr.pv),
             op: pick(&tr.op),

@@ -92,12 +92,22 @@ pub struct Trace {
     pub stem: Vec<f64>,
     h: f64,
     y0: f64,
+    /// First sample kept, and every `stride`-th after it.
+    from: usize,
+    stride: usize,
 }
 
 impl Trace {
-    /// Empty trace for `cfg`'s samples.
+    /// Empty trace for `cfg`'s samples, every one kept.
     pub fn for_config(cfg: &LoopConfig) -> Self {
-        let n = cfg.timing.n_steps;
+        Trace::window(cfg, 0, 1)
+    }
+
+    /// Empty trace keeping only samples `from, from + stride, ...` (`stride` 0 is read as 1):
+    /// a figure of the window's end without holding the whole rollout in memory.
+    pub fn window(cfg: &LoopConfig, from: usize, stride: usize) -> Self {
+        let stride = stride.max(1);
+        let n = cfg.timing.n_steps.saturating_sub(from).div_ceil(stride);
         Trace {
             t: Vec::with_capacity(n),
             sp: Vec::with_capacity(n),
@@ -108,12 +118,17 @@ impl Trace {
             stem: Vec::with_capacity(n),
             h: cfg.timing.h,
             y0: cfg.y0,
+            from,
+            stride,
         }
     }
 }
 
 impl Recorder for Trace {
     fn record(&mut self, k: usize, exo: &Exogenous, y_dev: f64, op: f64, uc: f64, stem: f64) {
+        if k < self.from || (self.stride > 1 && !(k - self.from).is_multiple_of(self.stride)) {
+            return;
+        }
         let pv_true = self.y0 + y_dev + exo.d_out[k];
         self.t.push(k as f64 * self.h);
         self.sp.push(exo.sp[k]);
