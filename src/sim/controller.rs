@@ -62,8 +62,19 @@ impl Law {
     /// `branch` (the lone rollout) takes the anti-windup test and the clamp as predicted
     /// branches, off the dependency chain (see [`clamp_on`]); lanes pass false for the
     /// vectorised selects. Both give the same value bit for bit.
+    ///
+    /// `back_calc` is `self.back_calc`, passed in so that the lanes test it once per sample
+    /// rather than once per lane (which kept their loop from vectorising).
     #[inline(always)]
-    fn step(&self, branch: bool, integ: &mut f64, ke_prev: &mut f64, kref: f64, w: f64) -> f64 {
+    fn step(
+        &self,
+        branch: bool,
+        back_calc: bool,
+        integ: &mut f64,
+        ke_prev: &mut f64,
+        kref: f64,
+        w: f64,
+    ) -> f64 {
         let ke = kref - w;
         let inc = self.c_now * ke + self.c_prev * *ke_prev;
         let base = self.bias + *integ + kref;
@@ -71,13 +82,14 @@ impl Law {
         *ke_prev = ke;
         let v0 = base - w;
         let v = (ahead - w) - self.o_now * w;
-        if self.back_calc {
+        if back_calc {
             let u = clamp_on(branch, v, self.lo, self.hi);
             *integ += inc + self.h_tt * (u - v);
             u
         } else {
             // Winding: the increment is dropped, from the integral and from the output.
-            let wind = (v > self.hi && ke > 0.0) || (v < self.lo && ke < 0.0);
+            // `&` and `|`, not `&&` and `||`: no branches, so the lanes vectorise.
+            let wind = (v > self.hi) & (ke > 0.0) | (v < self.lo) & (ke < 0.0);
             if branch {
                 if wind {
                     std::hint::cold_path();
@@ -168,10 +180,29 @@ impl<const K: usize> Pi<K> {
     #[inline(always)]
     pub(crate) fn step_lanes(&mut self, kref: f64, w: &[f64; K]) -> [f64; K] {
         let mut u = [0.0; K];
-        for l in 0..K {
-            u[l] = self
-                .law
-                .step(K == 1, &mut self.integ[l], &mut self.ke_prev[l], kref, w[l]);
+        let law = self.law;
+        if law.back_calc {
+            for l in 0..K {
+                u[l] = law.step(
+                    K == 1,
+                    true,
+                    &mut self.integ[l],
+                    &mut self.ke_prev[l],
+                    kref,
+                    w[l],
+                );
+            }
+        } else {
+            for l in 0..K {
+                u[l] = law.step(
+                    K == 1,
+                    false,
+                    &mut self.integ[l],
+                    &mut self.ke_prev[l],
+                    kref,
+                    w[l],
+                );
+            }
         }
         u
     }
