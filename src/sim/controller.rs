@@ -175,34 +175,26 @@ impl<const K: usize> Pi<K> {
     }
 
     /// One sample of every lane: a shared reference `kref`, each lane's plant output `w`.
+    #[inline(always)]
+    pub(crate) fn step_lanes(&mut self, kref: f64, w: &[f64; K]) -> [f64; K] {
+        // The scheme is tested once per sample, outside the lane loop, so that loop has no
+        // branch and vectorises.
+        if self.law.back_calc {
+            self.each_lane(true, kref, w)
+        } else {
+            self.each_lane(false, kref, w)
+        }
+    }
+
     // Lane loops index several per-lane arrays in step: an index reads best.
     #[allow(clippy::needless_range_loop)]
     #[inline(always)]
-    pub(crate) fn step_lanes(&mut self, kref: f64, w: &[f64; K]) -> [f64; K] {
-        let mut u = [0.0; K];
+    fn each_lane(&mut self, back_calc: bool, kref: f64, w: &[f64; K]) -> [f64; K] {
         let law = self.law;
-        if law.back_calc {
-            for l in 0..K {
-                u[l] = law.step(
-                    K == 1,
-                    true,
-                    &mut self.integ[l],
-                    &mut self.ke_prev[l],
-                    kref,
-                    w[l],
-                );
-            }
-        } else {
-            for l in 0..K {
-                u[l] = law.step(
-                    K == 1,
-                    false,
-                    &mut self.integ[l],
-                    &mut self.ke_prev[l],
-                    kref,
-                    w[l],
-                );
-            }
+        let mut u = [0.0; K];
+        for l in 0..K {
+            let (integ, ke_prev) = (&mut self.integ[l], &mut self.ke_prev[l]);
+            u[l] = law.step(K == 1, back_calc, integ, ke_prev, kref, w[l]);
         }
         u
     }
