@@ -93,6 +93,7 @@ impl Law {
             if branch {
                 if wind {
                     std::hint::cold_path();
+                    // What the select form adds (a no-op unless `integ` were -0.0).
                     *integ += 0.0;
                     clamp_on(branch, v0, self.lo, self.hi)
                 } else {

@@ -19,10 +19,10 @@ pub use noise::Exogenous;
 pub const SCENARIO_BYTES_PER_SAMPLE: usize = 48;
 
 /// `v.clamp(lo, hi)` (same result, bit for bit, NaN passing through), written for the lone
-/// rollout (`branch`, a constant where inlined) as branches the CPU predicts: a value inside the limits, the usual case,
-/// then reaches the next operation without waiting for the comparison, which takes the clamp
-/// off the sample-to-sample dependency chain. Lanes (`branch` false) keep the branch-free
-/// min/max, which vectorises.
+/// rollout (`branch`, a constant where inlined) as branches the CPU predicts: a value inside
+/// the limits, the usual case, then reaches the next operation without waiting for the
+/// comparison, which takes the clamp off the sample-to-sample dependency chain. Lanes
+/// (`branch` false) keep the branch-free min/max, which vectorises.
 #[inline(always)]
 pub(crate) fn clamp_on(branch: bool, v: f64, lo: f64, hi: f64) -> f64 {
     if branch {
