@@ -14,6 +14,15 @@ use knockopt::problem::{ProblemFile, RawDisturbance, RawNoise, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
 
 fn simulate(file: &str, edit: impl FnOnce(&mut ProblemFile)) -> (LoopData, f64) {
+    let (d, noise, _) = simulate_with_stem(file, edit);
+    (d, noise)
+}
+
+/// [`simulate`], with the simulated stem over the same samples.
+fn simulate_with_stem(
+    file: &str,
+    edit: impl FnOnce(&mut ProblemFile),
+) -> (LoopData, f64, Vec<f64>) {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("problems")
         .join(file);
@@ -25,7 +34,7 @@ fn simulate(file: &str, edit: impl FnOnce(&mut ProblemFile)) -> (LoopData, f64) 
     rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
     let n = tr.t.len();
     let d = LoopData::from_trace(&tr, cfg.timing.h, true).slice(n / 4, n);
-    (d, cfg.noise_std)
+    (d, cfg.noise_std, tr.stem[n / 4..n].to_vec())
 }
 
 /// The asymmetric (eq 4) and Kano fits on prepared data (the oscillation gate bypassed:
@@ -233,7 +242,11 @@ fn simulated(cases: &[(&str, LoopType)]) {
 /// process input, std 2 %, correlation time 150 samples), a set-point step at 60 % of the
 /// window, measurement noise x 1 and x 3 and eq 1 bands 1, 2, 4, 8 % (and 0: a good valve),
 /// 6 seeds each. Sticky windows: verdict stiction and the band within 20 %; good valves:
-/// flagged as stiction or not.
+/// flagged as stiction or not. The last column: how well eq 1 with the true band rebuilds the
+/// simulated stem from the OP samples the window kept (the stem slips on OP samples in
+/// between too): the share of kept samples where the rebuilt stem is within 5 % of the band
+/// of the simulated one (median and range over the seeds), a bound on what any method that
+/// runs eq 1 on the kept OP can read.
 fn stick_slip_study() {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
@@ -249,18 +262,19 @@ fn stick_slip_study() {
         ("level-d4.toml", LoopType::Level, 4usize, 2.0),
     ];
     println!(
-        "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) |"
+        "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
     for (file, lt, q, sp_step) in cases {
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
             for nx in [1.0, 3.0] {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
                 let mut ratios = Vec::new();
+                let mut rebuilt = Vec::new();
                 for seed in seeds.clone() {
                     let mut h = 0.0;
-                    let (full, _) = simulate(file, |p| {
+                    let (full, _, stem) = simulate_with_stem(file, |p| {
                         h = p.timing.h;
                         let samples = 750 * q * 4 / 3;
                         p.timing.duration = samples as f64 * h;
@@ -297,6 +311,21 @@ fn stick_slip_study() {
                         op: pick(&full.op),
                         ..full.clone()
                     };
+                    if d > 0.0 {
+                        // eq 1 on the kept OP from the simulated stem's first kept value.
+                        let kept: Vec<f64> = pick(&stem);
+                        let mut x = kept[0];
+                        let close = data
+                            .op
+                            .iter()
+                            .zip(&kept)
+                            .filter(|&(&u, &xs)| {
+                                x = knockopt::sim::valve::eq1(x, u, d);
+                                (x - xs).abs() <= 0.05 * d
+                            })
+                            .count();
+                        rebuilt.push(close as f64 / kept.len() as f64);
+                    }
                     let e = estimate(&data, lt, 0.5);
                     n += 1;
                     st += e.stiction() as usize;
@@ -326,8 +355,19 @@ fn stick_slip_study() {
                     good += n;
                     flagged += st;
                 }
+                rebuilt.sort_by(f64::total_cmp);
+                let rebuilt = if rebuilt.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!(
+                        "{:.0} % ({:.0}-{:.0})",
+                        100.0 * rebuilt[rebuilt.len() / 2],
+                        100.0 * rebuilt[0],
+                        100.0 * rebuilt[rebuilt.len() - 1]
+                    )
+                };
                 println!(
-                    "| {file} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} |",
+                    "| {file} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} | {rebuilt} |",
                     if d > 0.0 { ok.to_string() } else { "-".into() },
                     ratios.join(" ")
                 );
