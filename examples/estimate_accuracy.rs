@@ -303,14 +303,7 @@ fn stick_slip_study() {
                     });
                     // simulate() keeps the last 3/4: every q-th sample of it.
                     let pick = |v: &[f64]| -> Vec<f64> { v.iter().step_by(q).copied().collect() };
-                    let data = LoopData {
-                        ts: full.ts * q as f64,
-                        t: pick(&full.t),
-                        sp: full.sp.as_deref().map(pick),
-                        pv: pick(&full.pv),
-                        op: pick(&full.op),
-                        ..full.clone()
-                    };
+                    let data = full.every_nth(q);
                     if d > 0.0 {
                         // eq 1 on the kept OP from the simulated stem's first kept value.
                         let kept: Vec<f64> = pick(&stem);

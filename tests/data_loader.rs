@@ -257,3 +257,26 @@ fn denormal_numbers_of_unset_tags_are_named_and_never_analysed() {
         d.notes
     );
 }
+
+#[test]
+fn every_nth_keeps_every_qth_sample_from_the_first_and_scales_ts() {
+    let d = knockopt::estimate::data::LoopData {
+        path: "w.csv".into(),
+        ts: 2.0,
+        t: vec![0.0, 2.0, 4.0, 6.0, 8.0],
+        sp: Some(vec![1.0, 1.0, 2.0, 2.0, 2.0]),
+        pv: vec![10.0, 11.0, 12.0, 13.0, 14.0],
+        op: vec![50.0, 51.0, 52.0, 53.0, 54.0],
+        repaired: 0,
+        notes: Vec::new(),
+    };
+    let e = d.every_nth(2);
+    assert_eq!(e.ts, 2.0 * d.ts);
+    assert_eq!(e.t, vec![0.0, 4.0, 8.0]);
+    assert_eq!(e.sp, Some(vec![1.0, 2.0, 2.0]));
+    assert_eq!(e.pv, vec![10.0, 12.0, 14.0]);
+    assert_eq!(e.op, vec![50.0, 52.0, 54.0]);
+    // q = 0 and 1 keep everything.
+    assert_eq!(d.every_nth(0).pv, d.pv);
+    assert_eq!(d.every_nth(1).ts, d.ts);
+}

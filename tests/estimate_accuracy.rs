@@ -210,6 +210,89 @@ fn sinusoidal_disturbance_and_aggressive_tuning_are_not_stiction() {
     assert!(!e.stiction(), "{:?} by {:?}", e.verdict, e.detected_by);
 }
 
+/// Issue 17's simulated window on the level pilot plant: 750 samples, every 4th of the
+/// simulation (as a historian keeps them), a drifting input load (AR(1), std 2 %, correlation
+/// 150 window samples), a set-point step of 2 at 70 % of the run, eq 1 band `d` (0: a linear
+/// valve), noise seed `seed` (as in `examples/estimate_accuracy.rs -- stick-slip`).
+fn level_window(d: f64, seed: u64) -> LoopData {
+    use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
+    let q = 4usize;
+    let cfg = load_with("level-d4.toml", |p| {
+        p.knocker = None;
+        let h = p.timing.h;
+        p.timing.duration = (750 * q * 4 / 3) as f64 * h;
+        p.timing.knocker_on = p.timing.duration - 10.0 * h;
+        p.timing.settle = 0.0;
+        p.valve = if d > 0.0 {
+            RawValve::OneParameter { d }
+        } else {
+            RawValve::Linear
+        };
+        let n = p.noise.clone().unwrap_or_default();
+        p.noise = Some(RawNoise {
+            std: n.std,
+            seed: 100 + seed,
+        });
+        p.disturbances = vec![RawDisturbance::Ar1 {
+            at: DisturbanceEntry::Input,
+            std: 2.0,
+            tc: 150.0 * q as f64 * h,
+        }];
+        let sp0 = p.setpoint.as_ref().and_then(|s| s.value).unwrap_or(0.0);
+        p.setpoint = Some(RawSetpoint {
+            value: Some(sp0),
+            steps: vec![RawSetpointStep {
+                t: 0.7 * p.timing.duration,
+                value: sp0 + 2.0,
+            }],
+        });
+    });
+    let mut tr = Trace::for_config(&cfg);
+    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+    let n = tr.t.len();
+    LoopData::from_trace(&tr, cfg.timing.h, true)
+        .slice(n / 4, n)
+        .every_nth(q)
+}
+
+#[test]
+fn a_level_window_whose_slope_shows_no_slip_gets_no_stiction_finding_from_its_shape() {
+    use knockopt::estimate::Insufficient;
+    // Linear valves that the oscillation methods call sticky (noise seeds 100, 108 and 110
+    // of the study): no regular limit cycle, the PV slope moves less than RESOLVE_SIGMAS
+    // of its noise and holds no episode, so the finding is set aside. (Seed 109's OP and
+    // error oscillate regularly: the model's finding stands there, a false flag.)
+    for seed in [0, 8, 10] {
+        let e = estimate(&level_window(0.0, seed), LoopType::Level, 0.5);
+        let methods = e.shape.as_ref().is_some_and(|s| s.stiction)
+            || e.model.as_ref().is_some_and(|m| m.stiction);
+        assert!(
+            methods,
+            "seed {seed}: the methods found nothing to set aside"
+        );
+        assert!(e.unseen_slips, "seed {seed}: {:?}", e.verdict);
+        assert_eq!(
+            e.verdict,
+            Verdict::InsufficientEvidence {
+                reason: Insufficient::UnseenSlips
+            },
+            "seed {seed}"
+        );
+        assert!(e.stick_slip.episodes.is_empty() && !e.stick_slip.resolves());
+    }
+    // A band of 8 % on the same plant shows its slips: still stiction, band within 20 %.
+    for seed in [0, 2, 3] {
+        let e = estimate(&level_window(8.0, seed), LoopType::Level, 0.5);
+        assert!(!e.unseen_slips, "seed {seed}");
+        let got = e.d.unwrap_or(f64::NAN);
+        assert!(
+            e.stiction() && (got - 8.0).abs() <= 1.6,
+            "seed {seed}: {:?}",
+            e.verdict
+        );
+    }
+}
+
 #[test]
 fn harmonic_distortion_of_sine_triangle_and_square() {
     use knockopt::estimate::oscillation::distortion;

@@ -582,6 +582,23 @@ impl LoopData {
         }
     }
 
+    /// Keep every `q`-th sample from the first (as a historian that samples `q` times slower
+    /// than the controller keeps them); the sampling time becomes `q ts`. `q` 0 counts as 1.
+    pub fn every_nth(&self, q: usize) -> LoopData {
+        let q = q.max(1);
+        let pick = |v: &[f64]| -> Vec<f64> { v.iter().step_by(q).copied().collect() };
+        LoopData {
+            path: self.path.clone(),
+            ts: self.ts * q as f64,
+            t: pick(&self.t),
+            sp: self.sp.as_deref().map(pick),
+            pv: pick(&self.pv),
+            op: pick(&self.op),
+            repaired: self.repaired,
+            notes: self.notes.clone(),
+        }
+    }
+
     /// Keep samples `from..to` (indices).
     pub fn slice(&self, from: usize, to: usize) -> LoopData {
         let to = to.min(self.pv.len());

@@ -66,6 +66,12 @@ pub enum Insufficient {
     /// samples (pressure, temperature), so the absence of stick-slip episodes proves
     /// nothing.
     NoOscillation,
+    /// The oscillation methods find stiction on a level loop that is not in a regular limit
+    /// cycle, but its PV slope is too noisy for a slip to show
+    /// ([`stickslip::RESOLVE_SIGMAS`]) and none is seen: the shape of an irregular
+    /// oscillation alone does not tell a sticky valve from a PI controller on an integrating
+    /// process ([`Estimate::unseen_slips`]).
+    UnseenSlips,
 }
 
 impl Insufficient {
@@ -86,6 +92,9 @@ impl Insufficient {
             }
             Insufficient::NoOscillation => {
                 "no regular oscillation, and on a slow loop the absence of stick-slip episodes proves nothing"
+            }
+            Insufficient::UnseenSlips => {
+                "the oscillation looks sticky but is irregular, and on a level loop whose PV slope is too noisy to show a slip that shape alone does not tell stiction from PI control of an integrating process"
             }
         }
     }
@@ -146,6 +155,13 @@ pub struct Estimate {
     /// (level, other) shows the stem within a few samples: a sticky valve under a PI
     /// controller sticks and slips.
     pub no_slip_overrule: bool,
+    /// The oscillation methods' stiction finding was set aside as insufficient evidence
+    /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
+    /// regularly and whose PV slope is too noisy for a slip to show
+    /// ([`stickslip::StickSlip::resolves`]), without a stick-slip episode. Measured
+    /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
+    /// removes most false findings on stiction-free simulated level windows.
+    pub unseen_slips: bool,
     /// The spread of the band: the methods' smallest and largest band, or the stick-slip
     /// episodes' (None without a finding).
     pub interval: Option<(f64, f64)>,
@@ -299,6 +315,20 @@ pub fn estimate_with(
         ds.clear();
         detected_by.clear();
     }
+    // On a level loop a slip shows as a change of the PV's slope. Where that slope is too
+    // noisy to show one and none is seen, and the loop is not in a regular limit cycle (OP
+    // and error both regular, the paper's picture of a sticky level loop), the methods'
+    // finding rests on the shape of an irregular oscillation, which a PI controller on an
+    // integrating process under a drifting load makes without stiction too.
+    let unseen_slips = !ds.is_empty()
+        && loop_type == LoopType::Level
+        && !(eo.regular && oo.regular)
+        && stick_slip.episodes.is_empty()
+        && !stick_slip.resolves();
+    if unseen_slips {
+        ds.clear();
+        detected_by.clear();
+    }
     let mut interval = stickslip::extent(&ds);
     let mut d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
@@ -313,6 +343,7 @@ pub fn estimate_with(
     let frozen = repeated.0.max(repeated.1) > FROZEN_SHARE;
     let verdict = match d {
         _ if frozen => insufficient(Insufficient::Frozen),
+        None if unseen_slips => insufficient(Insufficient::UnseenSlips),
         Some(d) if d < cutoff => Verdict::StictionBelowCutoff { d },
         Some(d) => Verdict::Stiction { d },
         None if oscillating && op_moved => Verdict::NoStiction,
@@ -341,6 +372,7 @@ pub fn estimate_with(
         valve_fits,
         stick_slip,
         no_slip_overrule,
+        unseen_slips,
         interval,
         repeated,
         op_travel,

@@ -424,6 +424,14 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             fmt_num(e.op_travel)
         );
     }
+    if e.unseen_slips {
+        let _ = writeln!(
+            s,
+            "the oscillation methods' stiction finding is set aside: on a level loop a slip changes the PV's slope, which here moves only {:.1} noise sigmas (a slip shows from {}), and no episode is seen",
+            e.stick_slip.signal_range / e.stick_slip.signal_noise.max(1e-300),
+            super::stickslip::RESOLVE_SIGMAS
+        );
+    }
     let interval = match e.interval {
         Some((lo, hi)) if hi > lo => format!(", range {} .. {}", fmt_num(lo), fmt_num(hi)),
         _ => String::new(),
