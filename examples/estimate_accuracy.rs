@@ -302,11 +302,10 @@ fn stick_slip_study() {
                         });
                     });
                     // simulate() keeps the last 3/4: every q-th sample of it.
-                    let pick = |v: &[f64]| -> Vec<f64> { v.iter().step_by(q).copied().collect() };
                     let data = full.every_nth(q);
                     if d > 0.0 {
                         // eq 1 on the kept OP from the simulated stem's first kept value.
-                        let kept: Vec<f64> = pick(&stem);
+                        let kept: Vec<f64> = stem.iter().step_by(q).copied().collect();
                         let mut x = kept[0];
                         let close = data
                             .op

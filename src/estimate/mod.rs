@@ -311,10 +311,6 @@ pub fn estimate_with(
             || stickslip::detect_on(&data.op, &data.pv, true)
                 .episodes
                 .is_empty());
-    if no_slip_overrule {
-        ds.clear();
-        detected_by.clear();
-    }
     // On a level loop a slip shows as a change of the PV's slope. Where that slope is too
     // noisy to show one and none is seen, and the loop is not in a regular limit cycle (OP
     // and error both regular, the paper's picture of a sticky level loop), the methods'
@@ -325,7 +321,8 @@ pub fn estimate_with(
         && !(eo.regular && oo.regular)
         && stick_slip.episodes.is_empty()
         && !stick_slip.resolves();
-    if unseen_slips {
+    // (The two exclude each other: the overrule needs a signal that resolves slips.)
+    if no_slip_overrule || unseen_slips {
         ds.clear();
         detected_by.clear();
     }

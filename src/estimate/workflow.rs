@@ -428,7 +428,7 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         let _ = writeln!(
             s,
             "the oscillation methods' stiction finding is set aside: on a level loop a slip changes the PV's slope, which here moves only {:.1} noise sigmas (a slip shows from {}), and no episode is seen",
-            e.stick_slip.signal_range / e.stick_slip.signal_noise.max(1e-300),
+            e.stick_slip.signal_range / e.stick_slip.signal_noise,
             super::stickslip::RESOLVE_SIGMAS
         );
     }
