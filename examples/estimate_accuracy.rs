@@ -325,14 +325,14 @@ fn stick_slip_study() {
                         e.verdict,
                         knockopt::estimate::Verdict::InsufficientEvidence { .. }
                     ) as usize;
-                    ss += (e.detected_by == ["stick-slip"]) as usize;
+                    ss += (e.detected_by.last() == Some(&"stick-slip")) as usize;
                     if d > 0.0 {
                         let b = e.d.unwrap_or(f64::NAN);
                         ok += (e.stiction() && (b - d).abs() <= 0.2 * d) as usize;
                         ratios.push(format!(
                             "{:.2}{}",
                             b / d,
-                            match e.detected_by.first() {
+                            match e.detected_by.last() {
                                 Some(&"stick-slip") => "s",
                                 Some(_) => "m",
                                 None => "",

@@ -215,9 +215,14 @@ fn sinusoidal_disturbance_and_aggressive_tuning_are_not_stiction() {
 /// 150 window samples), a set-point step of 2 at 70 % of the run, eq 1 band `d` (0: a linear
 /// valve), noise seed `seed` (as in `examples/estimate_accuracy.rs -- stick-slip`).
 fn level_window(d: f64, seed: u64) -> LoopData {
+    study_window("level-d4.toml", 4, 2.0, d, seed)
+}
+
+/// The study's window of `file`, every `q`-th sample, set-point step `sp_step` (flow loop:
+/// `first-order.toml`, q = 2, step 0.4).
+fn study_window(file: &str, q: usize, sp_step: f64, d: f64, seed: u64) -> LoopData {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
-    let q = 4usize;
-    let cfg = load_with("level-d4.toml", |p| {
+    let cfg = load_with(file, |p| {
         p.knocker = None;
         let h = p.timing.h;
         p.timing.duration = (750 * q * 4 / 3) as f64 * h;
@@ -243,7 +248,7 @@ fn level_window(d: f64, seed: u64) -> LoopData {
             value: Some(sp0),
             steps: vec![RawSetpointStep {
                 t: 0.7 * p.timing.duration,
-                value: sp0 + 2.0,
+                value: sp0 + sp_step,
             }],
         });
     });
@@ -253,6 +258,43 @@ fn level_window(d: f64, seed: u64) -> LoopData {
     LoopData::from_trace(&tr, cfg.timing.h, true)
         .slice(n / 4, n)
         .every_nth(q)
+}
+
+#[test]
+fn on_a_flow_window_the_band_is_read_from_slip_to_slip_where_the_methods_misread_it() {
+    // Flow windows of the study with a 4 % band (noise seeds 100, 101 and 105) on which the
+    // oscillation methods (or a supported two-parameter valve fit) find stiction but read
+    // the band 0.14-0.85 of the true one; the episodes read it from slip to slip.
+    for seed in [0, 1, 5] {
+        let e = estimate(
+            &study_window("first-order.toml", 2, 0.4, 4.0, seed),
+            LoopType::Flow,
+            0.5,
+        );
+        let methods: Vec<f64> = [
+            e.shape.as_ref().filter(|s| s.stiction).map(|s| s.d),
+            e.model.as_ref().filter(|m| m.stiction).map(|m| m.d),
+        ]
+        .into_iter()
+        .flatten()
+        .chain(
+            e.valve_fits
+                .iter()
+                .flatten()
+                .filter(|f| f.supported)
+                .map(|f| f.equivalent_band()),
+        )
+        .collect();
+        assert!(
+            methods.iter().any(|b| (b - 4.0).abs() > 0.5),
+            "seed {seed}: the methods read {methods:?}, nothing to correct"
+        );
+        assert!(e.band_from_slips, "seed {seed}: {:?}", e.detected_by);
+        assert_eq!(e.detected_by.last(), Some(&"stick-slip"));
+        let d = e.d.unwrap();
+        assert!((d - 4.0).abs() <= 0.2, "seed {seed}: band {d}");
+        assert!(matches!(e.verdict, Verdict::Stiction { .. }));
+    }
 }
 
 #[test]

@@ -162,6 +162,12 @@ pub struct Estimate {
     /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
     /// removes most false findings on stiction-free simulated level windows.
     pub unseen_slips: bool,
+    /// The methods found stiction and the stick-slip episodes read the band from slip to
+    /// slip ([`stickslip::StickSlip::reads_band`]): the band and its range are the
+    /// episodes'. Measured with `cargo run --release --example estimate_accuracy --
+    /// stick-slip` (README): on simulated flow windows the methods' band read 0.14-0.88 of
+    /// the true band where the slip-to-slip reading was within 3 %.
+    pub band_from_slips: bool,
     /// The spread of the band: the methods' smallest and largest band, or the stick-slip
     /// episodes' (None without a finding).
     pub interval: Option<(f64, f64)>,
@@ -329,7 +335,14 @@ pub fn estimate_with(
     let mut interval = stickslip::extent(&ds);
     let mut d = (!ds.is_empty()).then(|| ds.iter().sum::<f64>() / ds.len() as f64);
     let disagreement = (ds.len() == 2).then(|| (ds[0] - ds[1]).abs() / (0.5 * (ds[0] + ds[1])));
-    if d.is_none() && stick_slip.stiction() && !sinusoidal {
+    // Where the methods find stiction and the episodes read the band from slip to slip,
+    // on a loop whose PV (or its slope) shows the stem within a few samples, the
+    // episodes' band is the one reported: it measures eq 1's band as defined, where the
+    // methods infer it from an oscillation's shape or a fit through a noisy loop. (Behind
+    // a lag or dead time the slip shows late, after the OP has turned, and the reading
+    // runs long: 1.5 d on the FOPTD loop of the known-band table.)
+    let band_from_slips = d.is_some() && shows_stem && stick_slip.reads_band();
+    if (d.is_none() && stick_slip.stiction() && !sinusoidal) || band_from_slips {
         d = stick_slip.band;
         interval = stick_slip.band_range;
         detected_by.push("stick-slip");
@@ -370,6 +383,7 @@ pub fn estimate_with(
         stick_slip,
         no_slip_overrule,
         unseen_slips,
+        band_from_slips,
         interval,
         repeated,
         op_travel,

@@ -31,7 +31,9 @@
 //! episodes the band is the median of `|op[slip_i+1] - op[slip_i]|` over consecutive
 //! episodes, with their range as the spread; a pair is kept only when the OP moved from slip
 //! to slip the way the second stuck phase did and at least as far (a slip missed in between
-//! reads 0 or 2d: this drops the 0s, the median absorbs a few 2d). Without a kept pair, or
+//! reads 0 or 2d: this drops the 0s), and then made consistent with eq 1 by
+//! [`slip_readings`] (no reading below a stuck phase's OP travel; a reading over missed
+//! slips divided by their count). Without a kept pair, or
 //! with one episode, the stuck phases' OP travel (cut short when a
 //! load moves the PV while the stem holds). Measured on simulated windows with a drifting
 //! load (`cargo run --release --example estimate_accuracy -- stick-slip`): the stuck-phase
@@ -105,6 +107,10 @@ pub struct StickSlip {
     pub band: Option<f64>,
     /// Smallest and largest apparent band of the episodes.
     pub band_range: Option<(f64, f64)>,
+    /// Slip-to-slip readings behind [`StickSlip::band`]: 0 when the band is the stuck
+    /// phases' own OP travel (one episode, or no consistent pair), which a load moving the
+    /// PV while the stem holds cuts short.
+    pub pairs: usize,
     /// Jumps after a stuck phase in which the signal repeated itself exactly for more than
     /// [`FROZEN_STUCK`] of its samples (historian compression, not a stem): not counted as
     /// episodes.
@@ -124,6 +130,13 @@ impl StickSlip {
     /// Whether the episodes alone make a stiction finding ([`StickSlip::needed`] or more).
     pub fn stiction(&self) -> bool {
         self.episodes.len() >= self.needed
+    }
+
+    /// Whether the episodes make a finding and their band is read from slip to slip
+    /// ([`StickSlip::pairs`]): eq 1's band measured as its definition, the OP's travel
+    /// from where the stem last stopped to where it moves again.
+    pub fn reads_band(&self) -> bool {
+        self.stiction() && self.pairs > 0
     }
 }
 
@@ -184,6 +197,30 @@ pub(crate) fn robust_range(x: &[f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
     q(0.98) - q(0.02)
+}
+
+/// The band readings from slip to slip, `readings` (OP travel between consecutive slips),
+/// made consistent with eq 1, under which the stem holds until the OP is `d` from where it
+/// last stopped:
+/// - the band is at least the OP travel of every stuck phase (`held`, the largest): a
+///   shorter reading spans a false episode, and is dropped (unless all are);
+/// - a reading over a slip missed in between is a whole multiple of the band: with the
+///   smallest remaining reading as the unit, each is divided by its nearest whole multiple
+///   of it.
+///
+/// Measured in the study of `cargo run --release --example estimate_accuracy -- stick-slip`
+/// (README): sticky windows with the band within 20 %, development / fresh seeds, 45 / 40
+/// with neither step, 45 / 41 with the first only, 44 / 47 with the second only, 46 / 48 with
+/// both.
+pub(crate) fn slip_readings(mut readings: Vec<f64>, held: f64) -> Vec<f64> {
+    if readings.iter().any(|b| *b >= held) {
+        readings.retain(|b| *b >= held);
+    }
+    let unit = readings.iter().copied().fold(f64::INFINITY, f64::min);
+    for b in &mut readings {
+        *b /= (*b / unit).round().max(1.0);
+    }
+    readings
 }
 
 /// Find the stick-slip episodes of `op`, `pv` (same length) for a loop of type `loop_type`:
@@ -271,12 +308,18 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     // moves the PV while the stem holds.
     // A pair is kept when its reading is consistent with no slip missed in between: the
     // OP moved from slip to slip the way the second stuck phase did, and at least as far.
-    let mut bands: Vec<f64> = episodes
+    let readings: Vec<f64> = episodes
         .windows(2)
         .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
         .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
         .map(|(delta, _)| delta.abs())
         .collect();
+    let held = episodes
+        .iter()
+        .map(|e| e.op_travel.abs())
+        .fold(0.0, f64::max);
+    let mut bands = slip_readings(readings, held);
+    let pairs = bands.len();
     if bands.is_empty() {
         bands = episodes.iter().map(|e| e.op_travel.abs()).collect();
     }
@@ -290,6 +333,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         episodes,
         band,
         band_range,
+        pairs,
         compressed,
         needed: MIN_EPISODES.max(m.div_ceil(SAMPLES_PER_EPISODE)),
     }
@@ -401,6 +445,28 @@ mod tests {
         let s = detect(&op, &pv, LoopType::Flow);
         assert!(s.episodes.is_empty(), "{:?}", s.episodes);
         assert!(s.compressed >= 5, "{}", s.compressed);
+    }
+
+    #[test]
+    fn slip_readings_over_a_missed_slip_count_once_and_short_ones_go() {
+        // Two readings span a missed slip (about 2 d), one is d.
+        let r = slip_readings(vec![1.07, 2.12, 2.22], 0.5);
+        assert_eq!(r.len(), 3);
+        for (got, want) in r.iter().zip([1.07, 1.06, 1.11]) {
+            assert!((got - want).abs() < 1e-12, "{r:?}");
+        }
+        // A reading shorter than a stuck phase's OP travel (0.41) spans a false episode:
+        // dropped; 1.32 is the nearest whole multiple 1 of the unit 1.00.
+        assert_eq!(
+            slip_readings(vec![0.32, 1.00, 1.32], 0.41),
+            vec![1.00, 1.32]
+        );
+        // All readings below the largest stuck travel: kept (nothing better to read).
+        assert_eq!(slip_readings(vec![0.69, 0.89], 1.26), vec![0.69, 0.89]);
+        // 3.4 / 1.1 rounds to 3.
+        let r = slip_readings(vec![1.1, 3.4], 0.0);
+        assert!((r[1] - 3.4 / 3.0).abs() < 1e-12, "{r:?}");
+        assert!(slip_readings(Vec::new(), 1.0).is_empty());
     }
 
     #[test]

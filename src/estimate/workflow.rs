@@ -432,6 +432,14 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             super::stickslip::RESOLVE_SIGMAS
         );
     }
+    if e.band_from_slips {
+        let _ = writeln!(
+            s,
+            "the band is the stick-slip episodes' ({} slip-to-slip reading{}): the OP's travel from where the stem stopped to where it slipped again, eq 1's band as defined",
+            e.stick_slip.pairs,
+            if e.stick_slip.pairs == 1 { "" } else { "s" }
+        );
+    }
     let interval = match e.interval {
         Some((lo, hi)) if hi > lo => format!(", range {} .. {}", fmt_num(lo), fmt_num(hi)),
         _ => String::new(),
