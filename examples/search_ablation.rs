@@ -9,7 +9,9 @@
 //! log-spaced amplitudes, evaluated on the training seeds, its front re-simulated likewise.
 //!
 //! `cargo run --release --example search_ablation` (about 6 minutes on 2 cores; `-- --quick`
-//! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only).
+//! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only;
+//! environment `SEED0` and `FRESH0` move the optimiser seeds and the fresh noise seeds, for a
+//! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`).
 
 mod common;
 
@@ -24,9 +26,17 @@ fn main() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/third-order-sp1.toml");
     let cfg = load(&path).unwrap();
     let budgets = [200usize, 500];
-    let seeds: Vec<u64> = (0..if quick { 3 } else { 10 }).collect();
+    let s0: u64 = std::env::var("SEED0")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let seeds: Vec<u64> = (s0..s0 + if quick { 3 } else { 10 }).collect();
     let n_a = if quick { 50 } else { 200 };
-    let fresh_seeds: Vec<u64> = (2_000_000..2_000_016).collect();
+    let f0: u64 = std::env::var("FRESH0")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2_000_000);
+    let fresh_seeds: Vec<u64> = (f0..f0 + 16).collect();
     let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
         ("all phases", SearchPhase::ALL.to_vec()),
         ("without Brent (argmin)", vec![Qp, NelderMead, Refine]),
@@ -88,7 +98,8 @@ fn main() {
         }
     }
     println!(
-        "(mean ± std over {} optimiser seeds; 16 fresh noise seeds 2000000..2000015)",
-        seeds.len()
+        "(mean ± std over {} optimiser seeds from {s0}; 16 fresh noise seeds {f0}..{})",
+        seeds.len(),
+        f0 + 15
     );
 }

@@ -5,7 +5,8 @@ mod common;
 use common::load_with;
 use knockopt::optimize::objective::{Evaluator, Status};
 use knockopt::optimize::pareto::{
-    Archive, dominates, hypervolume_2d, hypervolume_3d, knee, non_dominated,
+    Archive, dominates, hypervolume_2d, hypervolume_3d, hypervolume_contributions, knee,
+    non_dominated,
 };
 use knockopt::optimize::search::{Costs, Pick, SearchOptions, optimize, pick};
 use knockopt::optimize::subproblem::{ChebyshevCone, Quadratic, QuadraticTerm, fit_quadratic};
@@ -69,6 +70,27 @@ proptest! {
         let front: Vec<[f64; 3]> = non_dominated(&p).into_iter().map(|i| p[i]).collect();
         prop_assert!((hypervolume_3d(&front, r) - hv).abs() < 1e-12);
     }
+}
+
+#[test]
+fn hypervolume_contributions_hand_computed() {
+    // Against (1, 1, 1): A = (0, 0.5, 0) and B = (0.5, 0, 0) each dominate 0.5, their
+    // boxes overlap in [0.5, 1] x [0.5, 1] x [0, 1] = 0.25, so each has 0.25 of its own;
+    // C = (0.2, 0.2, 0.5) adds [0.2, 0.5] x [0.2, 0.5] x [0.5, 1] = 0.045 that neither
+    // covers, and takes [0.2, 0.5] x [0.5, 1] x [0.5, 1] = 0.075 from A's own share (and
+    // the mirror image from B's): 0.175 each; D = (0.6, 0.6, 0.6), dominated by C, adds
+    // nothing.
+    let pts = [
+        [0.0, 0.5, 0.0],
+        [0.5, 0.0, 0.0],
+        [0.2, 0.2, 0.5],
+        [0.6, 0.6, 0.6],
+    ];
+    let c = hypervolume_contributions(&pts, [1.0; 3]);
+    for (got, want) in c.iter().zip([0.175, 0.175, 0.045, 0.0]) {
+        assert!((got - want).abs() < 1e-12, "{c:?}");
+    }
+    assert!(hypervolume_contributions(&[], [1.0; 3]).is_empty());
 }
 
 #[test]

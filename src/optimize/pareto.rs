@@ -127,6 +127,27 @@ pub fn hypervolume_3d(pts: &[[f64; 3]], r: [f64; 3]) -> f64 {
     hv
 }
 
+/// Each point's exclusive contribution to the 3-D hypervolume of `pts` against `r`: the
+/// volume lost when it alone is removed (0, up to rounding, for a dominated or duplicated
+/// point, or one outside the reference box). One [`hypervolume_3d`] per point, in parallel
+/// (O(n^3 log n)); the result does not depend on the thread count.
+pub fn hypervolume_contributions(pts: &[[f64; 3]], r: [f64; 3]) -> Vec<f64> {
+    use rayon::prelude::*;
+    let all = hypervolume_3d(pts, r);
+    (0..pts.len())
+        .into_par_iter()
+        .map(|k| {
+            let rest: Vec<[f64; 3]> = pts
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != k)
+                .map(|(_, p)| *p)
+                .collect();
+            all - hypervolume_3d(&rest, r)
+        })
+        .collect()
+}
+
 /// The knee of a front: the member closest (Euclidean) to the ideal point after scaling each
 /// objective to [0, 1] over the front. Returns its index.
 pub fn knee(pts: &[[f64; 3]]) -> Option<usize> {

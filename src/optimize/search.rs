@@ -3,7 +3,8 @@
 //! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel cone programs (the
 //! Chebyshev scalarisation of local quadratic models and the exact energy, in a trust
 //! region governed by the actual/predicted improvement), and a neighbourhood refinement of
-//! the front. Every batch is
+//! the front, its members taken by their exclusive (log-ISE) hypervolume contribution,
+//! largest first. Every batch is
 //! evaluated in parallel; the result depends only on the inputs and the seed.
 //!
 //! Each round phase can be switched off (`[optimize] phases`, [`SearchPhase`]): the rounds
@@ -29,7 +30,9 @@ use crate::optimize::objective::{
     AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, RelaxedProblem, Status, from_box,
     key,
 };
-use crate::optimize::pareto::{hypervolume_3d, knee, log_ise_hypervolume, non_dominated};
+use crate::optimize::pareto::{
+    hypervolume_3d, hypervolume_contributions, knee, log_ise_hypervolume, non_dominated,
+};
 use crate::optimize::subproblem::{ChebyshevCone, ExpTerm, QuadraticTerm, fit_quadratic};
 use crate::problem::{KnockerSetting, SearchPhase};
 
@@ -413,6 +416,23 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
+/// `front` (indices into the evaluations) ordered by each member's exclusive log-ISE
+/// hypervolume contribution against `r` ([`hypervolume_contributions`]), largest first
+/// (ties by index).
+fn by_contribution(d: &Driver, front: Vec<usize>, r: [f64; 3]) -> Vec<usize> {
+    let pts: Vec<[f64; 3]> = front
+        .iter()
+        .map(|&i| {
+            let f = d.order[i].objectives().unwrap_or([1.0, r[1], r[2]]);
+            [f[0].max(1e-300).ln(), f[1], f[2]]
+        })
+        .collect();
+    let c = hypervolume_contributions(&pts, [r[0].ln(), r[1], r[2]]);
+    let mut c: Vec<(f64, usize)> = c.into_iter().zip(front).collect();
+    c.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    c.into_iter().map(|x| x.1).collect()
+}
+
 fn neighbours(e: &Evaluation, oc: &crate::optimize::OptimizeConfig) -> Vec<KnockerSetting> {
     let s = e.setting;
     let mut v = vec![
@@ -622,12 +642,16 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
             break;
         }
 
-        // (d) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member.
+        // (d) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member, the
+        // members taken in the order of their hypervolume contribution.
         let front = if oc.runs(SearchPhase::Refine) {
             d.front()
         } else {
             Vec::new()
         };
+        // Largest exclusive hypervolume contribution first: the cap below keeps the
+        // neighbourhoods of the members that carry the front, wherever they sit on it.
+        let front = by_contribution(&d, front, r);
         let mut cand = Vec::new();
         for &i in &front {
             cand.extend(neighbours(&d.order[i], oc));
