@@ -8,7 +8,7 @@
 //! box's largest energy)`. The reference front: every (tau, hk) pair of the box x 200
 //! log-spaced amplitudes, evaluated on the training seeds, its front re-simulated likewise.
 //!
-//! `cargo run --release --example search_ablation` (about 6 minutes on 2 cores; `-- --quick`
+//! `cargo run --release --example search_ablation` (about 2 minutes on 2 cores; `-- --quick`
 //! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only;
 //! environment `SEED0` and `FRESH0` move the optimiser seeds and the fresh noise seeds, for a
 //! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`).
