@@ -252,3 +252,36 @@ fn demo_runs_end_to_end_and_writes_its_report() {
         page["recommended"]
     );
 }
+
+/// The demo's check on the true loop measures what the prediction measured: scored from the
+/// built loop's settling point after switch-on (problem.toml's `settle`), not the true
+/// file's own, which counted another 49.5 s of the switch-on transient and made the pick look
+/// 53 % worse than predicted. Scored alike, the true loop is within 25 % of the prediction
+/// (measured: +1 %), and the built loop at the estimated band alone within 25 % of the true
+/// loop on both figures (measured: +4 % and 0 %).
+#[test]
+fn the_demo_checks_the_true_loop_on_the_window_the_prediction_was_scored_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = knockopt::tune::demo::run(&knockopt::tune::DemoSettings {
+        out: dir.path().join("demo"),
+        ..Default::default()
+    })
+    .unwrap();
+    let c = demo.check.expect("the demo recommends a setting");
+    let built =
+        knockopt::problem::ProblemFile::read(&dir.path().join("demo/problem.toml")).unwrap();
+    assert_eq!(c.settle_seconds, built.timing.settle, "{c:?}");
+    assert!(
+        (c.ise_ratio / c.predicted_ise_ratio - 1.0).abs() <= 0.25,
+        "true {} against predicted {}",
+        c.ise_ratio,
+        c.predicted_ise_ratio
+    );
+    let (ise, rev) = c.model_at_band.expect("the built loop");
+    assert!(
+        (c.ise_ratio / ise - 1.0).abs() <= 0.25 && (c.reversals_per_hour / rev - 1.0).abs() <= 0.25,
+        "true {} at {}/h against the built loop's {ise} at {rev}/h",
+        c.ise_ratio,
+        c.reversals_per_hour
+    );
+}

@@ -6,8 +6,11 @@
 //! 2. [`crate::tune::run`] on that CSV: estimate the band, identify the process, build the
 //!    loop, optimise, validate, write the report.
 //! 3. The recommendation re-simulated on the true loop, on the same hold-out seeds as the
-//!    prediction (the gap is model error: estimated band, FOPTD fit, identified PI) and on
-//!    the true loop's own single seed (the further gap is the noise of one window).
+//!    prediction and scored from the same point after switch-on over the same length; beside
+//!    it the built loop at the estimated band alone (the prediction pools its band
+//!    scenarios, the true loop has one band; what is left between the two is model error:
+//!    estimated band and noise, FOPTD fit, identified PI); and the true loop's own single
+//!    seed (the further gap is the noise of one window).
 
 use std::path::{Path, PathBuf};
 
@@ -91,6 +94,13 @@ pub struct TrueLoopCheck {
     pub reversals_per_hour: f64,
     /// The prediction's figure.
     pub predicted_reversals_per_hour: f64,
+    /// Seconds from the knocker's switch-on to the first scored sample, the prediction's
+    /// (the switch-on transient counts the same in both).
+    pub settle_seconds: f64,
+    /// The built loop at the estimated band alone (the prediction pools its band
+    /// scenarios), same seeds and window: pooled ISE ratio and mean reversals per hour.
+    /// None when the tuning built no loop.
+    pub model_at_band: Option<(f64, f64)>,
     /// The true loop's own seed.
     pub own_seed: u64,
     /// Its scored window (hours).
@@ -163,30 +173,60 @@ pub fn true_loop_check(t: &Tuned) -> Result<Option<TrueLoopCheck>, DemoError> {
         tau: p.tau_samples,
         hk: p.hk_samples,
     };
-    if let Some(n) = t.window_samples {
-        tw.timing.n_steps = tw.timing.k_score + n;
-    }
-    let (mut ik, mut ib, mut rev) = (0.0, 0.0, 0.0);
-    for &seed in &t.holdout_seeds {
-        let c = evaluate(&tw, &Exogenous::new(&tw, seed), Some(s))?;
-        ik += c.knocker.ise;
-        ib += c.baseline.ise;
-        rev += c.knocker.reversals_per_hour;
-    }
-    let n = t.holdout_seeds.len().max(1) as f64;
+    // Scored as the prediction was: from the same point after switch-on (the true file's
+    // own settling time would count another stretch of the switch-on transient, which at an
+    // ISE ratio near 0.01 is a large share of the knocker's ISE), over the same length.
+    let window = |c: &mut LoopConfig| {
+        if let Some(k) = t.settle_samples {
+            c.timing.k_score = c.timing.k_on + k;
+        }
+        if let Some(n) = t.window_samples {
+            c.timing.n_steps = c.timing.k_score + n;
+        }
+    };
+    window(&mut tw);
+    let pooled = |c: &LoopConfig| -> Result<(f64, f64), DemoError> {
+        let (mut ik, mut ib, mut rev) = (0.0, 0.0, 0.0);
+        for &seed in &t.holdout_seeds {
+            let r = evaluate(c, &Exogenous::new(c, seed), Some(s))?;
+            ik += r.knocker.ise;
+            ib += r.baseline.ise;
+            rev += r.knocker.reversals_per_hour;
+        }
+        Ok((ik / ib, rev / t.holdout_seeds.len().max(1) as f64))
+    };
+    let (ise_ratio, reversals_per_hour) = pooled(&tw)?;
+    let model_at_band = match &t.model {
+        Some(m) => {
+            let mut m = m.clone();
+            window(&mut m);
+            Some(pooled(&m)?)
+        }
+        None => None,
+    };
     let one = evaluate(&tw, &Exogenous::new(&tw, tw.seed), Some(s))?;
     Ok(Some(TrueLoopCheck {
         role: p.role.to_string(),
         seeds: t.holdout_seeds.len(),
-        ise_ratio: ik / ib,
+        ise_ratio,
         predicted_ise_ratio: p.ise_ratio,
-        reversals_per_hour: rev / n,
+        reversals_per_hour,
         predicted_reversals_per_hour: p.reversals_per_hour,
+        settle_seconds: (tw.timing.k_score - tw.timing.k_on) as f64
+            * tw.timing.h
+            * tw.timing.time_unit.seconds(),
+        model_at_band,
         own_seed: tw.seed,
         own_window_hours: one.knocker.window_hours,
         own_ise_ratio: one.ise_ratio,
         own_reversals_per_hour: one.knocker.reversals_per_hour,
     }))
+}
+
+/// `r - 1` in whole per cent with its sign (`+0` for a change that rounds to none).
+fn pct(r: f64) -> String {
+    let p = (100.0 * (r - 1.0)).round();
+    format!("{:+.0}", if p == 0.0 { 0.0 } else { p })
 }
 
 impl std::fmt::Display for Demo {
@@ -202,24 +242,33 @@ impl std::fmt::Display for Demo {
         if let Some(c) = &self.check {
             writeln!(
                 f,
-                "\ncheck on the true loop (problems/level-d6.toml), on the {} hold-out seeds of the prediction: the {} gives ISE_knocker/ISE_PI = {:.4} (predicted {:.4}: model error {:+.0} %) at {:.0} reversals/h (predicted {:.0}: {:+.0} %)",
+                "\ncheck on the true loop (problems/level-d6.toml), on the {} hold-out seeds of the prediction, scored as it was (from {} s after switch-on): the {} gives ISE_knocker/ISE_PI = {:.4} (predicted {:.4}: {} %) at {:.0} reversals/h (predicted {:.0}: {} %)",
                 c.seeds,
+                c.settle_seconds,
                 c.role,
                 c.ise_ratio,
                 c.predicted_ise_ratio,
-                100.0 * (c.ise_ratio / c.predicted_ise_ratio - 1.0),
+                pct(c.ise_ratio / c.predicted_ise_ratio),
                 c.reversals_per_hour,
                 c.predicted_reversals_per_hour,
-                100.0 * (c.reversals_per_hour / c.predicted_reversals_per_hour - 1.0)
+                pct(c.reversals_per_hour / c.predicted_reversals_per_hour)
             )?;
+            if let Some((ise, rev)) = c.model_at_band {
+                writeln!(
+                    f,
+                    "  the built loop at the estimated band alone (the prediction pools its band scenarios; the true loop has one band), same seeds: {ise:.4} at {rev:.0} reversals/h; the true loop against it, {} % and {} %, is the built loop's error (estimated band and noise, fitted process, identified PI)",
+                    pct(c.ise_ratio / ise),
+                    pct(c.reversals_per_hour / rev)
+                )?;
+            }
             writeln!(
                 f,
-                "  on the true loop's own seed {} alone (one {:.2} h window): {:.4} at {:.0} reversals/h (noise of one window: {:+.0} % on the ISE ratio against the {}-seed figure)",
+                "  on the true loop's own seed {} alone (one {:.2} h window): {:.4} at {:.0} reversals/h (noise of one window: {} % on the ISE ratio against the {}-seed figure)",
                 c.own_seed,
                 c.own_window_hours,
                 c.own_ise_ratio,
                 c.own_reversals_per_hour,
-                100.0 * (c.own_ise_ratio / c.ise_ratio - 1.0),
+                pct(c.own_ise_ratio / c.ise_ratio),
                 c.seeds
             )?;
         }

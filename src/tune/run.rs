@@ -19,7 +19,7 @@ use crate::optimize::search::Costs;
 use crate::optimize::validate::Candidate;
 use crate::output::plot::{self, Format};
 use crate::output::{write_atomic, write_json};
-use crate::problem::Action;
+use crate::problem::{Action, LoopConfig};
 
 /// Default of [`TuneSettings::budget`].
 pub const DEFAULT_BUDGET: usize = 300;
@@ -176,6 +176,12 @@ pub struct Tuned {
     pub holdout_seeds: Vec<u64>,
     /// Scored samples of the optimiser's window (None: no optimisation).
     pub window_samples: Option<usize>,
+    /// Samples from the knocker's switch-on to the first scored one in the built loop (None:
+    /// no optimisation): a check elsewhere scores from the same point after switch-on.
+    pub settle_samples: Option<usize>,
+    /// The loop built from the data (the estimated band, the fitted process, the identified
+    /// PI, the problem's own window), as optimised (None: no optimisation).
+    pub model: Option<LoopConfig>,
     /// What the recommendation rests on: "validated ...", "heuristic only: ..." or
     /// "none: ...".
     pub basis: String,
@@ -245,6 +251,8 @@ pub fn run(s: &TuneSettings) -> Result<Tuned, TuneError> {
         dir: dir.clone(),
         holdout_seeds: Vec::new(),
         window_samples: None,
+        settle_samples: None,
+        model: None,
         basis,
         account,
         truncated_from,
@@ -460,6 +468,8 @@ Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %,
         dir: dir.clone(),
         holdout_seeds: r.optimizer.holdout_seeds.clone(),
         window_samples: Some(r.window.samples),
+        settle_samples: Some(cfg.timing.k_score - cfg.timing.k_on),
+        model: Some(cfg.clone()),
         basis,
         account,
         truncated_from,
