@@ -278,6 +278,17 @@ fn the_demo_checks_the_true_loop_on_the_window_the_prediction_was_scored_on() {
         c.predicted_ise_ratio
     );
     let (ise, rev) = c.model_at_band.expect("the built loop");
+    // The pick's figures per band scenario come from the optimiser's scenarios; at band x1
+    // they are the built loop at the estimated band, which the check simulates on its own.
+    let pick = demo.tuned.pick.as_ref().unwrap();
+    let scales: Vec<f64> = pick.by_band.iter().map(|b| b.band_scale).collect();
+    assert_eq!(scales, [0.8, 1.0, 1.2], "{pick:?}");
+    let at1 = &pick.by_band[1];
+    assert!(
+        (at1.ise_ratio / ise - 1.0).abs() < 1e-9
+            && (at1.reversals_per_hour / rev - 1.0).abs() < 1e-9,
+        "{at1:?} against {ise} at {rev}/h"
+    );
     assert!(
         (c.ise_ratio / ise - 1.0).abs() <= 0.25 && (c.reversals_per_hour / rev - 1.0).abs() <= 0.25,
         "true {} at {}/h against the built loop's {ise} at {rev}/h",

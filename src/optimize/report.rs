@@ -309,6 +309,31 @@ impl fmt::Display for OptimizeRun {
                 x.training.reversals_per_hour,
             )
         };
+        // What the reported figures average over: the setting at each band scenario.
+        let by_band = |f: &mut fmt::Formatter<'_>, k: usize| -> fmt::Result {
+            let fig = self.reported(k);
+            if fig.by_variant.is_empty() {
+                return Ok(());
+            }
+            let parts: Vec<String> = fig
+                .by_variant
+                .iter()
+                .map(|b| {
+                    format!(
+                        "band x{}{}: {:.4} at {:.0}/h",
+                        fmt_num(b.band_scale),
+                        if b.asymmetric { " asymmetric" } else { "" },
+                        b.ise_ratio,
+                        b.reversals_per_hour
+                    )
+                })
+                .collect();
+            writeln!(
+                f,
+                "  by band scenario, same seeds (the figures above pool them): {}",
+                parts.join("; ")
+            )
+        };
         let c = &self.costs;
         match self.pick {
             Some(k) => {
@@ -322,6 +347,7 @@ impl fmt::Display for OptimizeRun {
                     )?;
                 }
                 writeln!(f)?;
+                by_band(f, k)?;
             }
             None => writeln!(
                 f,
@@ -331,6 +357,7 @@ impl fmt::Display for OptimizeRun {
         if let Some(k) = v.knee {
             line(f, "knee", k)?;
             writeln!(f)?;
+            by_band(f, k)?;
         }
         writeln!(
             f,

@@ -58,6 +58,23 @@ pub struct Figures {
     pub energy: f64,
     /// Feasibility on the validation scenarios.
     pub status: Status,
+    /// The same figures per loop variant (band scale, asymmetric), in the order of the
+    /// scenarios: what the setting gives if the band is that one. Empty when the scenarios
+    /// hold one variant or a scenario failed.
+    pub by_variant: Vec<VariantFigures>,
+}
+
+/// A setting's figures on the scenarios of one loop variant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VariantFigures {
+    /// Band scale factor of the variant.
+    pub band_scale: f64,
+    /// Whether it is the asymmetric variant.
+    pub asymmetric: bool,
+    /// Pooled `ISE_knocker / ISE_PI` over its scenarios.
+    pub ise_ratio: f64,
+    /// Mean stem reversals per hour over its scenarios.
+    pub reversals_per_hour: f64,
 }
 
 impl Figures {
@@ -249,7 +266,39 @@ pub fn figures(
             reversal_events: 0,
             energy: e.energy,
             status: e.status,
+            by_variant: Vec::new(),
         };
+    }
+    let mut by_variant: Vec<VariantFigures> = Vec::new();
+    let mut sums: Vec<(f64, f64, f64, usize)> = Vec::new();
+    for (x, sc) in ok.iter().zip(&ev.scenarios) {
+        let i = match by_variant
+            .iter()
+            .position(|v| v.band_scale == sc.band_scale && v.asymmetric == sc.asymmetric)
+        {
+            Some(i) => i,
+            None => {
+                by_variant.push(VariantFigures {
+                    band_scale: sc.band_scale,
+                    asymmetric: sc.asymmetric,
+                    ise_ratio: 0.0,
+                    reversals_per_hour: 0.0,
+                });
+                sums.push((0.0, 0.0, 0.0, 0));
+                by_variant.len() - 1
+            }
+        };
+        sums[i].0 += x.0.ise;
+        sums[i].1 += sc.baseline.ise;
+        sums[i].2 += x.0.reversals_per_hour;
+        sums[i].3 += 1;
+    }
+    for (v, (ik, ib, r, n)) in by_variant.iter_mut().zip(&sums) {
+        v.ise_ratio = crate::metrics::ratio(*ik, *ib);
+        v.reversals_per_hour = r / *n as f64;
+    }
+    if by_variant.len() < 2 {
+        by_variant.clear();
     }
     let ise: Vec<f64> = ok.iter().map(|x| x.1).collect();
     let rev: Vec<f64> = ok.iter().map(|x| x.0.reversals_per_hour).collect();
@@ -267,6 +316,7 @@ pub fn figures(
         reversal_events: ok.iter().map(|x| x.0.reversals).sum(),
         energy: e.energy,
         status: e.status,
+        by_variant,
     }
 }
 

@@ -16,7 +16,7 @@ use crate::estimate::workflow::{DataSettings, describe};
 use crate::fmt::fmt_num;
 use crate::optimize::run::{OptimizeSettings, Rule, run as run_optimizer};
 use crate::optimize::search::Costs;
-use crate::optimize::validate::Candidate;
+use crate::optimize::validate::{Candidate, VariantFigures};
 use crate::output::plot::{self, Format};
 use crate::output::{write_atomic, write_json};
 use crate::problem::{Action, LoopConfig};
@@ -123,6 +123,9 @@ pub struct Setting {
     pub training_ise_ratio: f64,
     /// Whether it is on the validated front.
     pub confirmed: bool,
+    /// The hold-out figures per band scenario (the figures above pool them): what the
+    /// setting gives if the band is the estimate times that scale.
+    pub by_band: Vec<VariantFigures>,
 }
 
 fn setting(role: &'static str, c: &Candidate) -> Setting {
@@ -138,6 +141,7 @@ fn setting(role: &'static str, c: &Candidate) -> Setting {
         reversals_per_hour_p10_p90: [v.reversals_per_hour.p10, v.reversals_per_hour.p90],
         training_ise_ratio: c.training.ise_ratio,
         confirmed: c.confirmed,
+        by_band: v.by_variant.clone(),
     }
 }
 
@@ -298,6 +302,7 @@ pub fn run(s: &TuneSettings) -> Result<Tuned, TuneError> {
                 reversals_per_hour_p10_p90: [f64::NAN; 2],
                 training_ise_ratio: f64::NAN,
                 confirmed: false,
+                by_band: Vec::new(),
             };
             let _ = writeln!(
                 account,
@@ -532,6 +537,31 @@ fn report_md(
     ));
     if pick_off {
         s.push_str("At the given costs no setting on the front is cheaper than leaving the knocker off.\n\n");
+    }
+    // The table pools the band scenarios; what each setting gives at each band.
+    let banded: Vec<&Setting> = settings.iter().filter(|x| !x.by_band.is_empty()).collect();
+    if let Some(first) = banded.first() {
+        s.push_str("By band scenario (hold-out seeds; ISE ratio, reversals/h): what a setting gives if the band is the estimate times the scale.\n\n| setting |");
+        for b in &first.by_band {
+            s.push_str(&format!(
+                " band x{}{} |",
+                fmt_num(b.band_scale),
+                if b.asymmetric { " asymmetric" } else { "" }
+            ));
+        }
+        s.push_str(&format!("\n|---|{}\n", "---|".repeat(first.by_band.len())));
+        for x in banded {
+            s.push_str(&format!("| {} |", x.role));
+            for b in &x.by_band {
+                s.push_str(&format!(
+                    " {}, {} |",
+                    fmt_num(b.ise_ratio),
+                    fmt_num(b.reversals_per_hour)
+                ));
+            }
+            s.push('\n');
+        }
+        s.push('\n');
     }
     s.push_str("Predictions are simulated on the model below: searched on the training noise seeds, knee and pick chosen on validation seeds the search never saw, and every figure in this table re-simulated on hold-out seeds that neither saw (ISE ratio pooled over the seeds, mean reversal rate, 10th-90th percentiles of the per-seed figures). They are only as good as the model.\n\n");
     s.push_str("## Assumptions\n\n");
