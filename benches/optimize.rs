@@ -21,6 +21,7 @@ fn bench(c: &mut Criterion) {
                 per_1000_reversals: 0.5,
                 variability_per_hour: Some(10.0),
                 max_reversals_per_hour: None,
+                worst_band: false,
             },
             ..OptimizeSettings::default()
         };

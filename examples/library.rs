@@ -42,6 +42,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             per_1000_reversals: 0.5,
             variability_per_hour: Some(10.0),
             max_reversals_per_hour: None,
+            worst_band: false,
         },
         out: out.join("tune"),
         ..TuneSettings::new(&data.file)

@@ -43,6 +43,7 @@ fn main() {
                 per_1000_reversals: 0.5,
                 variability_per_hour: Some(10.0),
                 max_reversals_per_hour: None,
+                worst_band: false,
             },
             source: path.display().to_string(),
             ..OptimizeSettings::default()

@@ -440,6 +440,7 @@ fn cost_weighted_pick_follows_the_costs() {
             per_1000_reversals: 0.0,
             variability_per_hour: Some(100.0),
             max_reversals_per_hour: None,
+            worst_band: false,
         },
     );
     let best = r.front[0];
@@ -451,6 +452,7 @@ fn cost_weighted_pick_follows_the_costs() {
             per_1000_reversals: 10.0,
             variability_per_hour: Some(0.0),
             max_reversals_per_hour: None,
+            worst_band: false,
         },
     );
     let least = r
@@ -472,6 +474,7 @@ fn cost_weighted_pick_follows_the_costs() {
             per_1000_reversals: 0.0,
             variability_per_hour: None,
             max_reversals_per_hour: Some(0.0),
+            worst_band: false,
         },
     );
     assert_eq!(p, Pick::Off);
@@ -483,6 +486,7 @@ fn cost_weighted_pick_follows_the_costs() {
             per_1000_reversals: 0.0,
             variability_per_hour: None,
             max_reversals_per_hour: Some(b),
+            worst_band: false,
         },
     );
     if let Pick::Knocker(i) = p {

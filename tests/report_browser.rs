@@ -325,6 +325,7 @@ fn front_report_shows_the_run_and_moves_the_pick_as_the_library_does() {
         per_1000_reversals: 0.5,
         variability_per_hour: Some(10.0),
         max_reversals_per_hour: None,
+        worst_band: false,
     };
     let r = run(
         &cfg,
@@ -378,6 +379,7 @@ fn front_report_shows_the_run_and_moves_the_pick_as_the_library_does() {
             per_1000_reversals: per1000.parse().unwrap(),
             variability_per_hour: Some(value.parse().unwrap()),
             max_reversals_per_hour: None,
+            worst_band: false,
         };
         let lib = validate::pick(&r.validation, &c);
         seen_off |= lib.is_none();

@@ -68,6 +68,7 @@ fn tune_recovers_band_and_controller_and_its_pick_helps_the_true_loop() {
             per_1000_reversals: 0.5,
             variability_per_hour: Some(10.0),
             max_reversals_per_hour: None,
+            worst_band: false,
         },
         out: out_dir.clone(),
         ..TuneSettings::new(&csv)
@@ -294,5 +295,64 @@ fn the_demo_checks_the_true_loop_on_the_window_the_prediction_was_scored_on() {
         "true {} at {}/h against the built loop's {ise} at {rev}/h",
         c.ise_ratio,
         c.reversals_per_hour
+    );
+}
+
+/// `Costs::worst_band` (`--worst-band`): the pick is the validated front member whose
+/// costliest band scenario is cheapest (checked here against every member, from
+/// result.json), and on the demo's loop, where the pooled pick trades 556 reversals/h at the
+/// estimated band against 106/h at 1.2 times it, the worst-band pick costs less on the true
+/// loop (measured: 0.0108 at 86/h, 0.151/h, against 0.0111 at 554/h, 0.388/h).
+#[test]
+fn the_worst_band_pick_is_cheapest_at_its_costliest_band_and_does_better_on_the_demo_loop() {
+    use knockopt::tune::demo::{DemoSettings, plant_data, true_loop_check};
+    let dir = tempfile::tempdir().unwrap();
+    let demo = DemoSettings {
+        out: dir.path().join("demo"),
+        ..Default::default()
+    };
+    let csv = plant_data(&demo).unwrap();
+    let pooled = knockopt::tune::run(&demo.tune_settings(&csv)).unwrap();
+    let mut s = demo.tune_settings(&csv);
+    s.costs.worst_band = true;
+    s.out = dir.path().join("worst");
+    let worst = knockopt::tune::run(&s).unwrap();
+    let cost = |ise: f64, rev: f64| 10.0 * ise + 0.5 * rev / 1000.0;
+    let r = json(&dir.path().join("worst/result.json"));
+    let v = &r["validation"];
+    let at_worst = |k: usize| {
+        v["candidates"][k]["validation"]["by_variant"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| {
+                cost(
+                    b["ise_ratio"].as_f64().unwrap(),
+                    b["reversals_per_hour"].as_f64().unwrap(),
+                )
+            })
+            .fold(f64::MIN, f64::max)
+    };
+    let pick = r["pick"].as_u64().expect("a pick") as usize;
+    for k in v["front"].as_array().unwrap() {
+        let k = k.as_u64().unwrap() as usize;
+        assert!(
+            at_worst(pick) <= at_worst(k),
+            "member {k}: {} < the pick's {}",
+            at_worst(k),
+            at_worst(pick)
+        );
+    }
+    let (p, w) = (
+        true_loop_check(&pooled).unwrap().unwrap(),
+        true_loop_check(&worst).unwrap().unwrap(),
+    );
+    assert!(
+        cost(w.ise_ratio, w.reversals_per_hour) < cost(p.ise_ratio, p.reversals_per_hour),
+        "worst band {} at {}/h against pooled {} at {}/h",
+        w.ise_ratio,
+        w.reversals_per_hour,
+        p.ise_ratio,
+        p.reversals_per_hour
     );
 }

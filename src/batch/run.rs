@@ -756,11 +756,13 @@ fn previous(file: &Path, job: Option<&DataJob>, dir: &Path, options: &str) -> Pr
 /// results, and are left out.
 fn options_key(a: &BatchSettings) -> String {
     format!(
-        "knockopt {}; budget {:?}; variability cost {:?}; cost per 1000 reversals {:?}; time limit {:?}; plot format {:?}",
+        "knockopt {}; budget {:?}; variability cost {:?}; cost per 1000 reversals {:?}; reversal budget {:?}; worst band {}; time limit {:?}; plot format {:?}",
         env!("CARGO_PKG_VERSION"),
         a.budget,
         a.costs.variability_per_hour,
         a.costs.per_1000_reversals,
+        a.costs.max_reversals_per_hour,
+        a.costs.worst_band,
         a.time_limit,
         a.format
     )

@@ -84,6 +84,10 @@ pub struct CostArgs {
     /// Instead of costs: pick the best ISE ratio within this reversal rate (per hour).
     #[arg(long)]
     pub reversal_budget: Option<f64>,
+    /// Judge each setting at its costliest band scenario, not on the figures pooled over
+    /// the band scenarios (only differs where the scenarios hold more than one band).
+    #[arg(long)]
+    pub worst_band: bool,
 }
 
 impl CostArgs {
@@ -93,6 +97,7 @@ impl CostArgs {
             per_1000_reversals: self.cost_per_1000_reversals,
             variability_per_hour: self.variability_cost,
             max_reversals_per_hour: self.reversal_budget,
+            worst_band: self.worst_band,
         }
     }
 }

@@ -160,6 +160,7 @@ struct Costs {
     variability_per_hour: Option<f64>,
     per_1000_reversals: f64,
     max_reversals_per_hour: Option<f64>,
+    worst_band: bool,
 }
 
 #[derive(Serialize)]
@@ -235,6 +236,7 @@ pub(crate) fn write(
             variability_per_hour: r.costs.variability_per_hour,
             per_1000_reversals: r.costs.per_1000_reversals,
             max_reversals_per_hour: r.costs.max_reversals_per_hour,
+            worst_band: r.costs.worst_band,
         },
         pick: r.pick,
         recommended: r.recommended(),

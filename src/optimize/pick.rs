@@ -26,6 +26,12 @@ pub struct Costs {
     pub variability_per_hour: Option<f64>,
     /// Alternatively a budget: the best ISE ratio with at most this many reversals per hour.
     pub max_reversals_per_hour: Option<f64>,
+    /// Judge each validated setting at its costliest band scenario rather than on the
+    /// figures pooled over the scenarios (with a budget: its largest reversal rate and its
+    /// largest ISE ratio over the band scenarios): a pick that holds whichever of the
+    /// scenarios' bands the valve has. Only differs where the scenarios hold more than one
+    /// band (`[optimize] band_scale`, tune's band spread). Default false (pooled).
+    pub worst_band: bool,
 }
 
 impl Costs {

@@ -341,8 +341,13 @@ impl fmt::Display for OptimizeRun {
                 if c.max_reversals_per_hour.is_none() {
                     write!(
                         f,
-                        "; cost {:.4}/h (knocker off {:.4}/h)",
+                        "; cost {:.4}/h{} (knocker off {:.4}/h)",
                         self.hourly_cost(k),
+                        if c.worst_band && !self.reported(k).by_variant.is_empty() {
+                            " at its costliest band scenario"
+                        } else {
+                            ""
+                        },
                         c.hourly(v.baseline_reversals_per_hour, 1.0)
                     )?;
                 }
@@ -365,7 +370,15 @@ impl fmt::Display for OptimizeRun {
             seeds_text(&v.holdout_seeds)
         )?;
         match self.rule {
-            Rule::CostWeightedPick => writeln!(f, "recommended: the cost-weighted pick")?,
+            Rule::CostWeightedPick => writeln!(
+                f,
+                "recommended: the cost-weighted pick{}",
+                if c.worst_band {
+                    " (each setting judged at its costliest band scenario)"
+                } else {
+                    ""
+                }
+            )?,
             Rule::Knee => writeln!(
                 f,
                 "recommended: the knee (no value of quality given: Costs::variability_per_hour or max_reversals_per_hour, --variability-cost or --reversal-budget on the command line; give it to trade quality against wear)"

@@ -46,6 +46,7 @@ impl Default for OptimizeSettings {
                 per_1000_reversals: 0.0,
                 variability_per_hour: None,
                 max_reversals_per_hour: None,
+                worst_band: false,
             },
             time_limit: None,
             layers: validate::DEFAULT_LAYERS,

@@ -468,7 +468,25 @@ pub fn validate(
 
 /// Hourly cost of validation figures under `c`.
 pub(crate) fn hourly_cost(f: &Figures, c: &Costs) -> f64 {
+    if c.worst_band && !f.by_variant.is_empty() {
+        return f
+            .by_variant
+            .iter()
+            .map(|b| c.hourly(b.reversals_per_hour, b.ise_ratio))
+            .fold(f64::MIN, f64::max);
+    }
     c.hourly(f.reversals_per_hour.mean, f.ise_ratio.mean)
+}
+
+/// The ISE ratio and the reversal rate a reversal budget judges `f` by: the pooled ones, or
+/// with [`Costs::worst_band`] the largest of each over the band scenarios.
+fn budget_figures(f: &Figures, c: &Costs) -> (f64, f64) {
+    if c.worst_band && !f.by_variant.is_empty() {
+        let max =
+            |g: fn(&VariantFigures) -> f64| f.by_variant.iter().map(g).fold(f64::MIN, f64::max);
+        return (max(|b| b.ise_ratio), max(|b| b.reversals_per_hour));
+    }
+    (f.ise_ratio.mean, f.reversals_per_hour.mean)
 }
 
 /// The cost-weighted pick on the validated front (a position in `v.candidates`), or None
@@ -480,12 +498,11 @@ pub fn pick(v: &Validation, c: &Costs) -> Option<usize> {
             .front
             .iter()
             .copied()
-            .filter(|&k| fig(k).reversals_per_hour.mean <= budget)
+            .filter(|&k| budget_figures(fig(k), c).1 <= budget)
             .min_by(|&a, &b| {
-                fig(a)
-                    .ise_ratio
-                    .mean
-                    .total_cmp(&fig(b).ise_ratio.mean)
+                budget_figures(fig(a), c)
+                    .0
+                    .total_cmp(&budget_figures(fig(b), c).0)
                     .then(a.cmp(&b))
             });
     }

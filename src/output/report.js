@@ -164,7 +164,8 @@
     const pickNote = h("div", { class: "note" }, cb,
       "The pick minimises value × ISE ratio + cost per 1,000 × reversals/h / 1000 over the validated front (validation means) and " +
       "recommends the knocker off when no setting is cheaper than the knocker-off loop (ratio 1 at its own reversal rate); the library's rule." +
-      (D.costs.max_reversals_per_hour !== null && D.costs.max_reversals_per_hour !== undefined ? ` The run itself used a reversal budget of ${D.costs.max_reversals_per_hour}/h instead.` : ""));
+      (D.costs.max_reversals_per_hour !== null && D.costs.max_reversals_per_hour !== undefined ? ` The run itself used a reversal budget of ${D.costs.max_reversals_per_hour}/h instead.` : "") +
+      (D.costs.worst_band ? " The run itself judged each setting at its costliest band scenario (worst_band); this live pick uses the means pooled over the scenarios." : ""));
     void pickNote;
 
     const row = h("div", { class: "row" }, root);

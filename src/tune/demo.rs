@@ -63,6 +63,7 @@ impl DemoSettings {
                 per_1000_reversals: 0.5,
                 variability_per_hour: Some(10.0),
                 max_reversals_per_hour: None,
+                worst_band: false,
             },
             budget: self.budget,
             out: self.out.clone(),

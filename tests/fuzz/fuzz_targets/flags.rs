@@ -83,6 +83,7 @@ fuzz_target!(|data: &[u8]| {
         per_1000_reversals: num(13).unwrap_or(0.0),
         variability_per_hour: num(14),
         max_reversals_per_hour: None,
+        worst_band: false,
     };
     if knockopt::optimize::run::check_costs(&costs).is_ok() {
         assert!(costs.per_1000_reversals.is_finite() && costs.per_1000_reversals >= 0.0);
