@@ -597,6 +597,8 @@ fn a_rerun_with_other_options_or_another_version_redoes_the_loops() {
         &["--budget", "41"][..],
         &["--time-limit", "100"],
         &["--format", "png"],
+        &["--worst-band"],
+        &["--reversal-budget", "500"],
     ] {
         let mut args = costs.to_vec();
         args.extend_from_slice(extra);
