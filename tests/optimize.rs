@@ -730,3 +730,68 @@ fn the_reference_enumeration_reports_the_gap_and_its_limits_are_checked() {
         assert!(e.contains("reference_amplitudes"), "{e}");
     }
 }
+
+/// With a reversal budget and `worst_band`, the validated pick keeps every band scenario
+/// within the budget and has the smallest worst-band ISE ratio of the front members that
+/// do; without `worst_band` a member whose pooled rate fits but whose worst band does not
+/// may be picked (it is, here: the pooled pick breaks the budget at some band).
+#[test]
+fn a_reversal_budget_with_worst_band_holds_at_every_band_scenario() {
+    use knockopt::optimize::run::{OptimizeSettings, run};
+    use knockopt::optimize::validate;
+    let cfg = knockopt::problem::load(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/level-d6.toml"),
+    )
+    .unwrap();
+    let s = OptimizeSettings {
+        overrides: RawOptimize {
+            band_scale: Some(vec![0.8, 1.0, 1.2]),
+            budget: Some(150),
+            ..RawOptimize::default()
+        },
+        ..OptimizeSettings::default()
+    };
+    let r = run(&cfg, &s).unwrap();
+    let v = &r.validation;
+    let budget = 300.0;
+    let c = Costs {
+        max_reversals_per_hour: Some(budget),
+        worst_band: true,
+        ..Costs::default()
+    };
+    let worst = |k: usize| {
+        let b = &v.candidates[k].validation.by_variant;
+        assert_eq!(b.len(), 3, "three band scenarios");
+        (
+            b.iter().map(|x| x.ise_ratio).fold(f64::MIN, f64::max),
+            b.iter()
+                .map(|x| x.reversals_per_hour)
+                .fold(f64::MIN, f64::max),
+        )
+    };
+    let k = validate::pick(v, &c).expect("a member within the budget at every band");
+    assert!(worst(k).1 <= budget, "{:?}", worst(k));
+    for &m in &v.front {
+        if worst(m).1 <= budget {
+            assert!(
+                worst(k).0 <= worst(m).0,
+                "member {m} {:?} beats the pick {:?}",
+                worst(m),
+                worst(k)
+            );
+        }
+    }
+    let pooled = validate::pick(
+        v,
+        &Costs {
+            worst_band: false,
+            ..c
+        },
+    )
+    .unwrap();
+    assert!(
+        worst(pooled).1 > budget,
+        "the pooled pick {:?} already holds at every band",
+        worst(pooled)
+    );
+}
