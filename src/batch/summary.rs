@@ -25,7 +25,8 @@ pub struct Row {
     pub ise_ratio: Option<f64>,
     /// Predicted reversals per hour.
     pub reversals_per_hour: Option<f64>,
-    /// Hourly cost under the batch's costs.
+    /// Hourly cost under the batch's costs (with `Costs::worst_band`, at the setting's
+    /// costliest band scenario, the figure the pick was chosen by).
     pub cost_per_hour: Option<f64>,
     /// Knocker-off reversals per hour.
     pub off_reversals_per_hour: Option<f64>,
