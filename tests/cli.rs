@@ -225,27 +225,36 @@ fn optimize_rejects_bad_bounds() {
     assert!(e.contains("optimize.a_max") && e.contains("empty"), "{e}");
 }
 
-#[test]
-fn optimize_scenarios_spec() {
+/// `knockopt optimize problems/FILE ARGS --out (a temporary directory)`, which must
+/// succeed: its standard output.
+fn optimize_ok(file: &str, args: &[&str]) -> String {
     let d = tempfile::tempdir().unwrap();
     let o = knockopt()
         .arg("optimize")
-        .arg(problem_path("level-d4.toml"))
-        .args([
-            "--budget",
-            "20",
-            "--scenarios",
-            "seeds=0..2;band=0.8,1.2;asymmetric",
-        ])
+        .arg(problem_path(file))
+        .args(args)
         .arg("--out")
         .arg(d.path())
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+#[test]
+fn optimize_scenarios_spec() {
+    let s = optimize_ok(
+        "level-d4.toml",
+        &[
+            "--budget",
+            "20",
+            "--scenarios",
+            "seeds=0..2;band=0.8,1.2;asymmetric",
+        ],
+    );
     assert!(
-        String::from_utf8(o.stdout)
-            .unwrap()
-            .contains("on 6 training scenario(s), validated on 48")
+        s.contains("on 6 training scenario(s), validated on 48"),
+        "{s}"
     );
     let o = knockopt()
         .arg("optimize")
@@ -318,5 +327,37 @@ fn memory_guards_refuse_oversized_work_up_front_with_the_size() {
     assert!(
         !out.status.success() && e.contains("d.csv (about 50") && e.contains("MB of memory"),
         "{e}"
+    );
+}
+
+/// `--worst-band` on a problem with one band scenario says it changes nothing; with band
+/// scenarios it says what it did, and the pick's line is followed by its figures per band.
+#[test]
+fn optimize_worst_band_says_whether_it_applies() {
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "--budget",
+            "30",
+            "--variability-cost",
+            "10",
+            "--cost-per-1000-reversals",
+            "0.5",
+            "--worst-band",
+        ];
+        args.extend_from_slice(extra);
+        optimize_ok("level-d4.toml", &args)
+    };
+    let one = run(&[]);
+    assert!(
+        one.contains("worst_band has no effect here: the scenarios hold one band"),
+        "{one}"
+    );
+    assert!(!one.contains("by band scenario"), "{one}");
+    let three = run(&["--band-scale", "0.8,1,1.2"]);
+    assert!(
+        three.contains("(each setting judged at its costliest band scenario)")
+            && three.contains("by band scenario, same seeds")
+            && three.contains("band x1.2: "),
+        "{three}"
     );
 }

@@ -373,10 +373,11 @@ impl fmt::Display for OptimizeRun {
             Rule::CostWeightedPick => writeln!(
                 f,
                 "recommended: the cost-weighted pick{}",
-                if c.worst_band {
-                    " (each setting judged at its costliest band scenario)"
-                } else {
-                    ""
+                match (c.worst_band, !self.banded()) {
+                    (false, _) => "",
+                    (true, false) => " (each setting judged at its costliest band scenario)",
+                    (true, true) =>
+                        " (worst_band has no effect here: the scenarios hold one band; give band_scale, e.g. --band-scale 0.8,1,1.2)",
                 }
             )?,
             Rule::Knee => writeln!(

@@ -301,6 +301,15 @@ impl OptimizeRun {
         c.holdout.as_ref().unwrap_or(&c.validation)
     }
 
+    /// Whether the validation scenarios hold more than one loop variant (band scale or the
+    /// asymmetric valve), so that figures come per band ([`validate::Figures::by_variant`]).
+    pub(crate) fn banded(&self) -> bool {
+        self.validation
+            .candidates
+            .iter()
+            .any(|c| !c.validation.by_variant.is_empty())
+    }
+
     /// Hourly cost of candidate `k` under the run's costs (its reported figures).
     pub fn hourly_cost(&self, k: usize) -> f64 {
         validate::hourly_cost(self.reported(k), &self.costs)
