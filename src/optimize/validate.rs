@@ -269,33 +269,31 @@ pub fn figures(
             by_variant: Vec::new(),
         };
     }
+    // The variants in the order of the scenarios, each pooled over its own scenarios.
+    let key = |sc: &super::objective::Scenario| (sc.band_scale, sc.asymmetric);
     let mut by_variant: Vec<VariantFigures> = Vec::new();
-    let mut sums: Vec<(f64, f64, f64, usize)> = Vec::new();
-    for (x, sc) in ok.iter().zip(&ev.scenarios) {
-        let i = match by_variant
+    for sc in &ev.scenarios {
+        if by_variant
             .iter()
-            .position(|v| v.band_scale == sc.band_scale && v.asymmetric == sc.asymmetric)
+            .any(|v| (v.band_scale, v.asymmetric) == key(sc))
         {
-            Some(i) => i,
-            None => {
-                by_variant.push(VariantFigures {
-                    band_scale: sc.band_scale,
-                    asymmetric: sc.asymmetric,
-                    ise_ratio: 0.0,
-                    reversals_per_hour: 0.0,
-                });
-                sums.push((0.0, 0.0, 0.0, 0));
-                by_variant.len() - 1
+            continue;
+        }
+        let (mut ik, mut ib, mut rev, mut n) = (0.0, 0.0, 0.0, 0usize);
+        for (x, o) in ok.iter().zip(&ev.scenarios) {
+            if key(o) == key(sc) {
+                ik += x.0.ise;
+                ib += o.baseline.ise;
+                rev += x.0.reversals_per_hour;
+                n += 1;
             }
-        };
-        sums[i].0 += x.0.ise;
-        sums[i].1 += sc.baseline.ise;
-        sums[i].2 += x.0.reversals_per_hour;
-        sums[i].3 += 1;
-    }
-    for (v, (ik, ib, r, n)) in by_variant.iter_mut().zip(&sums) {
-        v.ise_ratio = crate::metrics::ratio(*ik, *ib);
-        v.reversals_per_hour = r / *n as f64;
+        }
+        by_variant.push(VariantFigures {
+            band_scale: sc.band_scale,
+            asymmetric: sc.asymmetric,
+            ise_ratio: crate::metrics::ratio(ik, ib),
+            reversals_per_hour: rev / n as f64,
+        });
     }
     if by_variant.len() < 2 {
         by_variant.clear();

@@ -178,8 +178,8 @@ pub fn true_loop_check(t: &Tuned) -> Result<Option<TrueLoopCheck>, DemoError> {
     // own settling time would count another stretch of the switch-on transient, which at an
     // ISE ratio near 0.01 is a large share of the knocker's ISE), over the same length.
     let window = |c: &mut LoopConfig| {
-        if let Some(k) = t.settle_samples {
-            c.timing.k_score = c.timing.k_on + k;
+        if let Some(m) = &t.model {
+            c.timing.k_score = c.timing.k_on + (m.timing.k_score - m.timing.k_on);
         }
         if let Some(n) = t.window_samples {
             c.timing.n_steps = c.timing.k_score + n;

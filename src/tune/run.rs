@@ -180,11 +180,9 @@ pub struct Tuned {
     pub holdout_seeds: Vec<u64>,
     /// Scored samples of the optimiser's window (None: no optimisation).
     pub window_samples: Option<usize>,
-    /// Samples from the knocker's switch-on to the first scored one in the built loop (None:
-    /// no optimisation): a check elsewhere scores from the same point after switch-on.
-    pub settle_samples: Option<usize>,
     /// The loop built from the data (the estimated band, the fitted process, the identified
-    /// PI, the problem's own window), as optimised (None: no optimisation).
+    /// PI, the problem's own window, its scoring from `timing.k_score` after the switch-on
+    /// at `timing.k_on`), as optimised (None: no optimisation).
     pub model: Option<LoopConfig>,
     /// What the recommendation rests on: "validated ...", "heuristic only: ..." or
     /// "none: ...".
@@ -255,7 +253,6 @@ pub fn run(s: &TuneSettings) -> Result<Tuned, TuneError> {
         dir: dir.clone(),
         holdout_seeds: Vec::new(),
         window_samples: None,
-        settle_samples: None,
         model: None,
         basis,
         account,
@@ -473,7 +470,6 @@ Stiction, d = {d:.3} %. Recommendation: the paper's heuristic a = d/2 = {:.4} %,
         dir: dir.clone(),
         holdout_seeds: r.optimizer.holdout_seeds.clone(),
         window_samples: Some(r.window.samples),
-        settle_samples: Some(cfg.timing.k_score - cfg.timing.k_on),
         model: Some(cfg.clone()),
         basis,
         account,
