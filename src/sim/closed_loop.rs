@@ -62,6 +62,41 @@ pub trait Recorder {
     /// Called once per sample with the PV model deviation `y_dev = pv_model - y0`, the PI
     /// output `op`, the compensated output `uc` and the stem position.
     fn record(&mut self, k: usize, exo: &Exogenous, y_dev: f64, op: f64, uc: f64, stem: f64);
+
+    /// [`rollout`] with this recorder; there is no need to implement it. The default runs
+    /// the simulation generic over the recorder. The library's recorders ([`NoTrace`],
+    /// [`Trace`]) override it with the same call, which makes it a function of a concrete
+    /// type, compiled once in this crate. Otherwise every crate calling [`rollout`] with
+    /// them compiled the whole simulator again for every process and valve model (release
+    /// builds do not share generic code between crates). That cost 16-43 s per test file
+    /// that calls it.
+    #[doc(hidden)]
+    fn rollout_into(
+        cfg: &LoopConfig,
+        exo: &Exogenous,
+        setting: Option<KnockerSetting>,
+        rec: &mut Self,
+    ) -> Result<RolloutStats, SimError>
+    where
+        Self: Sized,
+    {
+        generic_rollout(cfg, exo, setting, rec)
+    }
+}
+
+/// [`Recorder::rollout_into`] for one of the library's recorders: the same call as the
+/// default, in an impl for a concrete type, so compiled once here.
+macro_rules! concrete_rollout {
+    () => {
+        fn rollout_into(
+            cfg: &LoopConfig,
+            exo: &Exogenous,
+            setting: Option<KnockerSetting>,
+            rec: &mut Self,
+        ) -> Result<RolloutStats, SimError> {
+            generic_rollout(cfg, exo, setting, rec)
+        }
+    };
 }
 
 /// Records nothing (optimiser rollouts).
@@ -71,6 +106,8 @@ pub struct NoTrace;
 impl Recorder for NoTrace {
     #[inline(always)]
     fn record(&mut self, _: usize, _: &Exogenous, _: f64, _: f64, _: f64, _: f64) {}
+
+    concrete_rollout!();
 }
 
 /// Full time series of a rollout.
@@ -138,6 +175,8 @@ impl Recorder for Trace {
         self.u_compensated.push(uc);
         self.stem.push(stem);
     }
+
+    concrete_rollout!();
 }
 
 /// [`RolloutStats`] of `K` lanes, one accumulator per lane.
@@ -937,6 +976,16 @@ fn dispatch<J: Job>(cfg: &LoopConfig, job: J) -> J::Out {
 /// switched on at `timing.knocker_on` (None = knocker off throughout). The caller applies
 /// the logic switch (see [`effective_setting`]).
 pub fn rollout<R: Recorder>(
+    cfg: &LoopConfig,
+    exo: &Exogenous,
+    setting: Option<KnockerSetting>,
+    rec: &mut R,
+) -> Result<RolloutStats, SimError> {
+    R::rollout_into(cfg, exo, setting, rec)
+}
+
+/// [`rollout`] generic over the recorder (see [`Recorder::rollout_into`]).
+fn generic_rollout<R: Recorder>(
     cfg: &LoopConfig,
     exo: &Exogenous,
     setting: Option<KnockerSetting>,
