@@ -311,3 +311,41 @@ fn a_windowed_trace_is_the_full_trace_subsampled() {
         assert_eq!(w.t.len(), (n - from).div_ceil(stride));
     }
 }
+
+/// A recorder of the caller's own goes through `Recorder::rollout_into`'s default (the
+/// simulation generic over the recorder), the library's `Trace` through its own concrete
+/// override; both must see the same samples and return the same figures.
+#[test]
+fn a_recorder_of_ones_own_sees_what_trace_records() {
+    use knockopt::sim::Recorder;
+    #[derive(Default)]
+    struct Mine {
+        op: Vec<f64>,
+        uc: Vec<f64>,
+        stem: Vec<f64>,
+    }
+    impl Recorder for Mine {
+        fn record(&mut self, _: usize, _: &Exogenous, _: f64, op: f64, uc: f64, stem: f64) {
+            self.op.push(op);
+            self.uc.push(uc);
+            self.stem.push(stem);
+        }
+    }
+    for name in ["first-order.toml", "level-d4.toml", "cstr-d4.toml"] {
+        let cfg = load_with(name, |_| {});
+        let exo = Exogenous::new(&cfg, cfg.seed);
+        let setting = Some(heuristic::paper_setting(cfg.knocker.d_estimate));
+        let mut tr = Trace::for_config(&cfg);
+        let a = rollout(&cfg, &exo, setting, &mut tr).unwrap();
+        let mut mine = Mine::default();
+        let b = rollout(&cfg, &exo, setting, &mut mine).unwrap();
+        let c = rollout(&cfg, &exo, setting, &mut NoTrace).unwrap();
+        assert!(a.pulses > 0, "{name}: the knocker never pulsed");
+        assert_eq!(a, b, "{name}");
+        assert_eq!(a, c, "{name}");
+        assert_eq!(tr.op, mine.op, "{name}");
+        assert_eq!(tr.u_compensated, mine.uc, "{name}");
+        assert_eq!(tr.stem, mine.stem, "{name}");
+        assert_eq!(mine.stem.len(), cfg.timing.n_steps, "{name}");
+    }
+}
