@@ -10,7 +10,9 @@
 //!
 //! The signal that follows the stem is the PV itself for self-regulating loops (flow and
 //! the like) and the PV's slope for integrating (level) loops, whose inflow/outflow balance
-//! is what the stem sets. With `y` that signal, `sigma_y` and `sigma_op` the noise levels
+//! is what the stem sets. On level loops a slip is a change of the PV's mean slope over
+//! [`SLOPE_WINDOW`] samples either side, found as described at `detect_slope_changes`;
+//! on the PV, with `y` that signal, `sigma_y` and `sigma_op` the noise levels
 //! (robust: 1.4826 MAD of the first differences over sqrt 2), an **episode** is a sample `k`
 //! where
 //! - `y` jumps: `|y[k + JUMP_SAMPLES] - y[k]| > JUMP_SIGMAS sigma_y` (the slip);
@@ -45,7 +47,6 @@
 
 use serde::Serialize;
 
-use super::oscillation::smooth;
 use super::shape::LoopType;
 
 /// Samples over which a slip's jump is measured.
@@ -66,6 +67,16 @@ pub const MONOTONE: f64 = 0.6;
 /// noise sigmas (room for a stuck band of [`STUCK_SIGMAS`] and a jump of [`JUMP_SIGMAS`]
 /// twice over); below it, finding no episode proves nothing.
 pub const RESOLVE_SIGMAS: f64 = 20.0;
+/// Integrating (level) loops: samples over which the PV's mean slope is taken on each side of
+/// a candidate slip ([`detect_slope_changes`]).
+pub const SLOPE_WINDOW: usize = 8;
+/// A slip's change of slope, measured over twice [`SLOPE_WINDOW`], is at least this share of
+/// the change over the window: 1 for a kink (the stem slips and holds again), 0.5 for a
+/// step or bump of the PV, 2 for a steady curvature, and below 0.3 only for an oscillation
+/// whose period is 1.6-2.7 windows, whose half periods are no slips. Chosen after seeing
+/// the shared window 2111LIC31102B_20250224_0006 (a good valve; three such half periods
+/// read as episodes); on the simulated study it removes no episode.
+pub const PERSIST: f64 = 0.3;
 /// A stuck phase with more than this share of exactly repeated samples is a frozen export
 /// (compression), not a stem.
 pub const FROZEN_STUCK: f64 = 0.6;
@@ -95,9 +106,11 @@ pub struct Episode {
 pub struct StickSlip {
     /// The stem-following signal used: `"pv"` or `"pv slope"` (integrating loops).
     pub signal: &'static str,
-    /// Noise sigma of that signal.
+    /// Noise sigma of that signal (for `"pv slope"`: of the change of the mean slope over
+    /// [`SLOPE_WINDOW`] samples, which is what a slip moves).
     pub signal_noise: f64,
-    /// 2-98 % range of that signal.
+    /// 2-98 % range of that signal (for `"pv slope"`: of the mean slope over
+    /// [`SLOPE_WINDOW`] samples).
     pub signal_range: f64,
     /// Noise sigma of the OP.
     pub op_noise: f64,
@@ -234,12 +247,10 @@ pub fn detect(op: &[f64], pv: &[f64], loop_type: LoopType) -> StickSlip {
 /// [`detect`] on the PV (`integrating` false) or on its slope.
 pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip {
     let n = op.len().min(pv.len());
-    let (y, op): (Vec<f64>, &[f64]) = if integrating && n > 1 {
-        let slope: Vec<f64> = pv[..n].windows(2).map(|w| w[1] - w[0]).collect();
-        (smooth(&slope, 5), &op[1..n])
-    } else {
-        (pv[..n].to_vec(), &op[..n])
-    };
+    if integrating {
+        return detect_slope_changes(&op[..n], &pv[..n]);
+    }
+    let (y, op): (Vec<f64>, &[f64]) = (pv[..n].to_vec(), &op[..n]);
     let sy = noise_sigma(&y);
     let so = noise_sigma(op);
     let m = y.len();
@@ -301,24 +312,63 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         }
         k += 1;
     }
+    conclude(
+        episodes,
+        op,
+        "pv",
+        sy,
+        robust_range(&y),
+        so,
+        compressed,
+        m,
+        false,
+    )
+}
+
+/// The band from the episodes and the record of a detection (`op` indexed as the
+/// episodes are, `m` samples searched; `chained`: each stuck phase starts where the
+/// previous candidate slip was, as [`detect_slope_changes`] makes them).
+#[allow(clippy::too_many_arguments)]
+fn conclude(
+    episodes: Vec<Episode>,
+    op: &[f64],
+    signal: &'static str,
+    sy: f64,
+    signal_range: f64,
+    so: f64,
+    compressed: usize,
+    m: usize,
+    chained: bool,
+) -> StickSlip {
     // With two or more slips the band is read between consecutive slips: eq 1 slips once
     // the OP is `d` away from where the stem last stopped (the OP at the previous slip),
     // whatever path the OP took in between and however the load moved the PV; the stuck
     // phase's own travel (the only reading with one slip) is cut short whenever a load
     // moves the PV while the stem holds.
-    // A pair is kept when its reading is consistent with no slip missed in between: the
-    // OP moved from slip to slip the way the second stuck phase did, and at least as far.
-    let readings: Vec<f64> = episodes
-        .windows(2)
-        .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
-        .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
-        .map(|(delta, _)| delta.abs())
-        .collect();
-    let held = episodes
-        .iter()
-        .map(|e| e.op_travel.abs())
-        .fold(0.0, f64::max);
-    let mut bands = slip_readings(readings, held);
+    let mut bands = if chained {
+        // The stuck phases run from slip to slip (`detect_slope_changes`): a phase that
+        // starts at the previous episode's slip reads the band itself.
+        episodes
+            .windows(2)
+            .filter(|w| w[1].start == w[0].slip)
+            .map(|w| w[1].op_travel.abs())
+            .collect()
+    } else {
+        // A pair is kept when its reading is consistent with no slip missed in between:
+        // the OP moved from slip to slip the way the second stuck phase did, and at least
+        // as far.
+        let readings: Vec<f64> = episodes
+            .windows(2)
+            .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
+            .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
+            .map(|(delta, _)| delta.abs())
+            .collect();
+        let held = episodes
+            .iter()
+            .map(|e| e.op_travel.abs())
+            .fold(0.0, f64::max);
+        slip_readings(readings, held)
+    };
     let pairs = bands.len();
     if bands.is_empty() {
         bands = episodes.iter().map(|e| e.op_travel.abs()).collect();
@@ -326,9 +376,9 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     let band_range = extent(&bands);
     let band = (!bands.is_empty()).then(|| median(&mut bands));
     StickSlip {
-        signal: if integrating { "pv slope" } else { "pv" },
+        signal,
         signal_noise: sy,
-        signal_range: robust_range(&y),
+        signal_range,
         op_noise: so,
         episodes,
         band,
@@ -337,6 +387,100 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         compressed,
         needed: MIN_EPISODES.max(m.div_ceil(SAMPLES_PER_EPISODE)),
     }
+}
+
+/// Stick-slip episodes of an integrating (level) loop, whose PV's slope is what the stem
+/// sets: a slip is a change of that slope. With `L` = [`SLOPE_WINDOW`] and the mean slope
+/// `s(k) = (pv[k + L] - pv[k]) / L`, a candidate slip is a sample `k` where the change
+/// `D(k) = s(k) - s(k - L) = (pv[k + L] - 2 pv[k] + pv[k - L]) / L` exceeds
+/// [`JUMP_SIGMAS`] times its noise `sqrt 6 sigma_pv / L`, and is the largest within `L`
+/// samples either side. The stuck phase runs from the previous candidate (or the window's
+/// start) to `k`: the slope holds there at this resolution. It is an episode when
+/// - over it the OP travelled more than its noise allows, `|Δop| >= OP_SIGMAS sqrt 2
+///   sigma_op` (a PI controller passes the measurement noise on to the OP as white noise
+///   through its gain, so the two ends of a phase differ by `sqrt 2 sigma_op` without a
+///   trend; the random-walk scale of the self-regulating detector rejected most stuck
+///   phases of the study's level windows);
+/// - the OP did not itself change its mean by half that travel across `k` (a set-point
+///   kick, which moves a good valve's stem too, is no slip);
+/// - the PV did not repeat itself exactly over most of the phase ([`FROZEN_STUCK`]);
+/// - the slope change persists over `2 L` ([`PERSIST`]; checked, so taken, only from `2 L`
+///   after the start to `2 L` before the end).
+///
+/// The band is read from slip to slip: a phase that starts at the previous episode's slip
+/// reads it as its own OP travel.
+///
+/// The 5-sample slope this replaces compared overlapping smoothed samples 3 apart, whose
+/// noise hid slips of 1-2 % on the study's level windows (README, "The slope's change").
+fn detect_slope_changes(op: &[f64], pv: &[f64]) -> StickSlip {
+    let n = op.len().min(pv.len());
+    let l = SLOPE_WINDOW;
+    let sigma = noise_sigma(pv);
+    let so = noise_sigma(op);
+    let s_noise = 6f64.sqrt() * sigma / l as f64;
+    let mean_slope: Vec<f64> = (0..n.saturating_sub(l))
+        .map(|k| (pv[k + l] - pv[k]) / l as f64)
+        .collect();
+    let change = |k: usize| mean_slope[k] - mean_slope[k - l];
+    let op_change = |k: usize| {
+        let after: f64 = op[k..k + l].iter().sum();
+        let before: f64 = op[k - l..k].iter().sum();
+        (after - before) / l as f64
+    };
+    let mut episodes = Vec::new();
+    let mut compressed = 0usize;
+    let mut prev = 0usize;
+    if n > 2 * l + 1 {
+        let last = n - l - 1;
+        for k in l..=last {
+            let c = change(k).abs();
+            if c <= JUMP_SIGMAS * s_noise {
+                continue;
+            }
+            let (lo, hi) = (k.saturating_sub(l).max(l), (k + l).min(last));
+            // The largest within L either side (the first of equals).
+            if (lo..k).any(|j| change(j).abs() >= c) || (k + 1..=hi).any(|j| change(j).abs() > c) {
+                continue;
+            }
+            let start = prev.max(k.saturating_sub(MAX_STUCK));
+            prev = k;
+            if repeated_share(&pv[start..=k]) > FROZEN_STUCK {
+                compressed += 1;
+                continue;
+            }
+            let travel = op[k] - op[start];
+            // The change persists over twice the window (a slip's kink keeps it whole, a
+            // step or bump of the PV keeps half of it): half a period of an oscillation
+            // with a period of 1.6-2.7 L is no slip. Within 2 L of the ends it cannot be
+            // told, and no episode is taken there.
+            let persists = k >= 2 * l
+                && k + 2 * l < n
+                && (pv[k + 2 * l] - 2.0 * pv[k] + pv[k - 2 * l]).abs() / (2 * l) as f64
+                    >= PERSIST * change(k).abs();
+            if travel.abs() >= OP_SIGMAS * std::f64::consts::SQRT_2 * so
+                && op_change(k).abs() < 0.5 * travel.abs()
+                && persists
+            {
+                episodes.push(Episode {
+                    start,
+                    slip: k,
+                    op_travel: travel,
+                    jump: change(k),
+                });
+            }
+        }
+    }
+    conclude(
+        episodes,
+        op,
+        "pv slope",
+        s_noise,
+        robust_range(&mean_slope),
+        so,
+        compressed,
+        n,
+        true,
+    )
 }
 
 #[cfg(test)]
@@ -368,6 +512,98 @@ mod tests {
             dir = -dir;
         }
         (op, pv)
+    }
+
+    /// An integrating (level) loop under eq 1: the OP ramps at 0.1 %/sample between
+    /// reversals every 40 samples; the stem holds until the OP is `d` = 2 from where it
+    /// last stopped, then jumps to the OP; the PV integrates `0.5 (stem - 50)` per sample,
+    /// with a deterministic dither of +-0.01 on the PV.
+    fn level_sawtooth(stuck: bool) -> (Vec<f64>, Vec<f64>) {
+        let (mut op, mut pv) = (Vec::new(), Vec::new());
+        let (mut u, mut x, mut y, mut dir) = (50.0, 50.0, 50.0, 1.0);
+        for k in 0..800u64 {
+            if k % 40 == 0 {
+                dir = -dir;
+            }
+            u += 0.1 * dir;
+            x = if stuck {
+                crate::sim::valve::eq1(x, u, 2.0)
+            } else {
+                u
+            };
+            y += 0.5 * (x - 50.0);
+            let mut z = k.wrapping_add(7).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            let dither = 0.02 * (((z ^ (z >> 31)) % 1000) as f64 / 1000.0 - 0.5);
+            op.push(u);
+            pv.push(y + dither);
+        }
+        (op, pv)
+    }
+
+    #[test]
+    fn a_sticky_level_loop_reads_its_band_from_the_slope_changes() {
+        let (op, pv) = level_sawtooth(true);
+        let s = detect(&op, &pv, LoopType::Level);
+        assert_eq!(s.signal, "pv slope");
+        // The stem slips each time the OP has gone 2 past where it last stopped: 0.1 per
+        // sample, so every 20 samples or so, 40 in 800 samples less the reversals.
+        assert!(s.episodes.len() >= 20, "{} episodes", s.episodes.len());
+        assert!(s.stiction() && s.reads_band());
+        let b = s.band.unwrap();
+        assert!((b - 2.0).abs() <= 0.2, "band {b}");
+    }
+
+    #[test]
+    fn a_level_loop_whose_stem_follows_the_op_has_no_episode() {
+        let (op, pv) = level_sawtooth(false);
+        let s = detect(&op, &pv, LoopType::Level);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+    }
+
+    #[test]
+    fn half_periods_of_a_fast_oscillation_on_a_level_pv_are_no_slips() {
+        // A steady slope with an OP ramp (a stem that holds) and an oscillation of period
+        // 2 L on the PV: its mean slope changes across every half period, but over 2 L the
+        // change cancels.
+        let n = 400;
+        let l = SLOPE_WINDOW as f64;
+        let op: Vec<f64> = (0..n).map(|k| 50.0 + 0.05 * k as f64).collect();
+        let wave = |k: usize| (std::f64::consts::PI * k as f64 / l).sin();
+        let pv: Vec<f64> = (0..n)
+            .map(|k| 50.0 + 0.01 * k as f64 + 0.5 * wave(k) + 0.002 * ((k * 7919) % 11) as f64)
+            .collect();
+        let s = detect(&op, &pv, LoopType::Level);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
+        // With a kink at every 50th sample instead (the slope changes by 0.5 and back), the
+        // same record has episodes.
+        let mut y = 50.0;
+        let pv: Vec<f64> = (0..n)
+            .map(|k| {
+                y += if (k / 50) % 2 == 0 { 0.01 } else { 0.51 };
+                y + 0.002 * ((k * 7919) % 11) as f64
+            })
+            .collect();
+        let s = detect(&op, &pv, LoopType::Level);
+        assert!(s.episodes.len() >= 4, "{:?}", s.episodes);
+    }
+
+    #[test]
+    fn a_set_point_kick_on_a_level_loop_is_no_slip() {
+        // The OP steps by 3 and the PV's slope changes with it at once: the stem followed
+        // the OP.
+        let n = 300;
+        let op: Vec<f64> = (0..n).map(|k| if k < 150 { 50.0 } else { 53.0 }).collect();
+        let mut y = 50.0;
+        let pv: Vec<f64> = (0..n)
+            .map(|k| {
+                y += 0.2 * (op[k] - 50.0) + 0.003 * ((k * 7919) % 11) as f64;
+                y
+            })
+            .collect();
+        let s = detect(&op, &pv, LoopType::Level);
+        assert!(s.episodes.is_empty(), "{:?}", s.episodes);
     }
 
     #[test]
