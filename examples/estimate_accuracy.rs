@@ -250,9 +250,12 @@ fn simulated(cases: &[(&str, LoopType)]) {
 fn stick_slip_study() {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
-    // seeds 6..12, which no rule was tuned on.
+    // seeds 6..12, first kept aside, since looked at for several rules (README);
+    // `--held-out` runs seeds 12..18, run once per rule chosen on the other two.
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
+    } else if std::env::args().any(|a| a == "--held-out") {
+        12..18u64
     } else {
         0..6u64
     };

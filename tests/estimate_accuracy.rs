@@ -298,6 +298,28 @@ fn on_a_flow_window_the_band_is_read_from_slip_to_slip_where_the_methods_misread
 }
 
 #[test]
+fn a_good_flow_valve_under_a_drifting_load_is_not_flagged_for_the_loads_moves() {
+    // Linear valves on the study's flow loop at noise x 1 (noise seeds 100-105): the
+    // drifting load moves the PV over 3 samples by 2.2-2.9 times what the noise alone
+    // would, and three of these six windows (101, 102, 103) showed such moves as slips
+    // after an OP ramp (stiction, bands 0.7-4.2 %) before a jump had to stand out of the
+    // PV's own moves (`stickslip::JUMP_SPREADS`).
+    for seed in 0..6 {
+        let e = estimate(
+            &study_window("first-order.toml", 2, 0.4, 0.0, seed),
+            LoopType::Flow,
+            0.5,
+        );
+        assert!(!e.stiction(), "seed {seed}: {:?}", e.verdict);
+        assert!(
+            e.stick_slip.episodes.len() < e.stick_slip.needed,
+            "seed {seed}: {:?}",
+            e.stick_slip.episodes
+        );
+    }
+}
+
+#[test]
 fn a_level_window_whose_slope_shows_no_slip_gets_no_stiction_finding_from_its_shape() {
     use knockopt::estimate::Insufficient;
     // Linear valves that the oscillation methods call sticky (noise seeds 100, 108 and 110

@@ -15,7 +15,8 @@
 //! on the PV, with `y` that signal, `sigma_y` and `sigma_op` the noise levels
 //! (robust: 1.4826 MAD of the first differences over sqrt 2), an **episode** is a sample `k`
 //! where
-//! - `y` jumps: `|y[k + JUMP_SAMPLES] - y[k]| > JUMP_SIGMAS sigma_y` (the slip);
+//! - `y` jumps: `|y[k + JUMP_SAMPLES] - y[k]| > JUMP_SIGMAS sigma_y` (the slip), and by more
+//!   than `JUMP_SPREADS` robust sigmas of all such `JUMP_SAMPLES`-sample changes of `y`;
 //! - before it, `y` stayed within a band of `STUCK_SIGMAS sigma_y` for at least
 //!   `MIN_STUCK` samples (the stuck phase, grown backwards from `k`);
 //! - over the stuck phase the OP travelled more than its noise allows
@@ -53,6 +54,14 @@ use super::shape::LoopType;
 pub const JUMP_SAMPLES: usize = 3;
 /// A slip moves the stem-following signal by more than this many noise sigmas.
 pub const JUMP_SIGMAS: f64 = 6.0;
+/// ... and by more than this many robust sigmas (1.4826 MAD) of the signal's changes over
+/// [`JUMP_SAMPLES`] samples: where a drifting load moves the PV by more than its noise from
+/// sample to sample (the study's flow loop at noise x 1: those changes spread 2.2-2.9 times
+/// what white noise gives), a jump of [`JUMP_SIGMAS`] noise sigmas is one of its common
+/// moves. For white noise the two thresholds nearly agree (6 sigma against 2.5 x sqrt 2
+/// sigma = 3.5 sigma: the noise threshold rules). Chosen among 2, 2.5, 3, 3.5, 4 and 5 on
+/// both seed sets of the study (README, "The jump against the PV's own moves").
+pub const JUMP_SPREADS: f64 = 2.5;
 /// The stuck phase keeps the stem-following signal within this many noise sigmas.
 pub const STUCK_SIGMAS: f64 = 4.0;
 /// Fewest samples of a stuck phase.
@@ -254,13 +263,28 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     let sy = noise_sigma(&y);
     let so = noise_sigma(op);
     let m = y.len();
+    // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
+    // drifting load moves the PV by more than its noise from sample to sample, a jump of
+    // JUMP_SIGMAS noise sigmas is a common move.
+    let moves: Vec<f64> = y
+        .windows(JUMP_SAMPLES + 1)
+        .map(|w| w[JUMP_SAMPLES] - w[0])
+        .collect();
+    let move_sigma = if moves.len() >= 3 {
+        let med = median(&mut moves.clone());
+        let mut dev: Vec<f64> = moves.iter().map(|x| (x - med).abs()).collect();
+        1.4826 * median(&mut dev)
+    } else {
+        0.0
+    };
+    let thr = (JUMP_SIGMAS * sy).max(JUMP_SPREADS * move_sigma);
     let mut episodes = Vec::new();
     let mut compressed = 0usize;
     let mut last = 0usize;
     let mut k = 0usize;
     while k + JUMP_SAMPLES < m {
         let jump = y[k + JUMP_SAMPLES] - y[k];
-        if jump.abs() > JUMP_SIGMAS * sy {
+        if jump.abs() > thr {
             // The stuck phase ends at k, the first sample from which the jump shows (the
             // slip itself may take a few samples of process dynamics).
             let (mut lo, mut hi) = (y[k], y[k]);
