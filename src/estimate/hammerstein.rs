@@ -79,7 +79,7 @@ impl ModelResult {
 
 /// How a fit turns the OP into a stem: the asymmetric model (eq 4; eq 1 when the bands
 /// are equal) from the stem position `x0`, or Kano's model stopped at the input `us` after
-/// a move in direction `dir` ([`Kano::stopped_after`]).
+/// a move in direction `dir` (`Kano::stopped_after`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StemModel {
     /// Eq 4: the stem holds while `-down <= u - x <= up`, else jumps to `u`.
@@ -483,7 +483,7 @@ pub struct SharpBand {
 /// The eq 1 fit's optimum can be a narrow spike: eq 1 puts the stem on a lattice of OP
 /// values anchored by the start and `d`, so a band off by a fraction of a percent misplaces
 /// every later jump, and on a slow loop the grid of [`estimate`] lands anywhere. This scan
-/// evaluates [`SHARP_POINTS`] bands over the OP range, each with 17 initial stem positions,
+/// evaluates `SHARP_POINTS` bands over the OP range, each with 17 initial stem positions,
 /// with the linear orders of the grid's optimum (one least-squares solve per point),
 /// refines the 8 best (21 bands within one step, 33 positions each), and reports the
 /// minimum and whether it is sharp against the scan's median. A linear loop driven by an external

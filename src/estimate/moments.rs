@@ -118,7 +118,7 @@ fn lane_sums<const M: usize>(a: &[f64], bs: [&[f64]; M]) -> ([f64; M], f64) {
 
 impl PvMoments {
     /// The table's PV part for a centred PV `y` and input delays `nks` (ascending, at most
-    /// [`NK_MAX_COUNT`]), on the range that every order of the grid can use:
+    /// `NK_MAX_COUNT`), on the range that every order of the grid can use:
     /// `k0 = max(NA_MAX, max nk + NB_MAX - 1) + 1`. None if `y` is too short for that.
     pub fn new(y: &[f64], nks: &[usize]) -> Option<Self> {
         let maxk = nks.iter().copied().max().unwrap_or(1);
@@ -316,7 +316,7 @@ pub(crate) fn sim_start(na: usize, nb: usize, nk: usize) -> usize {
 }
 
 /// Mean square error of the model's simulated output (centred coordinates: `y`, `x` as in
-/// the fit), started on the measured output before [`sim_start`]; infinity if the
+/// the fit), started on the measured output before `sim_start`; infinity if the
 /// simulated output reaches `bound` in magnitude (or is NaN), or as soon as the running
 /// squared error shows that the MSE exceeds `limit` (pass infinity for the exact MSE
 /// always; below the limit it is exact).

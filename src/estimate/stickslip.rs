@@ -10,9 +10,14 @@
 //!
 //! The signal that follows the stem is the PV itself for self-regulating loops (flow and
 //! the like) and the PV's slope for integrating (level) loops, whose inflow/outflow balance
-//! is what the stem sets. On level loops a slip is a change of the PV's mean slope over
-//! [`SLOPE_WINDOW`] samples either side, found as described at `detect_slope_changes`;
-//! on the PV, with `y` that signal, `sigma_y` and `sigma_op` the noise levels
+//! is what the stem sets. On level loops a slip is a change of the PV's mean slope: with
+//! `L` = [`SLOPE_WINDOW`], `D(k) = (pv[k + L] - 2 pv[k] + pv[k - L]) / L` beyond
+//! [`JUMP_SIGMAS`] of its noise `sqrt 6 sigma_pv / L` and the largest within `L` either
+//! side; the stuck phase runs from the previous such change, over it the OP travels at least
+//! `OP_SIGMAS sqrt 2 sigma_op` (white noise through a PI's gain, not a random walk), its own
+//! mean does not change by half that across the slip (a set-point kick), and the change
+//! persists over `2 L` ([`PERSIST`]); the band is each such phase's own OP travel. On the
+//! PV, with `y` that signal, `sigma_y` and `sigma_op` the noise levels
 //! (robust: 1.4826 MAD of the first differences over sqrt 2), an **episode** is a sample `k`
 //! where
 //! - `y` jumps: `|y[k + JUMP_SAMPLES] - y[k]| > JUMP_SIGMAS sigma_y` (the slip), and by more
@@ -35,7 +40,7 @@
 //! episodes, with their range as the spread; a pair is kept only when the OP moved from slip
 //! to slip the way the second stuck phase did and at least as far (a slip missed in between
 //! reads 0 or 2d: this drops the 0s), and then made consistent with eq 1 by
-//! [`slip_readings`] (no reading below a stuck phase's OP travel; a reading over missed
+//! `slip_readings` (no reading below a stuck phase's OP travel; a reading over missed
 //! slips divided by their count). Without a kept pair, or
 //! with one episode, the stuck phases' OP travel (cut short when a
 //! load moves the PV while the stem holds). Measured on simulated windows with a drifting
@@ -58,9 +63,10 @@ pub const JUMP_SIGMAS: f64 = 6.0;
 /// [`JUMP_SAMPLES`] samples: where a drifting load moves the PV by more than its noise from
 /// sample to sample (the study's flow loop at noise x 1: those changes spread 2.2-2.9 times
 /// what white noise gives), a jump of [`JUMP_SIGMAS`] noise sigmas is one of its common
-/// moves. For white noise the two thresholds nearly agree (6 sigma against 2.5 x sqrt 2
-/// sigma = 3.5 sigma: the noise threshold rules). Chosen among 2, 2.5, 3, 3.5, 4 and 5 on
-/// both seed sets of the study (README, "The jump against the PV's own moves").
+/// moves. For white noise the noise threshold rules (2.5 x sqrt 2 sigma = 3.5 sigma, below
+/// [`JUMP_SIGMAS`]). Chosen among 2, 2.5, 3, 3.5, 4 and 5 on the study's development and
+/// fresh seeds, then judged once on held-out seeds (README, "The jump against the PV's own
+/// moves").
 pub const JUMP_SPREADS: f64 = 2.5;
 /// The stuck phase keeps the stem-following signal within this many noise sigmas.
 pub const STUCK_SIGMAS: f64 = 4.0;
@@ -77,7 +83,7 @@ pub const MONOTONE: f64 = 0.6;
 /// twice over); below it, finding no episode proves nothing.
 pub const RESOLVE_SIGMAS: f64 = 20.0;
 /// Integrating (level) loops: samples over which the PV's mean slope is taken on each side of
-/// a candidate slip ([`detect_slope_changes`]).
+/// a candidate slip (a slip there is a change of that mean slope: see the module doc).
 pub const SLOPE_WINDOW: usize = 8;
 /// A slip's change of slope, measured over twice [`SLOPE_WINDOW`], is at least this share of
 /// the change over the window: 1 for a kink (the stem slips and holds again), 0.5 for a

@@ -6,7 +6,7 @@
 //! 20 x 11), then refined on a 9 x 9 grid around the best. For each candidate the unknown
 //! initial valve state (9 positions; Kano also both directions) is searched with the
 //! linear orders `(na, nb, nk)` of the eq 1 optimum, one least-squares solve per state; the
-//! best [`TOP`] coarse candidates and all refined ones are then scored with the orders
+//! best `TOP` coarse candidates and all refined ones are then scored with the orders
 //! chosen by AIC, as eq 1 is. A fit is reported as
 //! *supported* by the data only when it explains clearly more than eq 1 does: its MSE at
 //! most [`SUPPORT_RATIO`] of eq 1's and at most 70% of the no-stiction baseline (the

@@ -2,7 +2,7 @@
 //!
 //! A reversal rate measured on a window that holds two or three limit cycles rests on a
 //! handful of stem reversals, and a search scored on it fits the one noise sequence it saw.
-//! Before a search, [`size_window`] runs the knocker-off loop on the problem's own window
+//! Before a search, `size_window` runs the knocker-off loop on the problem's own window
 //! for every training seed, counts its limit-cycle periods (half its stem reversals: an eq 1
 //! stick-slip cycle reverses the stem once up and once down) and, when their median over
 //! the seeds is below `min_periods`, lengthens the run after the problem's scored window so
@@ -18,7 +18,7 @@ use crate::optimize::OptimizeConfig;
 use crate::problem::LoopConfig;
 use crate::sim::{Exogenous, NoTrace, rollout};
 
-/// What [`size_window`] found and did.
+/// What `size_window` found and did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WindowReport {
     /// Scored samples of the problem as written.

@@ -21,7 +21,7 @@ use crate::problem::{Action, AntiWindup, Integration, PiConfig};
 /// `w = Kc sign (pv_model - y0)`, so `Kc e = kref - w`.
 ///
 /// `K` controllers with the same tuning step in lockstep (the rollout's lanes, one per
-/// knocker setting); each lane's state follows the one law [`Law::step`], so a lane is
+/// knocker setting); each lane's state follows the one law `Law::step`, so a lane is
 /// bit-identical to a lone controller. `Pi` alone is `Pi<1>`.
 #[derive(Debug, Clone)]
 pub struct Pi<const K: usize = 1> {

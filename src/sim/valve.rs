@@ -15,7 +15,7 @@ pub trait Valve {
 /// `K` valves of one model and one set of parameters stepped in lockstep (the rollout's
 /// lanes, one per knocker setting); each lane follows the lone valve's update exactly.
 pub trait LaneValve<const K: usize>: Clone + Send + Sync + 'static {
-    /// Whether batches run this valve in lanes (see [`LanePlant::LANES_PAY`]).
+    /// Whether batches run this valve in lanes (see [`crate::sim::process::LanePlant::LANES_PAY`]).
     const LANES_PAY: bool = true;
     /// The same valve with `M` lanes.
     type Wide<const M: usize>: LaneValve<M>;
@@ -75,7 +75,7 @@ impl<const K: usize> LaneValve<K> for LinearValve<K> {
 
 /// Eq 1, the one update every eq 1 stem in the crate uses (the simulator's
 /// [`OneParameter`] and [`TimeVarying`] valves, the estimators' stem reconstruction
-/// [`crate::estimate::hammerstein::stem_from`], and tune's fits through it): the stem `x`
+/// `crate::estimate::hammerstein::stem_from`, and tune's fits through it): the stem `x`
 /// holds while the controller output `u` is within the band `d` of it, else jumps to `u`.
 ///
 /// ```

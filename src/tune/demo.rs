@@ -3,7 +3,7 @@
 //!
 //! 1. Two hours of knocker-off "plant data" from the paper's level pilot plant with a 6 %
 //!    band (`problems/level-d6.toml`), written as a historian CSV.
-//! 2. [`crate::tune::run`] on that CSV: estimate the band, identify the process, build the
+//! 2. [`crate::tune::run()`] on that CSV: estimate the band, identify the process, build the
 //!    loop, optimise, validate, write the report.
 //! 3. The recommendation re-simulated on the true loop, on the same hold-out seeds as the
 //!    prediction and scored from the same point after switch-on over the same length; beside

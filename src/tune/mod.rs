@@ -155,7 +155,7 @@ pub struct TuneProblem {
     /// The loop problem (knocker = the paper's heuristic; `[optimize]` = the scenarios).
     pub problem: ProblemFile,
     /// The band of the problem (% of span): the estimate, or the estimate sharpened by the
-    /// process fit ([`refine_band`]).
+    /// process fit (`refine_band`).
     pub band: f64,
     /// The combined estimate from [`crate::estimate::estimate`].
     pub band_estimated: f64,

@@ -129,7 +129,7 @@ pub(crate) fn pi_integration(form: Option<(PiForm, usize)>) -> crate::problem::I
     }
 }
 
-/// Identify a PI law from the data (see [`pi_fits`]): the forward form at the data's rate
+/// Identify a PI law from the data (see `pi_fits`): the forward form at the data's rate
 /// when it reaches `R² >= 0.9`, else the best-fitting other form that does (a slower
 /// controller or a backward integral; the built problem then uses the identified integral
 /// form, run every sample of the data: for a slower controller an approximation recorded in
