@@ -182,9 +182,7 @@ pub(crate) fn noise_sigma(x: &[f64]) -> f64 {
         return 1e-12;
     }
     let mut d: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).collect();
-    let m = median(&mut d.clone());
-    let mut dev: Vec<f64> = d.iter().map(|v| (v - m).abs()).collect();
-    let s = 1.4826 * median(&mut dev) / std::f64::consts::SQRT_2;
+    let s = robust_sigma(&d) / std::f64::consts::SQRT_2;
     if s > 0.0 {
         return s;
     }
@@ -196,6 +194,14 @@ pub(crate) fn noise_sigma(x: &[f64]) -> f64 {
         .map(|v| v.abs())
         .fold(f64::INFINITY, f64::min)
         .max(1e-12)
+}
+
+/// 1.4826 times the median absolute deviation of `v` (non-empty): the sigma of normal
+/// values, robust to a few outliers.
+fn robust_sigma(v: &[f64]) -> f64 {
+    let m = median(&mut v.to_vec());
+    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    1.4826 * median(&mut dev)
 }
 
 /// Share of samples equal to the previous one (0 for fewer than two).
@@ -277,9 +283,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         .map(|w| w[JUMP_SAMPLES] - w[0])
         .collect();
     let move_sigma = if moves.len() >= 3 {
-        let med = median(&mut moves.clone());
-        let mut dev: Vec<f64> = moves.iter().map(|x| (x - med).abs()).collect();
-        1.4826 * median(&mut dev)
+        robust_sigma(&moves)
     } else {
         0.0
     };
@@ -342,64 +346,51 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         }
         k += 1;
     }
+    // With two or more slips the band is read between consecutive slips: eq 1 slips once
+    // the OP is `d` away from where the stem last stopped (the OP at the previous slip),
+    // whatever path the OP took in between and however the load moved the PV; the stuck
+    // phase's own travel (the only reading with one slip) is cut short whenever a load
+    // moves the PV while the stem holds.
+    // A pair is kept when its reading is consistent with no slip missed in between: the
+    // OP moved from slip to slip the way the second stuck phase did, and at least as far.
+    let readings: Vec<f64> = episodes
+        .windows(2)
+        .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
+        .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
+        .map(|(delta, _)| delta.abs())
+        .collect();
+    let held = episodes
+        .iter()
+        .map(|e| e.op_travel.abs())
+        .fold(0.0, f64::max);
+    let readings = slip_readings(readings, held);
     conclude(
         episodes,
-        op,
+        readings,
         "pv",
         sy,
         robust_range(&y),
         so,
         compressed,
         m,
-        false,
     )
 }
 
-/// The band from the episodes and the record of a detection (`op` indexed as the
-/// episodes are, `m` samples searched; `chained`: each stuck phase starts where the
-/// previous candidate slip was, as [`detect_slope_changes`] makes them).
+/// The record of a detection: the band is the median of the slip-to-slip `readings`, or
+/// without one of the stuck phases' own OP travel (`m` samples searched).
 #[allow(clippy::too_many_arguments)]
 fn conclude(
     episodes: Vec<Episode>,
-    op: &[f64],
+    readings: Vec<f64>,
     signal: &'static str,
     sy: f64,
     signal_range: f64,
     so: f64,
     compressed: usize,
     m: usize,
-    chained: bool,
 ) -> StickSlip {
-    // With two or more slips the band is read between consecutive slips: eq 1 slips once
-    // the OP is `d` away from where the stem last stopped (the OP at the previous slip),
-    // whatever path the OP took in between and however the load moved the PV; the stuck
-    // phase's own travel (the only reading with one slip) is cut short whenever a load
-    // moves the PV while the stem holds.
-    let mut bands = if chained {
-        // The stuck phases run from slip to slip (`detect_slope_changes`): a phase that
-        // starts at the previous episode's slip reads the band itself.
-        episodes
-            .windows(2)
-            .filter(|w| w[1].start == w[0].slip)
-            .map(|w| w[1].op_travel.abs())
-            .collect()
-    } else {
-        // A pair is kept when its reading is consistent with no slip missed in between:
-        // the OP moved from slip to slip the way the second stuck phase did, and at least
-        // as far.
-        let readings: Vec<f64> = episodes
-            .windows(2)
-            .map(|w| (op[w[1].slip] - op[w[0].slip], w[1].op_travel))
-            .filter(|(delta, stuck)| delta * stuck > 0.0 && delta.abs() >= stuck.abs())
-            .map(|(delta, _)| delta.abs())
-            .collect();
-        let held = episodes
-            .iter()
-            .map(|e| e.op_travel.abs())
-            .fold(0.0, f64::max);
-        slip_readings(readings, held)
-    };
-    let pairs = bands.len();
+    let pairs = readings.len();
+    let mut bands = readings;
     if bands.is_empty() {
         bands = episodes.iter().map(|e| e.op_travel.abs()).collect();
     }
@@ -500,16 +491,22 @@ fn detect_slope_changes(op: &[f64], pv: &[f64]) -> StickSlip {
             }
         }
     }
+    // The stuck phases run from slip to slip: a phase that starts at the previous
+    // episode's slip reads the band as its own OP travel.
+    let readings = episodes
+        .windows(2)
+        .filter(|w| w[1].start == w[0].slip)
+        .map(|w| w[1].op_travel.abs())
+        .collect();
     conclude(
         episodes,
-        op,
+        readings,
         "pv slope",
         s_noise,
         robust_range(&mean_slope),
         so,
         compressed,
         n,
-        true,
     )
 }
 
@@ -520,6 +517,14 @@ mod tests {
     /// A hand-made flow record: OP ramps 0.05 per sample while the PV holds, slips by 2
     /// after 20 samples (OP travel 1.0), then the OP ramps back; noise-free but for a
     /// small deterministic dither.
+    /// A deterministic value in [0, 1) from `k` (splitmix64, in steps of 0.001).
+    fn unit(k: u64) -> f64 {
+        let mut z = k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) % 1000) as f64 / 1000.0
+    }
+
     fn sawtooth(cycles: usize) -> (Vec<f64>, Vec<f64>) {
         let (mut op, mut pv) = (Vec::new(), Vec::new());
         let mut u = 50.0;
@@ -528,12 +533,7 @@ mod tests {
         for c in 0..cycles {
             for j in 0..20 {
                 let k = (c * 20 + j) as u64;
-                // splitmix64 of the sample index
-                let mut z = k.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-                let r = (z ^ (z >> 31)) % 1000;
-                let dither = 0.01 * (r as f64 / 1000.0 - 0.5);
+                let dither = 0.01 * (unit(k + 1) - 0.5);
                 u += 0.05 * dir;
                 op.push(u + 0.1 * dither);
                 pv.push(x + dither);
@@ -562,10 +562,7 @@ mod tests {
                 u
             };
             y += 0.5 * (x - 50.0);
-            let mut z = k.wrapping_add(7).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            let dither = 0.02 * (((z ^ (z >> 31)) % 1000) as f64 / 1000.0 - 0.5);
+            let dither = 0.02 * (unit(k + 7) - 0.5);
             op.push(u);
             pv.push(y + dither);
         }
