@@ -629,3 +629,27 @@ fn estimate_is_identical_with_one_thread_and_with_three() {
         serde_json::to_string(&three).unwrap()
     );
 }
+
+#[test]
+fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
+    // Flow windows of the study (noise x 1; seed 100 at 1 %, 101 and 102 at 8 %) on which
+    // neither the oscillation methods nor the stick-slip episodes (0, 1 and 1 of them) find
+    // a band, and eq 1 fitted by one-step prediction does, within 20 % (0.99, 0.94 and
+    // 0.98 of it when written), its interval around it.
+    for (d, seed) in [(1.0, 0), (8.0, 1), (8.0, 2)] {
+        let e = estimate(
+            &study_window("first-order.toml", 2, 0.4, d, seed),
+            LoopType::Flow,
+            0.5,
+        );
+        let f = e.one_step.as_ref().expect("the one-step fit ran");
+        assert_eq!(e.detected_by, ["model (one-step eq 1 fit)"], "{d} {seed}");
+        assert!(e.stick_slip.episodes.len() < e.stick_slip.needed);
+        assert!(f.supported && f.aic_gain >= knockopt::estimate::one_step::MARGIN);
+        let got = e.d.unwrap_or(f64::NAN);
+        assert!((got - d).abs() <= 0.2 * d, "{d} {seed}: {got}");
+        assert_eq!(e.interval, Some(f.interval));
+        assert!(f.interval.0 < got && got < f.interval.1, "{:?}", f.interval);
+        assert!(matches!(e.verdict, Verdict::Stiction { .. }));
+    }
+}

@@ -286,6 +286,17 @@ impl<'a> FitData<'a> {
         best_by_aic(self.table.as_ref()?, &self.y, x, &self.nks, xm)
     }
 
+    /// The least AIC of an ARX of the order grid, stable or not, fitted by one-step
+    /// prediction (least squares) on the stem of `m`; None if no order can be fitted or
+    /// the stem never moves. `buf` from [`Self::scratch`].
+    pub(crate) fn one_step_aic(&self, m: StemModel, buf: &mut [f64]) -> Option<f64> {
+        let t = self.table.as_ref()?;
+        if !self.stem_into(m, buf) {
+            return None;
+        }
+        least_aic(t, &self.y, buf, &self.nks, &mut XMoments::default())
+    }
+
     /// Simulation MSE of the best admissible ARX (orders by AIC) for stem model `m`;
     /// infinity if no admissible model exists or the stem never moves. `buf` from
     /// [`Self::scratch`].

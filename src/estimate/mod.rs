@@ -7,6 +7,7 @@ pub mod figure;
 pub mod hammerstein;
 pub mod ident;
 pub mod moments;
+pub mod one_step;
 pub mod oscillation;
 pub mod shape;
 pub mod stickslip;
@@ -147,6 +148,10 @@ pub struct Estimate {
     /// The asymmetric (eq 4) and Kano fits on a regularly oscillating record ([`valve_fit`];
     /// each says whether the data support it over eq 1).
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
+    /// Eq 1 fitted by one-step prediction ([`one_step`]), where no other method found a
+    /// band and the OP travelled beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when
+    /// supported, its band is the finding.
+    pub one_step: Option<one_step::OneStepFit>,
     /// Stick-slip episodes ([`stickslip`]), searched on every window.
     pub stick_slip: stickslip::StickSlip,
     /// The oscillation methods' stiction finding was overruled because the OP travelled
@@ -347,10 +352,30 @@ pub fn estimate_with(
         interval = stick_slip.band_range;
         detected_by.push("stick-slip");
     }
-    let insufficient = |reason| Verdict::InsufficientEvidence { reason };
     // Frozen signals come first: compression makes a PV look stuck and then jump, which
     // is what every method reads as stiction.
     let frozen = repeated.0.max(repeated.1) > FROZEN_SHARE;
+    // Where nothing else finds a band, eq 1 fitted by one-step prediction on any window
+    // whose OP travelled beyond its noise (not only on oscillating ones), accepted when
+    // its AIC beats the linear model's by `one_step::MARGIN` with a band beyond the OP's
+    // noise.
+    let one_step =
+        (d.is_none() && !frozen && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
+            .then(|| {
+                one_step::fit(
+                    &hammerstein::FitData::new(&data.op, &data.pv, None),
+                    stick_slip.op_noise,
+                )
+            })
+            .flatten();
+    if let Some(f) = &one_step
+        && f.supported
+    {
+        d = Some(f.d);
+        interval = Some(f.interval);
+        detected_by.push("model (one-step eq 1 fit)");
+    }
+    let insufficient = |reason| Verdict::InsufficientEvidence { reason };
     let verdict = match d {
         _ if frozen => insufficient(Insufficient::Frozen),
         None if unseen_slips => insufficient(Insufficient::UnseenSlips),
@@ -380,6 +405,7 @@ pub fn estimate_with(
         distortion,
         sinusoidal,
         valve_fits,
+        one_step,
         stick_slip,
         no_slip_overrule,
         unseen_slips,

@@ -410,6 +410,22 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             String::new()
         }
     );
+    if let Some(f) = &e.one_step {
+        let _ = writeln!(
+            s,
+            "one-step eq 1 fit (no other method found a band): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
+            fmt_num(f.d),
+            fmt_num(f.interval.0),
+            fmt_num(f.interval.1),
+            fmt_num(f.aic_gain),
+            super::one_step::MARGIN,
+            if f.supported {
+                "supported: the band above"
+            } else {
+                "not supported"
+            }
+        );
+    }
     let _ = writeln!(
         s,
         "OP travel (2-98 %): {}; repeated samples: PV {:.0} %, OP {:.0} %",

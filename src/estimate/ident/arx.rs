@@ -298,6 +298,33 @@ pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
     best_by_aic(&t, &yc, &xc, nks, &mut XMoments::default()).map(|a| to_linear(&a, my, mx))
 }
 
+/// The least AIC of any ARX over the order grid (`NA` x `NB` x `nks`, 10 samples per
+/// parameter) from the moment table `t`, stable or not: for one-step prediction, where an
+/// integrating process's pole at 1 is the model, not a defect.
+pub(crate) fn least_aic(
+    t: &PvMoments,
+    y: &[f64],
+    x: &[f64],
+    nks: &[usize],
+    xm: &mut XMoments,
+) -> Option<f64> {
+    t.cross(y, x, None, xm);
+    let mut best: Option<f64> = None;
+    for &na in &NA {
+        for &nb in &NB {
+            for &nk in nks {
+                if let Some(m) = t.solve(xm, na, nb, nk)
+                    && t.count >= 10 * (na + nb + 1)
+                    && best.is_none_or(|b| m.aic < b)
+                {
+                    best = Some(m.aic);
+                }
+            }
+        }
+    }
+    best
+}
+
 /// The admissible ARX of least AIC over the order grid (`NA` x `NB` x `nks`) from the
 /// moment table `t` of the centred PV `y` and stem `x` (the first of equal AICs in grid
 /// order); orders need 10 samples per parameter.

@@ -1,0 +1,187 @@
+//! Eq 1 fitted by one-step prediction, on any window with OP travel (issue 17).
+//!
+//! The paper's model-based method ([`super::hammerstein`]) scores a band by the simulated
+//! PV's error, which needs a regular oscillation: in a window of a drifting load and a
+//! set-point step the simulated PV drifts away from the measured one whatever the band,
+//! and a stiction-free window often "fits" better with some band than without (ratios of
+//! 0.3-0.8 in the simulated study of `examples/estimate_accuracy.rs -- stick-slip`).
+//! Here each band is scored instead by the one-step prediction error of the same
+//! Hammerstein model: eq 1 turns the OP into a stem, and the ARX of the order grid
+//! (orders by AIC, Akaike 1974; least squares, the prediction-error method of Ljung 1999)
+//! predicts each PV sample from the past PV and stem. The load and its drift are in the
+//! past PV, so the prediction follows them; what a band adds is the moment of each
+//! stem move.
+//!
+//! The band is the one of least AIC over [`POINTS`] bands across 0.95 of the OP range
+//! (17 initial stem positions each, as [`super::hammerstein::estimate`]), refined within
+//! one step (21 bands, 33 positions). It is accepted when its AIC beats the linear
+//! model's (the stem is the OP) by [`MARGIN`]: eq 1 adds the band and the stem's initial
+//! position, and the search over about 2,000 of them makes the best one look better than
+//! two parameters would. The spread is the range of the scanned bands whose AIC is within
+//! [`INTERVAL_AIC`] of the least (a likelihood-ratio interval for one parameter at 95 %),
+//! widened by the refined scan's step. It does not cover a reading of twice the band
+//! (the eq 1 lattice of `2 d` fits every other slip): one of the six flow windows at 1 %
+//! in the study reads 2.0 d with an AIC gain of 38.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::hammerstein::{FitData, StemModel, starts};
+
+/// Bands of the coarse scan over `(0, 0.95]` of the OP range.
+pub const POINTS: usize = 80;
+
+/// AIC by which the best band must beat the linear model. Chosen on the development
+/// seeds of the simulated study (`cargo run --release --example estimate_accuracy --
+/// stick-slip`) and the StictionGPT development windows: above the largest gain on any
+/// stiction-free window there (27.3 on a simulated level window, 23.3 on 2111FIC10201),
+/// and the least of 20, 25, 30, 35 with the fewest of those flagged.
+pub const MARGIN: f64 = 30.0;
+
+/// Least band, in OP noise sigmas, that the fit may support: eq 1 with a band within a few
+/// sigmas of the OP's noise holds through that noise and steps with the OP's drift, a
+/// filter of the OP rather than a stem (a hand-made window of `tests/estimate_verdicts.rs`
+/// whose PV repeats the OP's noise 7 samples later gained 30.9 at a band of 1.7 sigmas).
+/// The same `4 sqrt 2` sigmas as the OP travel of a stuck phase on the PV slope
+/// ([`super::stickslip`]).
+pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
+
+/// AIC above the least within which a band belongs to the reported spread (the 95 %
+/// point of chi-squared with one degree of freedom).
+pub const INTERVAL_AIC: f64 = 3.84;
+
+/// The best eq 1 band by one-step prediction.
+#[derive(Debug, Clone, Serialize)]
+pub struct OneStepFit {
+    /// Band (% of span).
+    pub d: f64,
+    /// Initial stem position of the best fit.
+    pub x0: f64,
+    /// AIC of the linear model (stem = OP) minus the band's: positive when the band
+    /// predicts better.
+    pub aic_gain: f64,
+    /// Smallest and largest scanned band with an AIC within [`INTERVAL_AIC`] of the
+    /// least, widened by the refined scan's step (a tenth of `0.95 span / POINTS`).
+    pub interval: (f64, f64),
+    /// Whether the band beats the linear model by [`MARGIN`] and is at least
+    /// [`BAND_NOISE_SIGMAS`] OP noise sigmas.
+    pub supported: bool,
+}
+
+/// `(d, x0, AIC)` at the best of `n` initial stem positions across the band (the first of
+/// equal minima; infinite AIC when no order is admissible).
+fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
+    let u0 = fd.op[0];
+    let mut buf = fd.scratch();
+    let mut best = (d, u0, f64::INFINITY);
+    for x0 in starts(u0, d, n) {
+        let aic = fd
+            .one_step_aic(StemModel::eq1(d, x0), &mut buf)
+            .unwrap_or(f64::INFINITY);
+        if aic < best.2 {
+            best = (d, x0, aic);
+        }
+    }
+    best
+}
+
+/// The one-step eq 1 fit of the prepared window `fd` (prepared without a period: no
+/// decimation) whose OP has noise sigma `op_noise`. None when the OP does not move or no
+/// linear model can be fitted.
+/// Deterministic: the bands are scored in parallel and collected in order.
+pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
+    let span = fd.span;
+    if span.is_nan() || span <= 0.0 || fd.op.is_empty() {
+        return None;
+    }
+    let linear = fd.one_step_aic(StemModel::eq1(0.0, fd.op[0]), &mut fd.scratch())?;
+    let step = span * 0.95 / POINTS as f64;
+    let coarse: Vec<(f64, f64, f64)> = (1..=POINTS)
+        .into_par_iter()
+        .map(|i| best_at(fd, step * i as f64, 17))
+        .collect();
+    let least = |rows: &[(f64, f64, f64)]| {
+        rows.iter()
+            .copied()
+            .fold((f64::NAN, fd.op[0], f64::INFINITY), |b, r| {
+                if r.2 < b.2 { r } else { b }
+            })
+    };
+    let c = least(&coarse);
+    if !c.2.is_finite() {
+        return None;
+    }
+    let refined: Vec<(f64, f64, f64)> = (-10..=10)
+        .map(|k| c.0 + step * k as f64 / 10.0)
+        .filter(|&d| d > 0.0)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|d| best_at(fd, d, 33))
+        .collect();
+    let all: Vec<(f64, f64, f64)> = coarse.into_iter().chain(refined).collect();
+    let (d, x0, aic) = least(&all);
+    // Widened by the refined scan's step: bands closer than that are not told apart.
+    let near = all.iter().filter(|r| r.2 <= aic + INTERVAL_AIC);
+    let lo = near.clone().map(|r| r.0).fold(f64::INFINITY, f64::min);
+    let hi = near.map(|r| r.0).fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = ((lo - step / 10.0).max(0.0), hi + step / 10.0);
+    let aic_gain = linear - aic;
+    Some(OneStepFit {
+        d,
+        x0,
+        aic_gain,
+        interval: (lo, hi),
+        supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// 1,000 samples: an OP wandering as a random walk, the valve (eq 1 with band `d`, or
+    /// linear for 0), a first-order process with a drifting load, measurement noise.
+    fn window(d: f64) -> (Vec<f64>, Vec<f64>) {
+        let n = 1000;
+        let (mut u, mut x, mut y, mut load) = (50.0, 50.0, 0.0, 0.0);
+        let (mut op, mut pv) = (Vec::new(), Vec::new());
+        let mut r = ChaCha8Rng::seed_from_u64(7);
+        let mut unit = || r.random::<f64>() - 0.5;
+        for _ in 0..n {
+            u += 0.6 * unit();
+            load = 0.99 * load + 0.05 * unit();
+            y = 0.9 * y + 0.1 * (x - 50.0) + load;
+            x = crate::sim::valve::eq1(x, u, d);
+            op.push(u);
+            pv.push(y + 0.02 * unit());
+        }
+        (op, pv)
+    }
+
+    #[test]
+    fn the_band_of_a_sticky_valve_is_found_and_supported() {
+        let (op, pv) = window(2.0);
+        let f = fit(&FitData::new(&op, &pv, None), 0.01).expect("a fit");
+        assert!(f.supported, "{f:?}");
+        assert!((f.d - 2.0).abs() <= 0.1, "{f:?}");
+        assert!(f.interval.0 <= f.d && f.d <= f.interval.1, "{f:?}");
+    }
+
+    #[test]
+    fn a_linear_valve_is_not_supported() {
+        let (op, pv) = window(0.0);
+        let f = fit(&FitData::new(&op, &pv, None), 0.01).expect("a fit");
+        assert!(!f.supported, "{f:?}");
+        assert!(f.aic_gain < MARGIN);
+    }
+
+    #[test]
+    fn an_op_that_never_moves_gets_no_fit() {
+        let op = vec![40.0; 800];
+        let mut r = ChaCha8Rng::seed_from_u64(8);
+        let pv: Vec<f64> = (0..800).map(|_| r.random::<f64>()).collect();
+        assert!(fit(&FitData::new(&op, &pv, None), 0.01).is_none());
+    }
+}
