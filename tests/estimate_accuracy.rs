@@ -603,6 +603,15 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
 
 /// The estimate (grid, fine scan, valve fits, all parallel) is bit-identical with one
 /// thread and with several: serialised with every float's shortest round-trip digits.
+/// `estimate` (cutoff 0.5) in a pool of `threads` threads.
+fn with_threads(threads: usize, data: &LoopData, lt: LoopType) -> knockopt::estimate::Estimate {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| estimate(data, lt, 0.5))
+}
+
 #[test]
 fn estimate_is_identical_with_one_thread_and_with_three() {
     let data = simulate(
@@ -611,14 +620,10 @@ fn estimate_is_identical_with_one_thread_and_with_three() {
         1.0,
         None,
     );
-    let run = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| estimate(&data, LoopType::Flow, 0.5))
-    };
-    let (one, three) = (run(1), run(3));
+    let (one, three) = (
+        with_threads(1, &data, LoopType::Flow),
+        with_threads(3, &data, LoopType::Flow),
+    );
     assert!(
         one.stiction() && one.valve_fits.is_some(),
         "{:?}",
@@ -652,4 +657,15 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
         assert!(f.interval.0 < got && got < f.interval.1, "{:?}", f.interval);
         assert!(matches!(e.verdict, Verdict::Stiction { .. }));
     }
+    // The fit scores its bands in parallel: the same result with one thread and three.
+    let data = study_window("first-order.toml", 2, 0.4, 1.0, 0);
+    let (one, three) = (
+        with_threads(1, &data, LoopType::Flow),
+        with_threads(3, &data, LoopType::Flow),
+    );
+    assert!(one.one_step.is_some());
+    assert_eq!(
+        serde_json::to_string(&one).unwrap(),
+        serde_json::to_string(&three).unwrap()
+    );
 }
