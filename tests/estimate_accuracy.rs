@@ -221,11 +221,23 @@ fn level_window(d: f64, seed: u64) -> LoopData {
 /// The study's window of `file`, every `q`-th sample, set-point step `sp_step` (flow loop:
 /// `first-order.toml`, q = 2, step 0.4).
 fn study_window(file: &str, q: usize, sp_step: f64, d: f64, seed: u64) -> LoopData {
+    study_window_of(file, q, sp_step, d, seed, 750)
+}
+
+/// [`study_window`] with `samples` samples.
+fn study_window_of(
+    file: &str,
+    q: usize,
+    sp_step: f64,
+    d: f64,
+    seed: u64,
+    samples: usize,
+) -> LoopData {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
     let cfg = load_with(file, |p| {
         p.knocker = None;
         let h = p.timing.h;
-        p.timing.duration = (750 * q * 4 / 3) as f64 * h;
+        p.timing.duration = (samples * q * 4 / 3) as f64 * h;
         p.timing.knocker_on = p.timing.duration - 10.0 * h;
         p.timing.settle = 0.0;
         p.valve = if d > 0.0 {
@@ -247,7 +259,7 @@ fn study_window(file: &str, q: usize, sp_step: f64, d: f64, seed: u64) -> LoopDa
         p.setpoint = Some(RawSetpoint {
             value: Some(sp0),
             steps: vec![RawSetpointStep {
-                t: 0.7 * p.timing.duration,
+                t: (0.7 * p.timing.duration / h).round() * h,
                 value: sp0 + sp_step,
             }],
         });
@@ -668,4 +680,48 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
         serde_json::to_string(&one).unwrap(),
         serde_json::to_string(&three).unwrap()
     );
+}
+
+#[test]
+fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
+    // 10,000-sample windows of the study's loops with linear valves (noise seeds 300-311
+    // flow, 300-305 level). Before two rules, 6 of 30 such flow windows (seeds 300-329) were
+    // flagged by the model method with 1-3 stick-slip episodes, and level windows whose
+    // error and OP each pass as regular at periods 3-7 times apart by the shape method.
+    let flow: Vec<_> = (200..212)
+        .map(|seed| {
+            estimate(
+                &study_window_of("first-order.toml", 2, 0.4, 0.0, seed, 10_000),
+                LoopType::Flow,
+                0.5,
+            )
+        })
+        .collect();
+    // Seed 302's five chance episodes, one per 2,000 samples, make a finding (below the
+    // cutoff): the rate rule's edge.
+    assert!(flow.iter().filter(|e| e.stiction()).count() <= 1);
+    // The methods' finding is overruled with fewer episodes than the window needs, not only
+    // with none (seed 314: 3 episodes of the 5 needed).
+    let e = estimate(
+        &study_window_of("first-order.toml", 2, 0.4, 0.0, 214, 10_000),
+        LoopType::Flow,
+        0.5,
+    );
+    assert!(e.model.as_ref().is_some_and(|m| m.stiction));
+    assert!(!e.stiction() && e.no_slip_overrule, "{:?}", e.verdict);
+    let n = e.stick_slip.episodes.len();
+    assert!(n > 0 && n < e.stick_slip.needed, "{n} episodes");
+    for seed in 200..206 {
+        let e = estimate(
+            &study_window_of("level-d4.toml", 4, 2.0, 0.0, seed, 10_000),
+            LoopType::Level,
+            0.5,
+        );
+        assert!(!e.stiction(), "level seed {seed}: {:?}", e.verdict);
+        if seed == 201 || seed == 203 {
+            // Both regular, at periods 6.8 and 2.9 times apart: not one limit cycle.
+            assert!(e.error_oscillation.regular && e.op_oscillation.regular);
+            assert!(e.unseen_slips);
+        }
+    }
 }

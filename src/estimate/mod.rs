@@ -101,6 +101,15 @@ impl Insufficient {
     }
 }
 
+/// Largest ratio of the error's and the OP's oscillation periods for a limit cycle (one
+/// oscillation of the whole loop). On the paper's sticky level loop (`level-d4.toml`, bands
+/// 1-8 %, noise x 0.5-2, the known-band table of `examples/estimate_accuracy.rs`) the two
+/// agree within 1 % at low noise and within 1.34 times at noise x 2 (43.8 and 58.9 s at
+/// d = 2); on 10,000-sample windows of a good level valve under a drifting load whose error
+/// and OP each pass as regular they differ by 3.0 to 4.3 times (289 and 881 s, 275 and
+/// 1146 s, 304 and 1313 s). A factor 2 lies between.
+pub const LIMIT_CYCLE_PERIODS: f64 = 2.0;
+
 /// Share of repeated samples above which a signal counts as frozen.
 pub const FROZEN_SHARE: f64 = 0.5;
 /// The OP's travel (2-98 % range) needed for a verdict without an oscillation, in
@@ -155,14 +164,16 @@ pub struct Estimate {
     /// Stick-slip episodes ([`stickslip`]), searched on every window.
     pub stick_slip: stickslip::StickSlip,
     /// The oscillation methods' stiction finding was overruled because the OP travelled
-    /// widely without one stick-slip episode, on a signal that would show one
+    /// widely with fewer stick-slip episodes than a finding needs
+    /// ([`stickslip::StickSlip::needed`]; none, until long good-valve windows with a few
+    /// chance episodes showed the need), on a signal that would show them
     /// ([`stickslip::StickSlip::resolves`]), on a loop whose PV (flow, other) or PV slope
     /// (level, other) shows the stem within a few samples: a sticky valve under a PI
     /// controller sticks and slips.
     pub no_slip_overrule: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
-    /// regularly and whose PV slope is too noisy for a slip to show
+    /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy for a slip to show
     /// ([`stickslip::StickSlip::resolves`]), without a stick-slip episode. Measured
     /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
     /// removes most false findings on stiction-free simulated level windows.
@@ -311,25 +322,31 @@ pub fn estimate_with(
         loop_type,
         LoopType::Flow | LoopType::Level | LoopType::Other
     );
+    // Fewer episodes than a finding needs, not only none: a sticky valve slips at every
+    // move of the stem, and a long window holds a few chance episodes with a good valve.
     // On `Other` loops (self-regulating or integrating, unknown) the overrule needs no
     // episode on the PV's slope either.
     let no_slip_overrule = !ds.is_empty()
         && shows_stem
         && travelled
         && stick_slip.resolves()
-        && stick_slip.episodes.is_empty()
+        && !stick_slip.stiction()
         && (loop_type != LoopType::Other
             || stickslip::detect_on(&data.op, &data.pv, true)
                 .episodes
                 .is_empty());
     // On a level loop a slip shows as a change of the PV's slope. Where that slope is too
     // noisy to show one and none is seen, and the loop is not in a regular limit cycle (OP
-    // and error both regular, the paper's picture of a sticky level loop), the methods'
-    // finding rests on the shape of an irregular oscillation, which a PI controller on an
-    // integrating process under a drifting load makes without stiction too.
+    // and error both regular at one period, the paper's picture of a sticky level loop),
+    // the methods' finding rests on the shape of an irregular oscillation, which a PI
+    // controller on an integrating process under a drifting load makes without stiction
+    // too.
+    let limit_cycle = eo.regular
+        && oo.regular
+        && eo.period.max(oo.period) <= LIMIT_CYCLE_PERIODS * eo.period.min(oo.period);
     let unseen_slips = !ds.is_empty()
         && loop_type == LoopType::Level
-        && !(eo.regular && oo.regular)
+        && !limit_cycle
         && stick_slip.episodes.is_empty()
         && !stick_slip.resolves();
     // (The two exclude each other: the overrule needs a signal that resolves slips.)

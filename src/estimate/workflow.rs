@@ -436,8 +436,10 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
     if e.no_slip_overrule {
         let _ = writeln!(
             s,
-            "the oscillation methods' stiction finding is overruled: the OP travelled {} without one stick-slip episode (a sticky valve under PI control sticks and slips)",
-            fmt_num(e.op_travel)
+            "the oscillation methods' stiction finding is overruled: the OP travelled {} with {} stick-slip episode(s), fewer than the {} a finding needs (a sticky valve under PI control sticks and slips)",
+            fmt_num(e.op_travel),
+            e.stick_slip.episodes.len(),
+            e.stick_slip.needed
         );
     }
     if e.unseen_slips {
