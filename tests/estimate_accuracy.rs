@@ -613,8 +613,6 @@ fn estimate_cli_prints_the_evidence_and_writes_json_and_a_plot() {
     assert!(e.contains("level.csv"), "{e}");
 }
 
-/// The estimate (grid, fine scan, valve fits, all parallel) is bit-identical with one
-/// thread and with several: serialised with every float's shortest round-trip digits.
 /// `estimate` (cutoff 0.5) in a pool of `threads` threads.
 fn with_threads(threads: usize, data: &LoopData, lt: LoopType) -> knockopt::estimate::Estimate {
     rayon::ThreadPoolBuilder::new()
@@ -624,6 +622,8 @@ fn with_threads(threads: usize, data: &LoopData, lt: LoopType) -> knockopt::esti
         .install(|| estimate(data, lt, 0.5))
 }
 
+/// The estimate (grid, fine scan, valve fits, all parallel) is bit-identical with one
+/// thread and with several: serialised with every float's shortest round-trip digits.
 #[test]
 fn estimate_is_identical_with_one_thread_and_with_three() {
     let data = simulate(

@@ -173,8 +173,9 @@ pub struct Estimate {
     pub no_slip_overrule: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
-    /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy for a slip to show
-    /// ([`stickslip::StickSlip::resolves`]), without a stick-slip episode. Measured
+    /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy
+    /// for a slip to show ([`stickslip::StickSlip::resolves`]), without a stick-slip
+    /// episode. Measured
     /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
     /// removes most false findings on stiction-free simulated level windows.
     pub unseen_slips: bool,

@@ -69,7 +69,7 @@ pub struct OneStepFit {
 }
 
 /// `(d, x0, AIC)` at the best of `n` initial stem positions across the band (the first of
-/// equal minima; infinite AIC when no order is admissible).
+/// equal minima; infinite AIC when no order can be fitted).
 fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
     let u0 = fd.op[0];
     let mut buf = fd.scratch();

@@ -298,6 +298,22 @@ pub fn best_arx(y: &[f64], x: &[f64], nks: &[usize]) -> Option<LinearModel> {
     best_by_aic(&t, &yc, &xc, nks, &mut XMoments::default()).map(|a| to_linear(&a, my, mx))
 }
 
+/// The ARX fits of the order grid (`NA` x `NB` x `nks`, in that order) from the moment table
+/// `t` with the stem part `xm` filled, each order with 10 samples per parameter.
+fn grid_fits<'a>(
+    t: &'a PvMoments,
+    xm: &'a XMoments,
+    nks: &'a [usize],
+) -> impl Iterator<Item = moments::Arx> + 'a {
+    NA.iter().flat_map(move |&na| {
+        NB.iter().flat_map(move |&nb| {
+            nks.iter()
+                .filter(move |_| t.count >= 10 * (na + nb + 1))
+                .filter_map(move |&nk| t.solve(xm, na, nb, nk))
+        })
+    })
+}
+
 /// The least AIC of any ARX over the order grid (`NA` x `NB` x `nks`, 10 samples per
 /// parameter) from the moment table `t`, stable or not: for one-step prediction, where an
 /// integrating process's pole at 1 is the model, not a defect.
@@ -309,20 +325,14 @@ pub(crate) fn least_aic(
     xm: &mut XMoments,
 ) -> Option<f64> {
     t.cross(y, x, None, xm);
-    let mut best: Option<f64> = None;
-    for &na in &NA {
-        for &nb in &NB {
-            for &nk in nks {
-                if let Some(m) = t.solve(xm, na, nb, nk)
-                    && t.count >= 10 * (na + nb + 1)
-                    && best.is_none_or(|b| m.aic < b)
-                {
-                    best = Some(m.aic);
-                }
-            }
-        }
-    }
-    best
+    grid_fits(t, xm, nks)
+        .map(|m| m.aic)
+        .fold(
+            None,
+            |b: Option<f64>, a| {
+                if b.is_none_or(|b| a < b) { Some(a) } else { b }
+            },
+        )
 }
 
 /// The admissible ARX of least AIC over the order grid (`NA` x `NB` x `nks`) from the
@@ -336,18 +346,7 @@ pub(crate) fn best_by_aic(
     xm: &mut XMoments,
 ) -> Option<moments::Arx> {
     t.cross(y, x, None, xm);
-    let mut fits: Vec<moments::Arx> = Vec::with_capacity(NA.len() * NB.len() * nks.len());
-    for &na in &NA {
-        for &nb in &NB {
-            for &nk in nks {
-                if let Some(m) = t.solve(xm, na, nb, nk)
-                    && t.count >= 10 * (na + nb + 1)
-                {
-                    fits.push(m);
-                }
-            }
-        }
-    }
+    let mut fits: Vec<moments::Arx> = grid_fits(t, xm, nks).collect();
     // Stable sort: equal AICs keep grid order; the admissibility test (an eigenvalue
     // problem for AR(3)) runs only until the first admissible model.
     fits.sort_by(|a, b| a.aic.total_cmp(&b.aic));
