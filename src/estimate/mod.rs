@@ -171,6 +171,11 @@ pub struct Estimate {
     /// (level, other) shows the stem within a few samples: a sticky valve under a PI
     /// controller sticks and slips.
     pub no_slip_overrule: bool,
+    /// The extended stage (the fine eq 1 scan and the two-parameter valve fits) was not
+    /// run on this oscillating window: the stick-slip evidence overrules any finding of the
+    /// oscillation methods here ([`Estimate::no_slip_overrule`]'s conditions), so it could
+    /// not change the verdict. The paper's two methods still run and are reported.
+    pub extended_skipped: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
     /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy
@@ -218,16 +223,64 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
 /// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]) and the two-parameter
 /// valve fits ([`valve_fit`]) run only if `extended` (without them: the paper's two
 /// methods only, about ten times faster).
+///
+/// Where the stick-slip evidence overrules any finding of the oscillation methods (the
+/// conditions of [`Estimate::no_slip_overrule`]), the extended stage is not run
+/// ([`Estimate::extended_skipped`]): it could not change the verdict, and on a long
+/// good-valve window it is most of the cost.
 pub fn estimate_with(
     data: &LoopData,
     loop_type: LoopType,
     cutoff: f64,
     extended: bool,
 ) -> Estimate {
+    run(data, loop_type, cutoff, extended, true)
+}
+
+/// [`estimate_with`], with the extended stage run even where it is moot unless
+/// `skip_moot`.
+fn run(
+    data: &LoopData,
+    loop_type: LoopType,
+    cutoff: f64,
+    extended: bool,
+    skip_moot: bool,
+) -> Estimate {
     let err = data.error();
     let eo = oscillation::detect(&err, data.ts);
     let oo = oscillation::detect(&data.op, data.ts);
     let oscillating = eo.regular || oo.regular;
+    // Stick-slip evidence, on every window; it comes first because it can make the
+    // extended stage moot.
+    let stick_slip = stickslip::detect(&data.op, &data.pv, loop_type);
+    let repeated = (
+        stickslip::repeated_share(&data.pv),
+        stickslip::repeated_share(&data.op),
+    );
+    let op_travel = stickslip::robust_range(&data.op);
+    // An oscillation is excitation enough if it moves the OP by twice the cutoff; without
+    // one the OP must also travel beyond its noise.
+    let op_moved = op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff;
+    let travelled = op_moved && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise;
+    let shows_stem = matches!(
+        loop_type,
+        LoopType::Flow | LoopType::Level | LoopType::Other
+    );
+    // Fewer episodes than a finding needs, not only none: a sticky valve slips at every
+    // move of the stem, and a long window holds a few chance episodes with a good valve.
+    // On `Other` loops (self-regulating or integrating, unknown) the overrule needs no
+    // episode on the PV's slope either. Where this holds, any finding of the oscillation
+    // methods is overruled, so the extended stage cannot change the verdict.
+    let slips_rule_out = shows_stem
+        && travelled
+        && stick_slip.resolves()
+        && !stick_slip.stiction()
+        && (loop_type != LoopType::Other
+            || stickslip::detect_on(&data.op, &data.pv, true)
+                .episodes
+                .is_empty());
+    let extended_skipped = skip_moot && extended && oscillating && slips_rule_out;
+    let extended = extended && !extended_skipped;
     let (shape, model) = if oscillating {
         let po = oscillation::detect(&data.pv, data.ts);
         let s = shape::analyse(&data.op, &data.pv, &oo.up, &po.up, loop_type);
@@ -308,34 +361,7 @@ pub fn estimate_with(
     if sinusoidal {
         ds.clear();
     }
-    // Stick-slip evidence, on every window.
-    let stick_slip = stickslip::detect(&data.op, &data.pv, loop_type);
-    let repeated = (
-        stickslip::repeated_share(&data.pv),
-        stickslip::repeated_share(&data.op),
-    );
-    let op_travel = stickslip::robust_range(&data.op);
-    // An oscillation is excitation enough if it moves the OP by twice the cutoff; without
-    // one the OP must also travel beyond its noise.
-    let op_moved = op_travel >= MIN_OP_TRAVEL_CUTOFFS * cutoff;
-    let travelled = op_moved && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise;
-    let shows_stem = matches!(
-        loop_type,
-        LoopType::Flow | LoopType::Level | LoopType::Other
-    );
-    // Fewer episodes than a finding needs, not only none: a sticky valve slips at every
-    // move of the stem, and a long window holds a few chance episodes with a good valve.
-    // On `Other` loops (self-regulating or integrating, unknown) the overrule needs no
-    // episode on the PV's slope either.
-    let no_slip_overrule = !ds.is_empty()
-        && shows_stem
-        && travelled
-        && stick_slip.resolves()
-        && !stick_slip.stiction()
-        && (loop_type != LoopType::Other
-            || stickslip::detect_on(&data.op, &data.pv, true)
-                .episodes
-                .is_empty());
+    let no_slip_overrule = !ds.is_empty() && slips_rule_out;
     // On a level loop a slip shows as a change of the PV's slope. Where that slope is too
     // noisy to show one and none is seen, and the loop is not in a regular limit cycle (OP
     // and error both regular at one period, the paper's picture of a sticky level loop),
@@ -426,6 +452,7 @@ pub fn estimate_with(
         one_step,
         stick_slip,
         no_slip_overrule,
+        extended_skipped,
         unseen_slips,
         band_from_slips,
         interval,
@@ -441,5 +468,82 @@ impl Estimate {
             self.verdict,
             Verdict::Stiction { .. } | Verdict::StictionBelowCutoff { .. }
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Exogenous, Trace, rollout};
+
+    /// A window like those of the long good-valve study (`tests/estimate_accuracy.rs`,
+    /// `study_window_of`): `problems/first-order.toml`'s loop with a linear valve, an AR(1)
+    /// input load, a set-point step at 70 % of the run, every 2nd sample of its last 3/4
+    /// (10,000 samples).
+    fn good_flow_window(seed: u64) -> LoopData {
+        let toml = format!(
+            r#"
+            [timing]
+            h = 0.005
+            duration = 133.33
+            knocker_on = 133.0
+            settle = 0.0
+            [process]
+            kind = "lti"
+            num = [0.4]
+            den = [0.1, 1.0]
+            u0 = 50.0
+            y0 = 0.0
+            [controller]
+            kc = 0.1
+            ti = 0.01
+            [valve]
+            model = "linear"
+            [setpoint]
+            value = 0.0
+            steps = [{{ t = 93.33, value = 0.4 }}]
+            [noise]
+            std = 0.01
+            seed = {}
+            [[disturbances]]
+            kind = "ar1"
+            at = "input"
+            std = 2.0
+            tc = 1.5
+            "#,
+            100 + seed
+        );
+        let cfg = crate::problem::parse_str(&toml).unwrap();
+        let mut tr = Trace::for_config(&cfg);
+        rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
+        let n = tr.t.len();
+        LoopData::from_trace(&tr, cfg.timing.h, true)
+            .slice(n / 4, n)
+            .every_nth(2)
+    }
+
+    /// The skipped extended stage is moot: on long good-valve windows (seed 214 is one on
+    /// which eq 1's model finds stiction that the stick-slip evidence overrules) the
+    /// verdict, band, interval and methods are those of the run with the extended stage.
+    #[test]
+    fn the_extended_stage_is_skipped_only_where_it_cannot_change_the_verdict() {
+        let mut skipped = 0;
+        let mut overruled = 0;
+        for seed in [203, 214] {
+            let x = good_flow_window(seed);
+            assert_eq!(x.pv.len(), 10_000);
+            let fast = estimate(&x, LoopType::Flow, 0.5);
+            let full = run(&x, LoopType::Flow, 0.5, true, false);
+            assert!(!full.extended_skipped);
+            assert_eq!(fast.verdict, full.verdict, "seed {seed}");
+            assert_eq!(fast.d, full.d, "seed {seed}");
+            assert_eq!(fast.interval, full.interval, "seed {seed}");
+            assert_eq!(fast.detected_by, full.detected_by, "seed {seed}");
+            assert_eq!(fast.no_slip_overrule, full.no_slip_overrule, "seed {seed}");
+            skipped += fast.extended_skipped as usize;
+            overruled += full.no_slip_overrule as usize;
+        }
+        assert_eq!(skipped, 2);
+        assert!(overruled >= 1);
     }
 }

@@ -347,6 +347,14 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             let _ = writeln!(s, "model-based: not run (no regular oscillation)");
         }
     }
+    if e.extended_skipped {
+        let _ = writeln!(
+            s,
+            "  fine scan and valve fits not run: with the OP's travel and {} stick-slip episode(s) (a finding needs {}), any finding of the oscillation methods is overruled",
+            e.stick_slip.episodes.len(),
+            e.stick_slip.needed
+        );
+    }
     if let Some(fits) = &e.valve_fits {
         for f in fits {
             let (n1, n2) = f.names();
