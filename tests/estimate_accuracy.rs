@@ -221,10 +221,16 @@ fn level_window(d: f64, seed: u64) -> LoopData {
 /// The study's window of `file`, every `q`-th sample, set-point step `sp_step` (flow loop:
 /// `first-order.toml`, q = 2, step 0.4).
 fn study_window(file: &str, q: usize, sp_step: f64, d: f64, seed: u64) -> LoopData {
-    study_window_of(file, q, sp_step, d, seed, 750)
+    study_window_of(file, q, sp_step, d, seed, 750, 1.0)
 }
 
-/// [`study_window`] with `samples` samples.
+/// [`study_window`] with the measurement noise `nx` times the problem file's.
+fn study_window_noisy(file: &str, q: usize, sp_step: f64, d: f64, nx: f64, seed: u64) -> LoopData {
+    study_window_of(file, q, sp_step, d, seed, 750, nx)
+}
+
+/// [`study_window`] with `samples` samples and the measurement noise `nx` times the problem
+/// file's.
 fn study_window_of(
     file: &str,
     q: usize,
@@ -232,6 +238,7 @@ fn study_window_of(
     d: f64,
     seed: u64,
     samples: usize,
+    nx: f64,
 ) -> LoopData {
     use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
     let cfg = load_with(file, |p| {
@@ -247,7 +254,7 @@ fn study_window_of(
         };
         let n = p.noise.clone().unwrap_or_default();
         p.noise = Some(RawNoise {
-            std: n.std,
+            std: n.std * nx,
             seed: 100 + seed,
         });
         p.disturbances = vec![RawDisturbance::Ar1 {
@@ -306,6 +313,34 @@ fn on_a_flow_window_the_band_is_read_from_slip_to_slip_where_the_methods_misread
         let d = e.d.unwrap();
         assert!((d - 4.0).abs() <= 0.2, "seed {seed}: band {d}");
         assert!(matches!(e.verdict, Verdict::Stiction { .. }));
+    }
+}
+
+#[test]
+fn a_load_moving_the_flow_pv_while_the_stem_holds_is_taken_out_of_the_episodes() {
+    // Study windows (`cargo run --release --example estimate_accuracy -- stick-slip`) on
+    // which the plain episodes made a finding but read the band 0.29 (d = 2, noise x 3,
+    // noise seed 104) and 0.32 of it (d = 8, noise x 1, noise seed 103): the load moved the
+    // PV while the stem held, cutting the flat stuck phases short. Read against the PV's
+    // trend ([`knockopt::estimate::stickslip::TREND_SAMPLES`]) both are within 5 %.
+    for (d, nx, seed) in [(2.0, 3.0, 4), (8.0, 1.0, 3)] {
+        let e = estimate(
+            &study_window_noisy("first-order.toml", 2, 0.4, d, nx, seed),
+            LoopType::Flow,
+            0.5,
+        );
+        assert!(
+            e.stick_slip.detrended,
+            "d {d} seed {seed}: {:?}",
+            e.stick_slip
+        );
+        assert_eq!(
+            e.detected_by.last(),
+            Some(&"stick-slip"),
+            "d {d} seed {seed}"
+        );
+        let b = e.d.unwrap();
+        assert!((b - d).abs() <= 0.05 * d, "d {d} seed {seed}: band {b}");
     }
 }
 
@@ -691,7 +726,7 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     let flow: Vec<_> = (200..212)
         .map(|seed| {
             estimate(
-                &study_window_of("first-order.toml", 2, 0.4, 0.0, seed, 10_000),
+                &study_window_of("first-order.toml", 2, 0.4, 0.0, seed, 10_000, 1.0),
                 LoopType::Flow,
                 0.5,
             )
@@ -703,7 +738,7 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     // The methods' finding is overruled with fewer episodes than the window needs, not only
     // with none (seed 314: 3 episodes of the 5 needed).
     let e = estimate(
-        &study_window_of("first-order.toml", 2, 0.4, 0.0, 214, 10_000),
+        &study_window_of("first-order.toml", 2, 0.4, 0.0, 214, 10_000, 1.0),
         LoopType::Flow,
         0.5,
     );
@@ -713,7 +748,7 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     assert!(n > 0 && n < e.stick_slip.needed, "{n} episodes");
     for seed in 200..206 {
         let e = estimate(
-            &study_window_of("level-d4.toml", 4, 2.0, 0.0, seed, 10_000),
+            &study_window_of("level-d4.toml", 4, 2.0, 0.0, seed, 10_000, 1.0),
             LoopType::Level,
             0.5,
         );

@@ -82,6 +82,18 @@ pub const MONOTONE: f64 = 0.6;
 /// noise sigmas (room for a stuck band of [`STUCK_SIGMAS`] and a jump of [`JUMP_SIGMAS`]
 /// twice over); below it, finding no episode proves nothing.
 pub const RESOLVE_SIGMAS: f64 = 20.0;
+/// Self-regulating loops: a window whose plain episodes make a finding is read again
+/// against the PV's least-squares trend over the `TREND_SAMPLES + 1` samples up to each
+/// candidate jump (the jump is the move beyond the trend's extrapolation, the stuck phase
+/// holds within [`STUCK_SIGMAS`] of the trend line), and that reading is kept where it
+/// makes a finding too. A load that moves the PV while the stem holds cuts a flat stuck
+/// phase short (its OP travel then reads a fraction of the band) and hides slips among its
+/// moves (a slip missed between two read ones doubles a slip-to-slip reading). Chosen
+/// among 10, 16 and 24 samples, and against taking the detrended reading wherever it makes
+/// a finding (which flagged 4 of 6 good flow valves at noise x 3 on the fresh seeds), on
+/// the study's development and fresh seeds, then judged once on the held-out seeds
+/// (README, "The jump against the PV's trend").
+pub const TREND_SAMPLES: usize = 16;
 /// Integrating (level) loops: samples over which the PV's mean slope is taken on each side of
 /// a candidate slip (a slip there is a change of that mean slope: see the module doc).
 pub const SLOPE_WINDOW: usize = 8;
@@ -146,6 +158,9 @@ pub struct StickSlip {
     /// Episodes needed for a finding on this window ([`MIN_EPISODES`],
     /// [`SAMPLES_PER_EPISODE`]).
     pub needed: usize,
+    /// The episodes were read against the PV's local trend ([`TREND_SAMPLES`]): on the PV
+    /// of a self-regulating loop whose episodes made a finding read plainly too.
+    pub detrended: bool,
 }
 
 impl StickSlip {
@@ -271,6 +286,27 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     if integrating {
         return detect_slope_changes(&op[..n], &pv[..n]);
     }
+    // A window whose episodes make a finding is read again with the PV's trend taken out:
+    // a load that moves the PV while the stem holds cuts the flat stuck phases short and
+    // hides slips in its moves. That reading is kept where it makes a finding too, so it
+    // changes the band, never whether there is one.
+    let plain = detect_pv(&op[..n], &pv[..n], 0);
+    if plain.stiction() {
+        let detrended = detect_pv(&op[..n], &pv[..n], TREND_SAMPLES);
+        if detrended.stiction() {
+            return detrended;
+        }
+    }
+    plain
+}
+
+/// The episodes on the PV (self-regulating loops), against the PV's least-squares trend
+/// over the `tw + 1` samples up to each candidate jump (none for `tw` 0, or within the
+/// first `tw` samples): the jump is the
+/// change beyond that trend's extrapolation, and the stuck phase holds within
+/// [`STUCK_SIGMAS`] of the trend line.
+fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
+    let n = op.len().min(pv.len());
     let (y, op): (Vec<f64>, &[f64]) = (pv[..n].to_vec(), &op[..n]);
     let sy = noise_sigma(&y);
     let so = noise_sigma(op);
@@ -278,9 +314,23 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
     // drifting load moves the PV by more than its noise from sample to sample, a jump of
     // JUMP_SIGMAS noise sigmas is a common move.
-    let moves: Vec<f64> = y
-        .windows(JUMP_SAMPLES + 1)
-        .map(|w| w[JUMP_SAMPLES] - w[0])
+    // Least-squares slope of y over the tw + 1 samples ending at k (0 without a trend).
+    let slope = |k: usize| -> f64 {
+        if tw == 0 || k < tw {
+            return 0.0;
+        }
+        let w = &y[k - tw..=k];
+        let m = tw as f64 / 2.0;
+        let (mut num, mut den) = (0.0, 0.0);
+        for (i, v) in w.iter().enumerate() {
+            num += (i as f64 - m) * v;
+            den += (i as f64 - m) * (i as f64 - m);
+        }
+        num / den
+    };
+    let slopes: Vec<f64> = (0..m).map(slope).collect();
+    let moves: Vec<f64> = (0..m.saturating_sub(JUMP_SAMPLES))
+        .map(|k| y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * slopes[k])
         .collect();
     let move_sigma = if moves.len() >= 3 {
         robust_sigma(&moves)
@@ -293,15 +343,16 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     let mut last = 0usize;
     let mut k = 0usize;
     while k + JUMP_SAMPLES < m {
-        let jump = y[k + JUMP_SAMPLES] - y[k];
+        let jump = moves[k];
         if jump.abs() > thr {
             // The stuck phase ends at k, the first sample from which the jump shows (the
             // slip itself may take a few samples of process dynamics).
+            let sk = slopes[k];
             let (mut lo, mut hi) = (y[k], y[k]);
             let mut i = k;
             let floor = last.max(k.saturating_sub(MAX_STUCK));
             while i > floor {
-                let v = y[i - 1];
+                let v = y[i - 1] + sk * (k - i + 1) as f64;
                 if hi.max(v) - lo.min(v) > STUCK_SIGMAS * sy {
                     break;
                 }
@@ -329,7 +380,9 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
                     // leaves the stuck band around y[k] (k itself is up to
                     // JUMP_SAMPLES - 1 samples early).
                     let slip = (k..k + JUMP_SAMPLES)
-                        .find(|&a| (y[a + 1] - y[k]).abs() > STUCK_SIGMAS * sy)
+                        .find(|&a| {
+                            (y[a + 1] - y[k] - sk * (a + 1 - k) as f64).abs() > STUCK_SIGMAS * sy
+                        })
                         .unwrap_or(k);
                     episodes.push(Episode {
                         start: i,
@@ -364,7 +417,7 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         .map(|e| e.op_travel.abs())
         .fold(0.0, f64::max);
     let readings = slip_readings(readings, held);
-    conclude(
+    let mut record = conclude(
         episodes,
         readings,
         "pv",
@@ -373,7 +426,9 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
         so,
         compressed,
         m,
-    )
+    );
+    record.detrended = tw > 0;
+    record
 }
 
 /// The record of a detection: the band is the median of the slip-to-slip `readings`, or
@@ -407,6 +462,7 @@ fn conclude(
         pairs,
         compressed,
         needed: MIN_EPISODES.max(m.div_ceil(SAMPLES_PER_EPISODE)),
+        detrended: false,
     }
 }
 

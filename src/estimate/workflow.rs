@@ -394,8 +394,13 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
     let ss = &e.stick_slip;
     let _ = writeln!(
         s,
-        "stick-slip ({} against OP; noise {} and {}): {} episode{}{}{}",
+        "stick-slip ({}{} against OP; noise {} and {}): {} episode{}{}{}",
         ss.signal,
+        if ss.detrended {
+            ", less its trend over the last 17 samples"
+        } else {
+            ""
+        },
         fmt_num(ss.signal_noise),
         fmt_num(ss.op_noise),
         ss.episodes.len(),
