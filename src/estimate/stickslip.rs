@@ -94,6 +94,8 @@ pub const RESOLVE_SIGMAS: f64 = 20.0;
 /// the study's development and fresh seeds, then judged once on the held-out seeds
 /// (README, "The jump against the PV's trend").
 pub const TREND_SAMPLES: usize = 16;
+/// ... over the samples since the last slip only, and none where those are fewer than this.
+pub const TREND_MIN_SAMPLES: usize = 5;
 /// Integrating (level) loops: samples over which the PV's mean slope is taken on each side of
 /// a candidate slip (a slip there is a change of that mean slope: see the module doc).
 pub const SLOPE_WINDOW: usize = 8;
@@ -315,20 +317,24 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
     // drifting load moves the PV by more than its noise from sample to sample, a jump of
     // JUMP_SIGMAS noise sigmas is a common move.
     // Least-squares slope of y over the tw + 1 samples ending at k (0 without a trend).
-    let slope = |k: usize| -> f64 {
-        if tw == 0 || k < tw {
+    // The least-squares slope of y over samples `from..=k` (0 for fewer than
+    // TREND_MIN_SAMPLES, or without a trend).
+    let slope_from = |from: usize, k: usize| -> f64 {
+        if tw == 0 || k < from + TREND_MIN_SAMPLES - 1 {
             return 0.0;
         }
-        let w = &y[k - tw..=k];
-        let m = tw as f64 / 2.0;
+        let w = &y[from..=k];
+        let c = (k - from) as f64 / 2.0;
         let (mut num, mut den) = (0.0, 0.0);
         for (i, v) in w.iter().enumerate() {
-            num += (i as f64 - m) * v;
-            den += (i as f64 - m) * (i as f64 - m);
+            num += (i as f64 - c) * v;
+            den += (i as f64 - c) * (i as f64 - c);
         }
         num / den
     };
-    let slopes: Vec<f64> = (0..m).map(slope).collect();
+    let slopes: Vec<f64> = (0..m)
+        .map(|k| if k < tw { 0.0 } else { slope_from(k - tw, k) })
+        .collect();
     let moves: Vec<f64> = (0..m.saturating_sub(JUMP_SAMPLES))
         .map(|k| y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * slopes[k])
         .collect();
@@ -341,13 +347,20 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
     let mut episodes = Vec::new();
     let mut compressed = 0usize;
     let mut last = 0usize;
+    // The end of the last jump, an episode's or not: the trend does not reach back over it.
+    let mut trend_from = 0usize;
     let mut k = 0usize;
     while k + JUMP_SAMPLES < m {
-        let jump = moves[k];
+        // The trend of the current stuck phase: not reaching back over the last jump.
+        let (jump, sk) = if tw > 0 && k < trend_from + tw {
+            let sk = slope_from(trend_from, k);
+            (y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * sk, sk)
+        } else {
+            (moves[k], slopes[k])
+        };
         if jump.abs() > thr {
             // The stuck phase ends at k, the first sample from which the jump shows (the
             // slip itself may take a few samples of process dynamics).
-            let sk = slopes[k];
             let (mut lo, mut hi) = (y[k], y[k]);
             let mut i = k;
             let floor = last.max(k.saturating_sub(MAX_STUCK));
@@ -392,10 +405,12 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
                     });
                     // The next stuck phase starts after the slip.
                     last = k + JUMP_SAMPLES;
+                    trend_from = last;
                     k = last;
                     continue;
                 }
             }
+            trend_from = trend_from.max(k + JUMP_SAMPLES);
         }
         k += 1;
     }
