@@ -303,10 +303,10 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
 }
 
 /// The episodes on the PV (self-regulating loops), against the PV's least-squares trend
-/// over the `tw + 1` samples up to each candidate jump (none for `tw` 0, or within the
-/// first `tw` samples): the jump is the
-/// change beyond that trend's extrapolation, and the stuck phase holds within
-/// [`STUCK_SIGMAS`] of the trend line.
+/// over the `tw + 1` samples up to each candidate jump, none reaching back over the last
+/// jump ([`TREND_MIN_SAMPLES`]; no trend for `tw` 0): the jump is the change beyond that
+/// trend's extrapolation, and the stuck phase holds within [`STUCK_SIGMAS`] of the trend
+/// line.
 fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
     let n = op.len().min(pv.len());
     let (y, op): (Vec<f64>, &[f64]) = (pv[..n].to_vec(), &op[..n]);
@@ -316,7 +316,6 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
     // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
     // drifting load moves the PV by more than its noise from sample to sample, a jump of
     // JUMP_SIGMAS noise sigmas is a common move.
-    // Least-squares slope of y over the tw + 1 samples ending at k (0 without a trend).
     // The least-squares slope of y over samples `from..=k` (0 for fewer than
     // TREND_MIN_SAMPLES, or without a trend).
     let slope_from = |from: usize, k: usize| -> f64 {
