@@ -165,27 +165,50 @@ impl PvMoments {
 
     /// Fill the stem part of the table for the stem `x` (centred, as long as the PV `y`),
     /// for the lags of delays `nks` only (all the table's lags when None).
+    ///
+    /// A lag `l + 1` whose lag `l` was filled just before is derived from it: over the
+    /// range `k0..n`, `sum x[k-l-1] y[k-i] = sum x[k-l] y[k-i+1]` plus the sample entering
+    /// at `k0 - 1` and less the one leaving at `n - 1`, and likewise `x`'s sums, so only
+    /// `sum x[k-l-1] y[k]` takes a pass over the data (one product where a direct slot
+    /// takes six). The same sums in exact arithmetic; in floating point they differ by
+    /// rounding (tested against the direct sums in `tests/estimate.rs`).
     pub fn cross(&self, y: &[f64], x: &[f64], nks: Option<&[usize]>, out: &mut XMoments) {
         let n = y.len();
         let k0 = self.k0;
         let ys: [&[f64]; NA_MAX + 1] = std::array::from_fn(|i| &y[k0 - i..n - i]);
-        let mut one = |s: usize| {
+        // Bit s: slot s filled by this call.
+        let mut filled = 0u32;
+        let mut one = |s: usize, out: &mut XMoments| {
             let l = self.lags[s];
-            let xl = &x[k0 - l..n - l];
-            let xm = &x[k0 - l - 1..n - l - 1];
-            let (p, sx) = lane_sums(xl, [ys[0], ys[1], ys[2], ys[3], xl, xm]);
-            out.xy[s] = [p[0], p[1], p[2], p[3]];
-            out.xs[s] = sx;
-            out.xx0[s] = p[4];
-            out.xx1[s] = p[5];
+            if s > 0 && self.lags[s - 1] + 1 == l && filled & (1 << (s - 1)) != 0 {
+                let (p, sx) = lane_sums(&x[k0 - l..n - l], [ys[0]]);
+                let (enter, leave) = (k0 - l, n - l);
+                let (xe, xl) = (x[enter], x[leave]);
+                for i in 1..=NA_MAX {
+                    out.xy[s][i] = out.xy[s - 1][i - 1] + xe * y[k0 - i] - xl * y[n - i];
+                }
+                out.xy[s][0] = p[0];
+                out.xs[s] = sx;
+                out.xx0[s] = out.xx0[s - 1] + xe * xe - xl * xl;
+                out.xx1[s] = out.xx1[s - 1] + xe * x[enter - 1] - xl * x[leave - 1];
+            } else {
+                let xl = &x[k0 - l..n - l];
+                let xm = &x[k0 - l - 1..n - l - 1];
+                let (p, sx) = lane_sums(xl, [ys[0], ys[1], ys[2], ys[3], xl, xm]);
+                out.xy[s] = [p[0], p[1], p[2], p[3]];
+                out.xs[s] = sx;
+                out.xx0[s] = p[4];
+                out.xx1[s] = p[5];
+            }
+            filled |= 1 << s;
         };
         match nks {
-            None => (0..self.lags.len()).for_each(&mut one),
+            None => (0..self.lags.len()).for_each(|s| one(s, out)),
             Some(ks) => {
                 for &k in ks {
                     for l in [k, k + 1] {
                         if let Some(s) = self.slot(l) {
-                            one(s);
+                            one(s, out);
                         }
                     }
                 }
