@@ -461,8 +461,10 @@ fn decimated_stems_equal_block_means_of_the_full_rate_stem() {
     }
 }
 
-/// The centred simulation of a moment-table model equals the record-unit simulation of
-/// the same model with the intercept converted (`k0 = c + mean_y (1 + sum a) - mean_x sum b`).
+/// The centred simulation of a moment-table model (two samples per step) equals the
+/// record-unit simulation of the same model (one sample per step) with the intercept
+/// converted (`k0 = c + mean_y (1 + sum a) - mean_x sum b`), for an even and an odd number
+/// of simulated samples.
 #[test]
 fn centred_simulation_equals_simulation_in_record_units() {
     use knockopt::estimate::hammerstein::{LinearModel, simulation_mse};
@@ -510,6 +512,14 @@ fn centred_simulation_equals_simulation_in_record_units() {
         assert_eq!(sim_mse(&m, &yc, &xc, 1e9, got), got);
         assert_eq!(sim_mse(&m, &yc, &xc, 1e9, 2.0 * got), got);
         assert!(sim_mse(&m, &yc, &xc, 1e9, 0.999 * got).is_infinite());
+        // An odd number of simulated samples: the last one after the two-sample steps.
+        let odd = yc.len() - 1;
+        let got = sim_mse(&m, &yc[..odd], &xc[..odd], 1e9, f64::INFINITY);
+        let want = simulation_mse(&lm, &y[..odd], &x[..odd]);
+        assert!(
+            (got - want).abs() <= 1e-9 * want,
+            "({na},{nb},{nk}), {odd} samples: {got} vs {want}"
+        );
     }
     // A runaway model is infinite, not NaN.
     let m = Arx {

@@ -351,6 +351,12 @@ pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64, limit: f64) -> f64 {
     }
     let [a1, a2, a3] = m.a;
     let [b0, b1] = m.b;
+    // Two samples per step from the three before them: with `w_k = c + b0 x[k-nk] +
+    // b1 x[k-nk-1]`, `v_k = w_k - a1 v_{k-1} - a2 v_{k-2} - a3 v_{k-3}` and `v_{k+1} =
+    // w_{k+1} - a1 w_k + (a1^2 - a2) v_{k-1} + (a1 a2 - a3) v_{k-2} + a1 a3 v_{k-3}`, so
+    // the recursion's chain of dependent operations is half as long (equal in exact
+    // arithmetic; in floating point they differ by rounding).
+    let (p1, p2, p3) = (a1 * a1 - a2, a1 * a2 - a3, a1 * a3);
     let mut sse = 0.0;
     // h[i] = yhat[k-1-i], measured before `start`; past `na` the coefficients are zero.
     let mut h = [0.0f64; NA_MAX];
@@ -362,14 +368,35 @@ pub fn sim_mse(m: &Arx, y: &[f64], x: &[f64], bound: f64, limit: f64) -> f64 {
     let sse_limit = limit * (n - start) as f64 * (1.0 + 1e-12);
     let xa = &x[start - m.nk..n - m.nk];
     let xb = &x[start - m.nk - 1..n - m.nk - 1];
-    for ((&yk, &u0), &u1) in y[start..].iter().zip(xa).zip(xb) {
-        let v = m.c + b0 * u0 + b1 * u1 - a3 * h[2] - a2 * h[1] - a1 * h[0];
+    let ys = &y[start..];
+    let len = ys.len();
+    let pairs = len / 2;
+    for p in 0..pairs {
+        let k = 2 * p;
+        let w0 = m.c + b0 * xa[k] + b1 * xb[k];
+        let w1 = m.c + b0 * xa[k + 1] + b1 * xb[k + 1];
+        let v0 = w0 - a3 * h[2] - a2 * h[1] - a1 * h[0];
+        let v1 = (w1 - a1 * w0) + p3 * h[2] + p2 * h[1] + p1 * h[0];
+        let bounded = v0.abs() < bound && v1.abs() < bound; // false for NaN too
+        if !bounded {
+            return f64::INFINITY;
+        }
+        h = [v1, v0, h[0]];
+        let (e0, e1) = (ys[k] - v0, ys[k + 1] - v1);
+        sse += e0 * e0;
+        sse += e1 * e1;
+        if sse > sse_limit {
+            return f64::INFINITY;
+        }
+    }
+    if len % 2 == 1 {
+        let k = len - 1;
+        let v = m.c + b0 * xa[k] + b1 * xb[k] - a3 * h[2] - a2 * h[1] - a1 * h[0];
         let bounded = v.abs() < bound; // false for NaN too
         if !bounded {
             return f64::INFINITY;
         }
-        h = [v, h[0], h[1]];
-        sse += (yk - v) * (yk - v);
+        sse += (ys[k] - v) * (ys[k] - v);
         if sse > sse_limit {
             return f64::INFINITY;
         }
