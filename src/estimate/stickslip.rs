@@ -292,9 +292,11 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
     // a load that moves the PV while the stem holds cuts the flat stuck phases short and
     // hides slips in its moves. That reading is kept where it makes a finding too, so it
     // changes the band, never whether there is one.
-    let plain = detect_pv(&op[..n], &pv[..n], 0);
+    let (op, pv) = (&op[..n], &pv[..n]);
+    let noise = (noise_sigma(pv), noise_sigma(op));
+    let plain = detect_pv(op, pv, noise, 0);
     if plain.stiction() {
-        let detrended = detect_pv(&op[..n], &pv[..n], TREND_SAMPLES);
+        let detrended = detect_pv(op, pv, noise, TREND_SAMPLES);
         if detrended.stiction() {
             return detrended;
         }
@@ -306,13 +308,9 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
 /// over the `tw + 1` samples up to each candidate jump, none reaching back over the last
 /// jump ([`TREND_MIN_SAMPLES`]; no trend for `tw` 0): the jump is the change beyond that
 /// trend's extrapolation, and the stuck phase holds within [`STUCK_SIGMAS`] of the trend
-/// line.
-fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
-    let n = op.len().min(pv.len());
-    let (y, op): (Vec<f64>, &[f64]) = (pv[..n].to_vec(), &op[..n]);
-    let sy = noise_sigma(&y);
-    let so = noise_sigma(op);
-    let m = y.len();
+/// line. `op` and `pv` equally long; `(sy, so)` their [`noise_sigma`]s.
+fn detect_pv(op: &[f64], y: &[f64], (sy, so): (f64, f64), tw: usize) -> StickSlip {
+    let m = y.len().min(op.len());
     // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
     // drifting load moves the PV by more than its noise from sample to sample, a jump of
     // JUMP_SIGMAS noise sigmas is a common move.
@@ -331,11 +329,17 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
         }
         num / den
     };
-    let slopes: Vec<f64> = (0..m)
-        .map(|k| if k < tw { 0.0 } else { slope_from(k - tw, k) })
-        .collect();
+    // Without a trend (tw 0) every slope is 0 and none is stored.
+    let slopes: Vec<f64> = if tw == 0 {
+        Vec::new()
+    } else {
+        (0..m)
+            .map(|k| if k < tw { 0.0 } else { slope_from(k - tw, k) })
+            .collect()
+    };
+    let slope_at = |k: usize| slopes.get(k).copied().unwrap_or(0.0);
     let moves: Vec<f64> = (0..m.saturating_sub(JUMP_SAMPLES))
-        .map(|k| y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * slopes[k])
+        .map(|k| y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * slope_at(k))
         .collect();
     let move_sigma = if moves.len() >= 3 {
         robust_sigma(&moves)
@@ -355,7 +359,7 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
             let sk = slope_from(trend_from, k);
             (y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * sk, sk)
         } else {
-            (moves[k], slopes[k])
+            (moves[k], slope_at(k))
         };
         if jump.abs() > thr {
             // The stuck phase ends at k, the first sample from which the jump shows (the
@@ -436,7 +440,7 @@ fn detect_pv(op: &[f64], pv: &[f64], tw: usize) -> StickSlip {
         readings,
         "pv",
         sy,
-        robust_range(&y),
+        robust_range(y),
         so,
         compressed,
         m,

@@ -397,9 +397,12 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         "stick-slip ({}{} against OP; noise {} and {}): {} episode{}{}{}",
         ss.signal,
         if ss.detrended {
-            ", less its trend over the last 17 samples"
+            format!(
+                ", less its trend over up to {} samples since the last jump",
+                super::stickslip::TREND_SAMPLES + 1
+            )
         } else {
-            ""
+            String::new()
         },
         fmt_num(ss.signal_noise),
         fmt_num(ss.op_noise),
