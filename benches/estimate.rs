@@ -10,10 +10,11 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use knockopt::estimate::data::LoopData;
 use knockopt::estimate::shape::LoopType;
 use knockopt::estimate::{estimate, estimate_with};
-use knockopt::problem::{
-    DisturbanceEntry, ProblemFile, RawDisturbance, RawNoise, RawSetpoint, RawSetpointStep, RawValve,
-};
+use knockopt::problem::{ProblemFile, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
+
+#[path = "../tests/common/study_window.rs"]
+mod study_window;
 
 fn data(file: &str, d: f64) -> LoopData {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -31,40 +32,12 @@ fn data(file: &str, d: f64) -> LoopData {
     LoopData::from_trace(&tr, cfg.timing.h, true).slice(2_000, 12_000)
 }
 
-/// 10,000 samples of the flow loop as in issue 17's study (`examples/estimate_accuracy.rs
-/// -- stick-slip`) with a linear valve: an AR(1) input load, a set-point step, every 2nd
-/// sample kept. (With a sticky valve a window this long holds a limit cycle.)
+/// A 10,000-sample window of issue 17's study (`examples/estimate_accuracy.rs --
+/// stick-slip`, `tests/common/study_window.rs`) of the flow loop with a good valve (band
+/// 0): an AR(1) input load, a set-point step, every 2nd sample kept, noise seed 303. (With
+/// a sticky valve a window this long holds a limit cycle.)
 fn drifting() -> LoopData {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/first-order.toml");
-    let mut raw = ProblemFile::read(&p).unwrap();
-    raw.knocker = None;
-    raw.valve = RawValve::Linear;
-    let noise = raw.noise.clone().unwrap_or_default();
-    raw.noise = Some(RawNoise {
-        std: noise.std,
-        seed: 303,
-    });
-    let h = raw.timing.h;
-    raw.timing.duration = 2.0 * 10_000.0 * h;
-    raw.timing.knocker_on = raw.timing.duration - 10.0 * h;
-    raw.timing.settle = 0.0;
-    raw.disturbances = vec![RawDisturbance::Ar1 {
-        at: DisturbanceEntry::Input,
-        std: 2.0,
-        tc: 300.0 * h,
-    }];
-    let sp0 = raw.setpoint.as_ref().and_then(|s| s.value).unwrap_or(0.0);
-    raw.setpoint = Some(RawSetpoint {
-        value: Some(sp0),
-        steps: vec![RawSetpointStep {
-            t: 0.7 * raw.timing.duration,
-            value: sp0 + 0.4,
-        }],
-    });
-    let cfg = raw.check(&p).unwrap();
-    let mut tr = Trace::for_config(&cfg);
-    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
-    LoopData::from_trace(&tr, cfg.timing.h, true).every_nth(2)
+    study_window::study_window("first-order.toml", 2, 0.4, 0.0, 203, 10_000, 1.0).data
 }
 
 fn bench(c: &mut Criterion) {

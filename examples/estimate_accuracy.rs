@@ -7,6 +7,9 @@
 
 use std::path::Path;
 
+#[path = "../tests/common/study_window.rs"]
+mod study_window;
+
 use knockopt::estimate::Estimate;
 use knockopt::estimate::data::{LoadOptions, LoopData, load, split_quoted};
 use knockopt::estimate::shape::LoopType;
@@ -14,15 +17,6 @@ use knockopt::problem::{ProblemFile, RawDisturbance, RawNoise, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
 
 fn simulate(file: &str, edit: impl FnOnce(&mut ProblemFile)) -> (LoopData, f64) {
-    let (d, noise, _) = simulate_with_stem(file, edit);
-    (d, noise)
-}
-
-/// [`simulate`], with the simulated stem over the same samples.
-fn simulate_with_stem(
-    file: &str,
-    edit: impl FnOnce(&mut ProblemFile),
-) -> (LoopData, f64, Vec<f64>) {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("problems")
         .join(file);
@@ -34,7 +28,7 @@ fn simulate_with_stem(
     rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
     let n = tr.t.len();
     let d = LoopData::from_trace(&tr, cfg.timing.h, true).slice(n / 4, n);
-    (d, cfg.noise_std, tr.stem[n / 4..n].to_vec())
+    (d, cfg.noise_std)
 }
 
 /// The asymmetric (eq 4) and Kano fits on prepared data (the oscillation gate bypassed:
@@ -248,7 +242,6 @@ fn simulated(cases: &[(&str, LoopType)]) {
 /// of the simulated one (median and range over the seeds), a bound on what any method that
 /// runs eq 1 on the kept OP can read.
 fn stick_slip_study() {
-    use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
     // seeds 6..12, first kept aside, since looked at for several rules (README);
     // `--held-out` runs seeds 12..18, run once per rule chosen on the other two.
@@ -276,39 +269,10 @@ fn stick_slip_study() {
                 let mut ratios = Vec::new();
                 let mut rebuilt = Vec::new();
                 for seed in seeds.clone() {
-                    let mut h = 0.0;
-                    let (full, _, stem) = simulate_with_stem(file, |p| {
-                        h = p.timing.h;
-                        let samples = 750 * q * 4 / 3;
-                        p.timing.duration = samples as f64 * h;
-                        p.timing.knocker_on = p.timing.duration - 10.0 * h;
-                        p.timing.settle = 0.0;
-                        p.valve = RawValve::OneParameter { d };
-                        let noise = p.noise.clone().unwrap_or_default();
-                        p.noise = Some(RawNoise {
-                            std: noise.std * nx,
-                            seed: 100 + seed,
-                        });
-                        p.disturbances = vec![RawDisturbance::Ar1 {
-                            at: DisturbanceEntry::Input,
-                            std: 2.0,
-                            tc: 150.0 * q as f64 * h,
-                        }];
-                        let sp0 = p.setpoint.as_ref().and_then(|s| s.value);
-                        let sp0 = sp0.unwrap_or(0.0);
-                        p.setpoint = Some(RawSetpoint {
-                            value: Some(sp0),
-                            steps: vec![RawSetpointStep {
-                                t: 0.7 * p.timing.duration,
-                                value: sp0 + sp_step,
-                            }],
-                        });
-                    });
-                    // simulate() keeps the last 3/4: every q-th sample of it.
-                    let data = full.every_nth(q);
+                    let study_window::StudyWindow { data, stem: kept } =
+                        study_window::study_window(file, q, sp_step, d, seed, 750, nx);
                     if d > 0.0 {
                         // eq 1 on the kept OP from the simulated stem's first kept value.
-                        let kept: Vec<f64> = stem.iter().step_by(q).copied().collect();
                         let mut x = kept[0];
                         let close = data
                             .op

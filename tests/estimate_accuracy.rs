@@ -6,6 +6,8 @@
 //! `cargo run --release --example estimate_accuracy` and is in README.
 
 mod common;
+#[path = "common/study_window.rs"]
+mod study_window;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -221,62 +223,12 @@ fn level_window(d: f64, seed: u64) -> LoopData {
 /// The study's window of `file`, every `q`-th sample, set-point step `sp_step` (flow loop:
 /// `first-order.toml`, q = 2, step 0.4).
 fn study_window(file: &str, q: usize, sp_step: f64, d: f64, seed: u64) -> LoopData {
-    study_window_of(file, q, sp_step, d, seed, 750, 1.0)
+    study_window::study_window(file, q, sp_step, d, seed, 750, 1.0).data
 }
 
 /// [`study_window`] with the measurement noise `nx` times the problem file's.
 fn study_window_noisy(file: &str, q: usize, sp_step: f64, d: f64, nx: f64, seed: u64) -> LoopData {
-    study_window_of(file, q, sp_step, d, seed, 750, nx)
-}
-
-/// [`study_window`] with `samples` samples and the measurement noise `nx` times the problem
-/// file's.
-fn study_window_of(
-    file: &str,
-    q: usize,
-    sp_step: f64,
-    d: f64,
-    seed: u64,
-    samples: usize,
-    nx: f64,
-) -> LoopData {
-    use knockopt::problem::{DisturbanceEntry, RawSetpoint, RawSetpointStep};
-    let cfg = load_with(file, |p| {
-        p.knocker = None;
-        let h = p.timing.h;
-        p.timing.duration = (samples * q * 4 / 3) as f64 * h;
-        p.timing.knocker_on = p.timing.duration - 10.0 * h;
-        p.timing.settle = 0.0;
-        p.valve = if d > 0.0 {
-            RawValve::OneParameter { d }
-        } else {
-            RawValve::Linear
-        };
-        let n = p.noise.clone().unwrap_or_default();
-        p.noise = Some(RawNoise {
-            std: n.std * nx,
-            seed: 100 + seed,
-        });
-        p.disturbances = vec![RawDisturbance::Ar1 {
-            at: DisturbanceEntry::Input,
-            std: 2.0,
-            tc: 150.0 * q as f64 * h,
-        }];
-        let sp0 = p.setpoint.as_ref().and_then(|s| s.value).unwrap_or(0.0);
-        p.setpoint = Some(RawSetpoint {
-            value: Some(sp0),
-            steps: vec![RawSetpointStep {
-                t: (0.7 * p.timing.duration / h).round() * h,
-                value: sp0 + sp_step,
-            }],
-        });
-    });
-    let mut tr = Trace::for_config(&cfg);
-    rollout(&cfg, &Exogenous::new(&cfg, cfg.seed), None, &mut tr).unwrap();
-    let n = tr.t.len();
-    LoopData::from_trace(&tr, cfg.timing.h, true)
-        .slice(n / 4, n)
-        .every_nth(q)
+    study_window::study_window(file, q, sp_step, d, seed, 750, nx).data
 }
 
 #[test]
@@ -726,7 +678,8 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     let flow: Vec<_> = (200..212)
         .map(|seed| {
             estimate(
-                &study_window_of("first-order.toml", 2, 0.4, 0.0, seed, 10_000, 1.0),
+                &study_window::study_window("first-order.toml", 2, 0.4, 0.0, seed, 10_000, 1.0)
+                    .data,
                 LoopType::Flow,
                 0.5,
             )
@@ -738,7 +691,7 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     // The methods' finding is overruled with fewer episodes than the window needs, not only
     // with none (seed 314: 3 episodes of the 5 needed).
     let e = estimate(
-        &study_window_of("first-order.toml", 2, 0.4, 0.0, 214, 10_000, 1.0),
+        &study_window::study_window("first-order.toml", 2, 0.4, 0.0, 214, 10_000, 1.0).data,
         LoopType::Flow,
         0.5,
     );
@@ -748,7 +701,7 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     assert!(n > 0 && n < e.stick_slip.needed, "{n} episodes");
     for seed in 200..206 {
         let e = estimate(
-            &study_window_of("level-d4.toml", 4, 2.0, 0.0, seed, 10_000, 1.0),
+            &study_window::study_window("level-d4.toml", 4, 2.0, 0.0, seed, 10_000, 1.0).data,
             LoopType::Level,
             0.5,
         );
