@@ -477,10 +477,11 @@ mod tests {
     use crate::sim::{Exogenous, Trace, rollout};
 
     /// The window of `tests/common/study_window.rs` (the study's, with 10,000 samples and a
-    /// good valve) written out: `problems/first-order.toml`'s loop with a linear valve, an
-    /// AR(1) input load, a set-point step at 70 % of the run, every 2nd sample of its last
-    /// 3/4. Written out because that file names the crate from outside (`knockopt::`), as
-    /// the tests, examples and benches that include it do.
+    /// good valve) written out: `problems/first-order.toml`'s loop with a linear valve (that
+    /// file's eq 1 with band 0 gives the same stem: it moves to every OP that differs from
+    /// it), an AR(1) input load, a set-point step at 70 % of the run, every 2nd sample of its
+    /// last 3/4. Written out because that file names the crate from outside (`knockopt::`),
+    /// as the tests, examples and benches that include it do.
     fn good_flow_window(seed: u64) -> LoopData {
         let toml = format!(
             r#"

@@ -166,7 +166,7 @@ impl PvMoments {
     /// Fill the stem part of the table for the stem `x` (centred, as long as the PV `y`),
     /// for the lags of delays `nks` only (all the table's lags when None).
     ///
-    /// A lag `l + 1` whose lag `l` was filled just before is derived from it: over the
+    /// A lag `l + 1` whose lag `l` this call filled just before is derived from it: over the
     /// range `k0..n`, `sum x[k-l-1] y[k-i] = sum x[k-l] y[k-i+1]` plus the sample entering
     /// at `k0 - 1` and less the one leaving at `n - 1`, and likewise `x`'s sums, so only
     /// `sum x[k-l-1] y[k]` takes a pass over the data (one product where a direct slot
@@ -176,11 +176,11 @@ impl PvMoments {
         let n = y.len();
         let k0 = self.k0;
         let ys: [&[f64]; NA_MAX + 1] = std::array::from_fn(|i| &y[k0 - i..n - i]);
-        // Bit s: slot s filled by this call.
-        let mut filled = 0u32;
+        // The slot this call filled last: a slot right after it, one lag further, is derived.
+        let mut prev: Option<usize> = None;
         let mut one = |s: usize, out: &mut XMoments| {
             let l = self.lags[s];
-            if s > 0 && self.lags[s - 1] + 1 == l && filled & (1 << (s - 1)) != 0 {
+            if s > 0 && prev == Some(s - 1) && self.lags[s - 1] + 1 == l {
                 let (p, sx) = lane_sums(&x[k0 - l..n - l], [ys[0]]);
                 let (enter, leave) = (k0 - l, n - l);
                 let (xe, xl) = (x[enter], x[leave]);
@@ -200,7 +200,7 @@ impl PvMoments {
                 out.xx0[s] = p[4];
                 out.xx1[s] = p[5];
             }
-            filled |= 1 << s;
+            prev = Some(s);
         };
         match nks {
             None => (0..self.lags.len()).for_each(|s| one(s, out)),

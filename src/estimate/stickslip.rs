@@ -311,9 +311,6 @@ pub(crate) fn detect_on(op: &[f64], pv: &[f64], integrating: bool) -> StickSlip 
 /// line. `op` and `pv` equally long; `(sy, so)` their [`noise_sigma`]s.
 fn detect_pv(op: &[f64], y: &[f64], (sy, so): (f64, f64), tw: usize) -> StickSlip {
     let m = y.len().min(op.len());
-    // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
-    // drifting load moves the PV by more than its noise from sample to sample, a jump of
-    // JUMP_SIGMAS noise sigmas is a common move.
     // The least-squares slope of y over samples `from..=k` (0 for fewer than
     // TREND_MIN_SAMPLES, or without a trend).
     let slope_from = |from: usize, k: usize| -> f64 {
@@ -338,6 +335,9 @@ fn detect_pv(op: &[f64], y: &[f64], (sy, so): (f64, f64), tw: usize) -> StickSli
             .collect()
     };
     let slope_at = |k: usize| slopes.get(k).copied().unwrap_or(0.0);
+    // The jump must stand out of the PV's own moves over JUMP_SAMPLES too: where a
+    // drifting load moves the PV by more than its noise from sample to sample, a jump of
+    // JUMP_SIGMAS noise sigmas is a common move.
     let moves: Vec<f64> = (0..m.saturating_sub(JUMP_SAMPLES))
         .map(|k| y[k + JUMP_SAMPLES] - y[k] - JUMP_SAMPLES as f64 * slope_at(k))
         .collect();
