@@ -7,6 +7,9 @@
 //! scale, `(ln ISE ratio, reversals/h, energy)` against `(0, the box's largest wear, the
 //! box's largest energy)`. The reference front: every (tau, hk) pair of the box x 200
 //! log-spaced amplitudes, evaluated on the training seeds, its front re-simulated likewise.
+//! A row's change against all phases is the mean ± standard error of the per-seed
+//! differences (the same optimiser seed starts both runs from the same initial design), with
+//! the number of seeds where all phases did better.
 //!
 //! `cargo run --release --example search_ablation` (about 2 minutes on 2 cores; `-- --quick`
 //! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only;
@@ -74,11 +77,12 @@ fn main() {
         en_front.len()
     );
     println!(
-        "| phases | budget | fresh HV (mean ± std) | % of the reference | change against all phases (% of the reference) | argmin iterations |"
+        "| phases | budget | fresh HV (mean ± std) | % of the reference | change against all phases (% of the reference, ± its standard error over the seeds) | seeds where all phases did better | argmin iterations |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for &b in &budgets {
         let mut all_mean = None;
+        let mut all_hv: Option<Vec<f64>> = None;
         for (name, phases) in &configs {
             let (mut hv, mut iters) = (Vec::new(), Vec::new());
             for &seed in &seeds {
@@ -89,10 +93,27 @@ fn main() {
             }
             let (m, sd) = mean_sd(&hv);
             let all = *all_mean.get_or_insert(m);
+            // The same optimiser seed with and without the phase starts from the same
+            // initial design: the per-seed difference removes that shared spread.
+            let base = all_hv.get_or_insert_with(|| hv.clone());
+            let diff: Vec<f64> = hv
+                .iter()
+                .zip(base.iter())
+                .map(|(x, y)| 100.0 * (x - y) / en_hv)
+                .collect();
+            let (dm, dsd) = mean_sd(&diff);
+            let better = hv.iter().zip(base.iter()).filter(|(x, y)| y > x).count();
+            let (change, better) = if m == all && dsd == 0.0 {
+                ("0".to_string(), "-".to_string())
+            } else {
+                (
+                    format!("{dm:+.2} ± {:.2}", dsd / (diff.len() as f64).sqrt()),
+                    format!("{better} of {}", diff.len()),
+                )
+            };
             println!(
-                "| {name} | {b} | {m:.2} ± {sd:.2} | {:.2} | {:+.2} | {:.0} |",
+                "| {name} | {b} | {m:.2} ± {sd:.2} | {:.2} | {change} | {better} | {:.0} |",
                 100.0 * m / en_hv,
-                100.0 * (m - all) / en_hv,
                 mean_sd(&iters).0
             );
         }
