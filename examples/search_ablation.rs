@@ -14,7 +14,9 @@
 //! `cargo run --release --example search_ablation` (about 2 minutes on 2 cores; `-- --quick`
 //! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only;
 //! environment `SEED0` and `FRESH0` move the optimiser seeds and the fresh noise seeds, for a
-//! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`).
+//! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`; `NSEEDS` sets the
+//! number of optimiser seeds, `PROBLEM` another problem file, e.g.
+//! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,4`).
 
 mod common;
 
@@ -26,14 +28,21 @@ use knockopt::problem::{SearchPhase, load};
 fn main() {
     use SearchPhase::*;
     let quick = std::env::args().any(|a| a == "--quick");
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/third-order-sp1.toml");
+    // `PROBLEM` (a path from the crate's root) studies another problem, with its own
+    // default optimiser settings.
+    let problem = std::env::var("PROBLEM").unwrap_or("problems/third-order-sp1.toml".into());
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(&problem);
     let cfg = load(&path).unwrap();
     let budgets = [200usize, 500];
     let s0: u64 = std::env::var("SEED0")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    let seeds: Vec<u64> = (s0..s0 + if quick { 3 } else { 10 }).collect();
+    let n_seeds: u64 = std::env::var("NSEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(if quick { 3 } else { 10 });
+    let seeds: Vec<u64> = (s0..s0 + n_seeds).collect();
     let n_a = if quick { 50 } else { 200 };
     let f0: u64 = std::env::var("FRESH0")
         .ok()
@@ -71,7 +80,7 @@ fn main() {
     let (en, en_hv) = (&study.enumeration, study.enumeration_hv);
     let en_front = front_of(en);
     println!(
-        "reference front: {} evaluations ({} pairs x {n_a} amplitudes), front {} points, fresh HV {en_hv:.2}",
+        "{problem}: reference front {} evaluations ({} pairs x {n_a} amplitudes), front {} points, fresh HV {en_hv:.2}",
         en.evaluations.len(),
         en.evaluations.len() / n_a,
         en_front.len()
