@@ -34,20 +34,16 @@ fn main() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(&problem);
     let cfg = load(&path).unwrap();
     let budgets = [200usize, 500];
-    let s0: u64 = std::env::var("SEED0")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
-    let n_seeds: u64 = std::env::var("NSEEDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(if quick { 3 } else { 10 });
-    let seeds: Vec<u64> = (s0..s0 + n_seeds).collect();
+    let env_u64 = |name: &str, default: u64| -> u64 {
+        std::env::var(name)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    };
+    let s0 = env_u64("SEED0", 0);
+    let seeds: Vec<u64> = (s0..s0 + env_u64("NSEEDS", if quick { 3 } else { 10 })).collect();
     let n_a = if quick { 50 } else { 200 };
-    let f0: u64 = std::env::var("FRESH0")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(2_000_000);
+    let f0 = env_u64("FRESH0", 2_000_000);
     let fresh_seeds: Vec<u64> = (f0..f0 + 16).collect();
     let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
         ("all phases", SearchPhase::ALL.to_vec()),
@@ -90,7 +86,7 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|");
     for &b in &budgets {
-        let mut all_mean = None;
+        // The first row's per-seed figures, which every row is paired with.
         let mut all_hv: Option<Vec<f64>> = None;
         for (name, phases) in &configs {
             let (mut hv, mut iters) = (Vec::new(), Vec::new());
@@ -101,7 +97,7 @@ fn main() {
                 iters.push(r.search.solver_iterations as f64);
             }
             let (m, sd) = mean_sd(&hv);
-            let all = *all_mean.get_or_insert(m);
+            let first = all_hv.is_none();
             // The same optimiser seed with and without the phase starts from the same
             // initial design: the per-seed difference removes that shared spread.
             let base = all_hv.get_or_insert_with(|| hv.clone());
@@ -112,7 +108,7 @@ fn main() {
                 .collect();
             let (dm, dsd) = mean_sd(&diff);
             let better = hv.iter().zip(base.iter()).filter(|(x, y)| y > x).count();
-            let (change, better) = if m == all && dsd == 0.0 {
+            let (change, better) = if first {
                 ("0".to_string(), "-".to_string())
             } else {
                 (
