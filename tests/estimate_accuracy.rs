@@ -670,6 +670,63 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
 }
 
 #[test]
+fn the_one_step_scan_is_refined_around_several_coarse_bands() {
+    // The study's flow window at 1 %, noise x 1, noise seed 104: the AIC's valley at the
+    // band is narrower than the coarse scan's step, and refined around its single best
+    // coarse band the fit read 2.00 (eq 1's lattice) with a gain of 38; refined around the
+    // five best, 0.99 (gain 45 when written).
+    let e = estimate(
+        &study_window("first-order.toml", 2, 0.4, 1.0, 4),
+        LoopType::Flow,
+        0.5,
+    );
+    let f = e.one_step.as_ref().expect("the one-step fit ran");
+    assert_eq!(e.detected_by, ["model (one-step eq 1 fit)"]);
+    assert!(f.supported, "{f:?}");
+    assert!((f.d - 1.0).abs() <= 0.05, "{f:?}");
+    assert!(f.interval.0 <= 1.0 && 1.0 <= f.interval.1, "{f:?}");
+}
+
+#[test]
+fn a_stick_slip_band_half_the_one_step_fit_gives_way_to_it() {
+    // Study flow windows whose episodes read half the band (a spurious slip in the middle
+    // of stuck phases): d = 8 at noise x 3 (noise seed 107: 0.51 of it when written) and
+    // d = 4 at noise x 3 (noise seed 117: 0.51). The one-step fit, run as a check of the
+    // episodes' band, is supported at 0.92 and 1.00 of it, and its band is reported.
+    for (d, seed) in [(8.0, 7), (4.0, 17)] {
+        let data = study_window_noisy("first-order.toml", 2, 0.4, d, 3.0, seed);
+        let e = estimate(&data, LoopType::Flow, 0.5);
+        let f = e
+            .one_step
+            .as_ref()
+            .expect("the one-step fit ran as a check");
+        let replaced = e.slip_lattice.expect("the episodes' band replaced");
+        assert_eq!(e.stick_slip.band, Some(replaced));
+        assert!((replaced / d - 0.5).abs() <= 0.1, "{d} {seed}: {replaced}");
+        assert_eq!(
+            e.detected_by,
+            ["stick-slip", "model (one-step eq 1 fit)"],
+            "{d} {seed}"
+        );
+        assert_eq!(e.d, Some(f.d));
+        assert!((f.d - d).abs() <= 0.2 * d, "{d} {seed}: {f:?}");
+        let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
+        assert!(text.contains("eq 1's lattice"), "{text}");
+    }
+    // Where the episodes read the band, the check leaves it (noise seed 102, d = 4, noise
+    // x 1: episodes 0.98 of it, the fit supported at 0.99).
+    let e = estimate(
+        &study_window("first-order.toml", 2, 0.4, 4.0, 2),
+        LoopType::Flow,
+        0.5,
+    );
+    assert!(e.one_step.as_ref().is_some_and(|f| f.supported));
+    assert_eq!(e.slip_lattice, None);
+    assert_eq!(e.detected_by.last(), Some(&"stick-slip"));
+    assert_eq!(e.d, e.stick_slip.band);
+}
+
+#[test]
 fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
     // 10,000-sample windows of the study's loops with linear valves (noise seeds 300-311
     // flow, 300-305 level). Before two rules, 6 of 30 such flow windows (seeds 300-329) were

@@ -14,14 +14,20 @@
 //!
 //! The band is the one of least AIC over [`POINTS`] bands across 0.95 of the OP range
 //! (17 initial stem positions each, as [`super::hammerstein::estimate`]), refined within
-//! one step (21 bands, 33 positions). It is accepted when its AIC beats the linear
+//! one step (21 bands, 33 positions) around each of the [`REFINED`] coarse bands of least
+//! AIC. It is accepted when its AIC beats the linear
 //! model's (the stem is the OP) by [`MARGIN`]: eq 1 adds the band and the stem's initial
 //! position, and the search over about 2,000 of them makes the best one look better than
 //! two parameters would. The spread is the range of the scanned bands whose AIC is within
 //! [`INTERVAL_AIC`] of the least (a likelihood-ratio interval for one parameter at 95 %),
-//! widened by the refined scan's step. It does not cover a reading of twice the band
-//! (the eq 1 lattice of `2 d` fits every other slip): one of the six flow windows at 1 %
-//! in the study reads 2.0 d with an AIC gain of 38.
+//! widened by the refined scan's step.
+//!
+//! The AIC's valley at the true band is narrower than the coarse scan's step: on the
+//! study's flow windows at `d` = 1 % (noise x 1, OP ranges of 6-9 %, steps of 0.07-0.10)
+//! the gain falls from 54 at 1.004 to 10 at 0.926 and to -4 at 1.081. Refined around the
+//! single best coarse band, one of those six windows read 2.00 (eq 1's lattice: a band of
+//! `2 d` fits every other slip, gain 38) where refining around the five best finds 0.994
+//! (gain 45).
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -30,6 +36,13 @@ use super::hammerstein::{FitData, StemModel, starts};
 
 /// Bands of the coarse scan over `(0, 0.95]` of the OP range.
 pub const POINTS: usize = 80;
+
+/// Coarse bands of least AIC around which the scan is refined. Chosen on the development
+/// seeds of the simulated study (`cargo run --release --example estimate_accuracy --
+/// stick-slip`) among 1, 3, 5 and 8 (59, 59, 60, 60 of 96 within 20 %; the fresh seeds 59
+/// in all four; good valves flagged unchanged). A finer coarse scan refined around its
+/// best only: 160 bands 60 and 57 (fresh), 240 bands 60 and 59.
+pub const REFINED: usize = 5;
 
 /// AIC by which the best band must beat the linear model. Chosen on the development
 /// seeds of the simulated study (`cargo run --release --example estimate_accuracy --
@@ -107,12 +120,19 @@ pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
                 if r.2 < b.2 { r } else { b }
             })
     };
-    let c = least(&coarse);
-    if !c.2.is_finite() {
+    if !least(&coarse).2.is_finite() {
         return None;
     }
-    let refined: Vec<(f64, f64, f64)> = (-10..=10)
-        .map(|k| c.0 + step * k as f64 / 10.0)
+    // Refined around each of the REFINED coarse bands of least AIC (ties in scan order).
+    let mut order: Vec<usize> = (0..coarse.len()).collect();
+    order.sort_by(|&i, &j| coarse[i].2.total_cmp(&coarse[j].2).then(i.cmp(&j)));
+    let refined: Vec<(f64, f64, f64)> = order
+        .iter()
+        .take(REFINED)
+        .flat_map(|&i| {
+            let c0 = coarse[i].0;
+            (-10..=10).map(move |k| c0 + step * k as f64 / 10.0)
+        })
         .filter(|&d| d > 0.0)
         .collect::<Vec<_>>()
         .into_par_iter()

@@ -427,18 +427,33 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         }
     );
     if let Some(f) = &e.one_step {
+        // Run as a check of the episodes' band, or because nothing else found one.
+        let check = e.detected_by.contains(&"stick-slip");
         let _ = writeln!(
             s,
-            "one-step eq 1 fit (no other method found a band): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
+            "one-step eq 1 fit ({}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
+            if check {
+                "a check of the stick-slip band: a spurious slip within a stuck phase halves a reading"
+            } else {
+                "no other method found a band"
+            },
             fmt_num(f.d),
             fmt_num(f.interval.0),
             fmt_num(f.interval.1),
             fmt_num(f.aic_gain),
             super::one_step::MARGIN,
-            if f.supported {
-                "supported: the band above"
-            } else {
-                "not supported"
+            match (f.supported, e.slip_lattice) {
+                (true, Some(b)) => format!(
+                    "supported, and the stick-slip band {} is {:.2} times it (eq 1's lattice): the band above",
+                    fmt_num(b),
+                    b / f.d
+                ),
+                (true, None) if check => {
+                    "supported, not twice the stick-slip band, which stands".to_string()
+                }
+                (true, None) => "supported: the band above".to_string(),
+                (false, _) if check => "not supported; the stick-slip band stands".to_string(),
+                (false, _) => "not supported".to_string(),
             }
         );
     }
