@@ -652,7 +652,12 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
         assert!(f.supported && f.aic_gain >= knockopt::estimate::one_step::MARGIN);
         let got = e.d.unwrap_or(f64::NAN);
         assert!((got - d).abs() <= 0.2 * d, "{d} {seed}: {got}");
-        assert_eq!(e.interval, Some(f.interval));
+        // The fit's likelihood interval, widened to the error floor.
+        let (lo, hi) = e.interval.expect("a range");
+        assert!(lo <= f.interval.0 && f.interval.1 <= hi, "{lo} .. {hi}");
+        let floor = knockopt::estimate::BAND_ERROR_FLOOR;
+        assert!(lo <= got * (1.0 - floor) + 1e-12 && got * (1.0 + floor) - 1e-12 <= hi);
+        assert!(lo <= d && d <= hi, "{d} outside {lo} .. {hi}");
         assert!(f.interval.0 < got && got < f.interval.1, "{:?}", f.interval);
         assert!(matches!(e.verdict, Verdict::Stiction { .. }));
     }
@@ -724,6 +729,38 @@ fn a_stick_slip_band_half_the_one_step_fit_gives_way_to_it() {
     assert_eq!(e.slip_lattice, None);
     assert_eq!(e.detected_by.last(), Some(&"stick-slip"));
     assert_eq!(e.d, e.stick_slip.band);
+}
+
+#[test]
+fn a_finding_s_range_is_at_least_the_error_floor_and_covers_the_band() {
+    // The study's flow windows (bands 1-8 %, noise x 1 and x 3, noise seeds 100-105): every
+    // stiction finding's range reaches BAND_ERROR_FLOOR of its band either side, and among
+    // the findings within 20 % of the band it covers the band in at least 90 % (36 of 37
+    // when written; the readings' own spread alone 25 of 37).
+    let floor = knockopt::estimate::BAND_ERROR_FLOOR;
+    let (mut right, mut covered) = (0, 0);
+    for d in [1.0, 2.0, 4.0, 8.0] {
+        for nx in [1.0, 3.0] {
+            for seed in 0..6 {
+                let e = estimate(
+                    &study_window_noisy("first-order.toml", 2, 0.4, d, nx, seed),
+                    LoopType::Flow,
+                    0.5,
+                );
+                let Some(b) = e.d.filter(|_| e.stiction()) else {
+                    continue;
+                };
+                let (lo, hi) = e.interval.expect("a finding has a range");
+                assert!(lo <= b * (1.0 - floor) + 1e-12 && b * (1.0 + floor) - 1e-12 <= hi);
+                if (b - d).abs() <= 0.2 * d {
+                    right += 1;
+                    covered += (lo <= d && d <= hi) as usize;
+                }
+            }
+        }
+    }
+    assert!(right >= 30, "{right}");
+    assert!(10 * covered >= 9 * right, "{covered} of {right}");
 }
 
 #[test]

@@ -125,6 +125,19 @@ pub const LIMIT_CYCLE_PERIODS: f64 = 2.0;
 /// 0.92-1.00; no other window changes.
 pub const LATTICE_TOLERANCE: f64 = 0.2;
 
+/// Least half-width of a finding's range ([`Estimate::interval`]), as a share of its band.
+/// The methods' or the readings' spread alone is the data's, not the band's error: on the
+/// simulated stick-slip study (`cargo run --release --example estimate_accuracy --
+/// stick-slip`; eq 1 bands 1-8 %, the flow and level loops, noise x 1 and x 3) it covered
+/// the true band in 45, 36, 39 and 37 of 66-67 stiction findings on the four seed sets
+/// (noise seeds 100-123), 60-75 % of the findings within 20 % of the band. The least floor
+/// of 0.05, 0.08, 0.1, 0.12 and 0.15 that covers at least 90 % of those right findings on
+/// each of the four sets (97, 92, 97 and 96 %; 0.08 gave 85 % on one): 0.1. Run once on a
+/// fifth set (noise seeds 124-129): 59 of 60 right findings covered (39 without the floor),
+/// 62 of 69 findings. A range is a statement about the model's band (eq 1); on a real
+/// valve the error can be larger.
+pub const BAND_ERROR_FLOOR: f64 = 0.1;
+
 /// Share of repeated samples above which a signal counts as frozen.
 pub const FROZEN_SHARE: f64 = 0.5;
 /// The OP's travel (2-98 % range) needed for a verdict without an oscillation, in
@@ -210,8 +223,9 @@ pub struct Estimate {
     /// stick-slip` (README): on simulated flow windows the methods' band read 0.14-0.88 of
     /// the true band where the slip-to-slip reading was within 3 %.
     pub band_from_slips: bool,
-    /// The spread of the band: the methods' smallest and largest band, or the stick-slip
-    /// episodes' (None without a finding).
+    /// The range of the band: the methods' smallest and largest band, the stick-slip
+    /// episodes', or the one-step fit's likelihood interval, widened to at least
+    /// [`BAND_ERROR_FLOOR`] of the band either side (None without a finding).
     pub interval: Option<(f64, f64)>,
     /// Share of repeated samples of PV and OP.
     pub repeated: (f64, f64),
@@ -455,6 +469,15 @@ fn run(
             interval = Some(f.interval);
             detected_by.push("model (one-step eq 1 fit)");
         }
+    }
+    // The range is at least BAND_ERROR_FLOOR of the band either side: the readings'
+    // spread alone covered the true band in 54-68 % of the study's findings.
+    if let Some(b) = d {
+        let (lo, hi) = interval.unwrap_or((b, b));
+        interval = Some((
+            lo.min(b * (1.0 - BAND_ERROR_FLOOR)),
+            hi.max(b * (1.0 + BAND_ERROR_FLOOR)),
+        ));
     }
     let insufficient = |reason| Verdict::InsufficientEvidence { reason };
     let verdict = match d {
