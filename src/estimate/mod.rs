@@ -454,17 +454,11 @@ fn run(
     if let Some(f) = &one_step
         && f.supported
     {
-        let replaces = match d {
-            None => true,
-            Some(b) => {
-                let on_lattice = (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE;
-                if on_lattice {
-                    slip_lattice = Some(b);
-                }
-                on_lattice
-            }
-        };
-        if replaces {
+        let on_lattice = d.is_some_and(|b| (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE);
+        if on_lattice {
+            slip_lattice = d;
+        }
+        if d.is_none() || on_lattice {
             d = Some(f.d);
             interval = Some(f.interval);
             detected_by.push("model (one-step eq 1 fit)");
