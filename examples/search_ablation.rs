@@ -1,7 +1,7 @@
 //! Which search phases carry weight? On `problems/third-order-sp1.toml` (issue 14's setup:
 //! 4 training seeds), `optimize::run` at budgets 200 and 500 for 10 optimiser seeds with all
-//! phases, with each phase switched off (`phases`, its budget going to the others), with
-//! both argmin phases off, and with none (the initial design plus space-filling points).
+//! phases, with each phase switched off (`phases`, its budget going to the others), and
+//! with none (the initial design plus space-filling points).
 //! Each run's reported front is re-simulated on 16 fresh noise seeds (neither training,
 //! validation nor hold-out) and scored by the hypervolume of the fresh figures on a log ISE
 //! scale, `(ln ISE ratio, reversals/h, energy)` against `(0, the box's largest wear, the
@@ -12,11 +12,12 @@
 //! the number of seeds where all phases did better.
 //!
 //! `cargo run --release --example search_ablation` (about 2 minutes on 2 cores; `-- --quick`
-//! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,4` for rows 0 and 4 only;
+//! for 3 optimiser seeds and 50 amplitudes, `-- --only 0,2` for rows 0 and 2 only;
 //! environment `SEED0` and `FRESH0` move the optimiser seeds and the fresh noise seeds, for a
 //! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`; `NSEEDS` sets the
 //! number of optimiser seeds, `PROBLEM` another problem file, e.g.
-//! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,4`).
+//! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,2`; `PER_SEED=1`
+//! also prints each seed's figure to standard error).
 
 mod common;
 
@@ -47,17 +48,12 @@ fn main() {
     let fresh_seeds: Vec<u64> = (f0..f0 + 16).collect();
     let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
         ("all phases", SearchPhase::ALL.to_vec()),
-        ("without Brent (argmin)", vec![Qp, NelderMead, Refine]),
-        ("without Nelder-Mead (argmin)", vec![Brent, Qp, Refine]),
-        ("without both argmin phases", vec![Qp, Refine]),
-        (
-            "without the QPs (clarabel)",
-            vec![Brent, NelderMead, Refine],
-        ),
-        ("without the refinement", vec![Brent, Qp, NelderMead]),
+        ("without Brent (argmin)", vec![Qp, Refine]),
+        ("without the QPs (clarabel)", vec![Brent, Refine]),
+        ("without the refinement", vec![Brent, Qp]),
         ("none (design + space filling)", vec![]),
     ];
-    // `--only 0,4`: just these rows of the table (for a quick comparison).
+    // `--only 0,2`: just these rows of the table (for a quick comparison).
     let args: Vec<String> = std::env::args().collect();
     let only: Option<Vec<usize>> = args
         .iter()
@@ -95,6 +91,15 @@ fn main() {
                 assert_eq!(r.window.samples, study.base.window.samples);
                 hv.push(fresh_hv(fresh, &validated_front(&r), reference));
                 iters.push(r.search.solver_iterations as f64);
+            }
+            if std::env::var_os("PER_SEED").is_some() {
+                // Each seed's fresh hypervolume, in % of the reference (to find outliers).
+                let v: Vec<String> = seeds
+                    .iter()
+                    .zip(&hv)
+                    .map(|(s, h)| format!("{s}: {:.2}", 100.0 * h / en_hv))
+                    .collect();
+                eprintln!("{name}, budget {b}: {}", v.join(", "));
             }
             let (m, sd) = mean_sd(&hv);
             let first = all_hv.is_none();

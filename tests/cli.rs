@@ -225,6 +225,26 @@ fn optimize_rejects_bad_bounds() {
     assert!(e.contains("optimize.a_max") && e.contains("empty"), "{e}");
 }
 
+#[test]
+fn optimize_phases_flag_names_what_is_allowed() {
+    // A removed phase (Nelder-Mead) and an unknown one are refused before any work, with
+    // the flag, the value and the phases allowed.
+    for (v, extra) in [("brent,nelder-mead", "removed"), ("simplex", "")] {
+        let o = knockopt()
+            .arg("optimize")
+            .arg(problem_path("third-order.toml"))
+            .args(["--phases", v])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{v}");
+        let e = String::from_utf8(o.stderr).unwrap();
+        assert!(
+            e.contains("--phases") && e.contains("allowed: brent, qp, refine") && e.contains(extra),
+            "{e}"
+        );
+    }
+}
+
 /// `knockopt optimize problems/FILE ARGS --out (a temporary directory)`, which must
 /// succeed: its standard output.
 fn optimize_ok(file: &str, args: &[&str]) -> String {

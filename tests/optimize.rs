@@ -604,8 +604,7 @@ fn scenarios_cover_seeds_bands_and_asymmetry() {
 #[test]
 fn tight_budgets_end_cleanly() {
     // Regression: with a few evaluations left, a subproblem's cap is reached inside a
-    // solver; that must end the subproblem, not panic (argmin's Nelder-Mead unwraps cost
-    // errors).
+    // solver; that must end the subproblem, not panic.
     for b in [10usize, 23, 37, 61, 97] {
         let (cfg, oc) = third_order_oc(b, 5);
         let r = optimize(
@@ -660,16 +659,22 @@ fn phases_switch_off_and_their_budget_goes_to_the_others() {
     };
     let e = OptimizeConfig::check(&raw, &cfg).unwrap_err();
     assert_eq!(e[0].field, "optimize.phases");
-    assert_eq!(
-        SearchPhase::parse("nelder-mead"),
-        Some(SearchPhase::NelderMead)
-    );
+    assert_eq!(SearchPhase::parse(" refine"), Some(SearchPhase::Refine));
     assert_eq!(SearchPhase::parse("simplex"), None);
     let f: knockopt::problem::RawOptimize =
-        toml::from_str("phases = [\"brent\", \"nelder_mead\"]").unwrap();
+        toml::from_str("phases = [\"brent\", \"refine\"]").unwrap();
     assert_eq!(
         f.phases,
-        Some(vec![SearchPhase::Brent, SearchPhase::NelderMead])
+        Some(vec![SearchPhase::Brent, SearchPhase::Refine])
+    );
+    // Nelder-Mead was removed (it added nothing measurable): a file naming it is refused,
+    // and the message says what is allowed.
+    let e = toml::from_str::<knockopt::problem::RawOptimize>("phases = [\"nelder_mead\"]")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("nelder_mead") && e.contains("brent") && e.contains("refine"),
+        "{e}"
     );
     assert!(toml::from_str::<knockopt::problem::RawOptimize>("phases = [\"simplex\"]").is_err());
 }

@@ -300,9 +300,9 @@ fn the_demo_checks_the_true_loop_on_the_window_the_prediction_was_scored_on() {
 
 /// `Costs::worst_band` (`--worst-band`): the pick is the validated front member whose
 /// costliest band scenario is cheapest (checked here against every member, from
-/// result.json), and on the demo's loop, where the pooled pick trades 556 reversals/h at the
-/// estimated band against 106/h at 1.2 times it, the worst-band pick costs less on the true
-/// loop (measured: 0.0108 at 86/h, 0.151/h, against 0.0111 at 554/h, 0.388/h).
+/// result.json), and on the demo's loop, where the pooled pick trades 555 reversals/h at the
+/// estimated band against 64/h at 1.2 times it, the worst-band pick costs less on the true
+/// loop (measured: 0.0111 at 398/h, 0.310/h, against 0.0109 at 553/h, 0.385/h).
 #[test]
 fn the_worst_band_pick_is_cheapest_at_its_costliest_band_and_does_better_on_the_demo_loop() {
     use knockopt::tune::demo::{DemoSettings, plant_data, true_loop_check};
@@ -346,6 +346,16 @@ fn the_worst_band_pick_is_cheapest_at_its_costliest_band_and_does_better_on_the_
     let (p, w) = (
         true_loop_check(&pooled).unwrap().unwrap(),
         true_loop_check(&worst).unwrap().unwrap(),
+    );
+    // The figures README quotes (`cargo test --release --test tune -- --nocapture`).
+    eprintln!(
+        "true loop: worst band {} at {}/h ({}/h), pooled {} at {}/h ({}/h)",
+        w.ise_ratio,
+        w.reversals_per_hour,
+        cost(w.ise_ratio, w.reversals_per_hour),
+        p.ise_ratio,
+        p.reversals_per_hour,
+        cost(p.ise_ratio, p.reversals_per_hour)
     );
     assert!(
         cost(w.ise_ratio, w.reversals_per_hour) < cost(p.ise_ratio, p.reversals_per_hour),

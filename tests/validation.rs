@@ -31,7 +31,7 @@ fn training_validation_and_holdout_seeds_are_disjoint_by_default() {
         "4 training seeds from the problem's seed 1"
     );
     assert_eq!(oc.validation_seeds.len(), 16);
-    assert_eq!(oc.holdout_seeds.len(), 32);
+    assert_eq!(oc.holdout_seeds.len(), 64);
     for s in &oc.validation_seeds {
         assert!(
             !oc.seeds.contains(s),

@@ -76,8 +76,8 @@ pub struct Args {
     /// Print every front member (default: at most 25 rows).
     #[arg(long)]
     pub full: bool,
-    /// Search phases that run, e.g. `brent,qp` (of brent, qp, nelder-mead, refine; default
-    /// all): a phase left out gives its budget to the others (ablation).
+    /// Search phases that run, e.g. `brent,qp` (of brent, qp, refine; default all): a phase
+    /// left out gives its budget to the others (ablation).
     #[arg(long, value_name = "LIST")]
     pub phases: Option<String>,
     /// Also enumerate every (tau, hk) pair of the box x this many log-spaced amplitudes on
@@ -152,7 +152,12 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
             .filter(|t| !t.is_empty() && *t != "none")
         {
             v.push(SearchPhase::parse(t).ok_or_else(|| {
-                format!("--phases: '{t}' is not a phase; allowed: brent, qp, nelder-mead, refine (comma-separated), or none")
+                let removed = if matches!(t, "nelder-mead" | "nelder_mead") {
+                    " (Nelder-Mead was removed: it added nothing measurable to the search, README 'Quality of the search')"
+                } else {
+                    ""
+                };
+                format!("--phases: '{t}' is not a phase{removed}; allowed: brent, qp, refine (comma-separated), or none")
             })?);
         }
         raw.phases = Some(v);

@@ -34,7 +34,7 @@ pub const MAX_BUDGET: usize = 100_000;
 /// Most integer `(tau, hk)` pairs a box may hold.
 pub const MAX_PAIRS: u64 = 1_000_000;
 /// Default number of hold-out seeds.
-pub const DEFAULT_HOLDOUT_SEEDS: usize = 32;
+pub const DEFAULT_HOLDOUT_SEEDS: usize = 64;
 /// Default number of knocker-off limit-cycle periods a scored window must hold.
 pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
 /// Default cap on a lengthened scored window (samples).

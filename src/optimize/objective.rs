@@ -419,66 +419,7 @@ impl CostFunction for AmplitudeProblem<'_> {
             hk: self.hk,
         };
         // When the subproblem's budget is spent, report the infeasibility penalty instead
-        // of an error (argmin's Nelder-Mead unwraps cost errors); max_iters ends the solver.
-        Ok(self.log.get(s).map_or(INFEASIBLE, |e| self.cheb.value(&e)))
-    }
-}
-
-/// Smooth map of an unconstrained `u` onto `[lo, hi]` (logistic).
-pub(crate) fn to_box(u: f64, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) / (1.0 + (-u).exp())
-}
-
-/// Inverse of [`to_box`] (clamped inside the open interval).
-pub(crate) fn from_box(x: f64, lo: f64, hi: f64) -> f64 {
-    if hi <= lo {
-        return 0.0;
-    }
-    let t = ((x - lo) / (hi - lo)).clamp(1e-6, 1.0 - 1e-6);
-    (t / (1.0 - t)).ln()
-}
-
-/// Map unconstrained `u = (u_a, u_tau, u_hk)` to a setting in the box: `ln a`, `tau`, `hk`
-/// through logistic maps onto their ranges, `tau`, `hk` rounded, `hk > tau` repaired, `a`
-/// capped by the energy limit.
-pub(crate) fn decode(u: &[f64], oc: &OptimizeConfig) -> KnockerSetting {
-    let tau_f = to_box(u[1], oc.tau_min as f64 - 0.49, oc.tau_max as f64 + 0.49);
-    let mut tau = (tau_f.round() as u32).clamp(oc.tau_min, oc.tau_max);
-    let hk_f = to_box(u[2], oc.hk_min as f64 - 0.49, oc.hk_max as f64 + 0.49);
-    let mut hk = (hk_f.round() as u32).clamp(oc.hk_min, oc.hk_max);
-    if hk <= tau {
-        hk = (tau + 1).min(oc.hk_max);
-        if hk <= tau {
-            tau = hk - 1;
-        }
-    }
-    let a = to_box(u[0], oc.a_min.ln(), oc.a_max.ln())
-        .exp()
-        .min(oc.a_cap(tau));
-    KnockerSetting {
-        a: a.max(oc.a_min.min(oc.a_cap(tau))),
-        tau,
-        hk,
-    }
-}
-
-/// argmin problem for Nelder-Mead: the Chebyshev value over the relaxed, unconstrained
-/// variables of [`decode`].
-#[derive(Debug)]
-pub(crate) struct RelaxedProblem<'a> {
-    /// Evaluations.
-    pub log: &'a EvalLog<'a>,
-    /// Scalarisation.
-    pub cheb: Chebyshev,
-}
-
-impl CostFunction for RelaxedProblem<'_> {
-    type Param = Vec<f64>;
-    type Output = f64;
-    fn cost(&self, u: &Vec<f64>) -> Result<f64, ArgminError> {
-        let s = decode(u, &self.log.ev.oc);
-        // When the subproblem's budget is spent, report the infeasibility penalty instead
-        // of an error (argmin's Nelder-Mead unwraps cost errors); max_iters ends the solver.
+        // of an error; max_iters ends the solver.
         Ok(self.log.get(s).map_or(INFEASIBLE, |e| self.cheb.value(&e)))
     }
 }

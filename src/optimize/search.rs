@@ -1,6 +1,6 @@
 //! The search driver: seeds (the paper's heuristic, Hägglund's defaults, a space-filling
 //! design), then rounds of scalarised subproblems (argmin's Brent on the amplitude at fixed
-//! integer `tau, hk`, Nelder-Mead on a relaxed encoding), clarabel cone programs (the
+//! integer `tau, hk`), clarabel cone programs (the
 //! Chebyshev scalarisation of local quadratic models and the exact energy, in a trust
 //! region governed by the actual/predicted improvement), and a neighbourhood refinement of
 //! the front, its members taken by their exclusive (log-ISE) hypervolume contribution,
@@ -18,7 +18,6 @@ use std::time::{Duration, Instant};
 use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{Error as ArgminError, Executor, KV};
 use argmin::solver::brent::BrentOpt;
-use argmin::solver::neldermead::NelderMead;
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,8 +26,7 @@ use serde::Serialize;
 
 use crate::heuristic;
 use crate::optimize::objective::{
-    AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, RelaxedProblem, Status, from_box,
-    key,
+    AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, Status, key,
 };
 use crate::optimize::pareto::{
     hypervolume_3d, hypervolume_contributions, knee, log_ise_hypervolume, non_dominated,
@@ -80,7 +78,7 @@ pub struct SearchResult {
     pub hv_by_budget: Vec<(usize, f64)>,
     /// Whether the time limit stopped the search.
     pub timed_out: bool,
-    /// Iterations of the argmin solvers (Brent, Nelder-Mead), counted by an observer.
+    /// Iterations of argmin's Brent solver, counted by an observer.
     pub solver_iterations: usize,
 }
 
@@ -487,9 +485,7 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
     let ws = weights();
     let mut radius = vec![0.7f64; ws.len()];
     let iters = std::sync::Arc::new(AtomicUsize::new(0));
-    let mut round = 0usize;
     while d.remaining() > 0 && !d.out_of_time() {
-        round += 1;
         let before = d.order.len();
         let ideal = {
             let m = d
@@ -589,60 +585,7 @@ pub fn optimize(ev: &Evaluator, opt: &SearchOptions) -> SearchResult {
             break;
         }
 
-        // (c) Nelder-Mead on the relaxed encoding for a few weights (every other round; every
-        // round when Brent is switched off).
-        if (round % 2 == 1 || !oc.runs(SearchPhase::Brent)) && oc.runs(SearchPhase::NelderMead) {
-            let picks: Vec<Chebyshev> = chebs.iter().step_by(5).copied().collect();
-            let per = 12usize.min(d.remaining().div_ceil(picks.len()).max(1));
-            let cache = &d.cache;
-            let logs: Vec<Vec<Evaluation>> = picks
-                .par_iter()
-                .filter_map(|c| {
-                    let inc = d.best_under(c)?;
-                    let s = inc.setting;
-                    let u0 = vec![
-                        from_box(s.a.ln(), oc.a_min.ln(), oc.a_max.ln()),
-                        from_box(
-                            s.tau as f64,
-                            oc.tau_min as f64 - 0.49,
-                            oc.tau_max as f64 + 0.49,
-                        ),
-                        from_box(
-                            s.hk as f64,
-                            oc.hk_min as f64 - 0.49,
-                            oc.hk_max as f64 + 0.49,
-                        ),
-                    ];
-                    let mut simplex = vec![u0.clone()];
-                    for i in 0..3 {
-                        let mut v = u0.clone();
-                        v[i] += 0.8;
-                        simplex.push(v);
-                    }
-                    let log = EvalLog::new(ev, cache, per);
-                    let prob = RelaxedProblem {
-                        log: &log,
-                        cheb: *c,
-                    };
-                    if let Ok(nm) = NelderMead::new(simplex).with_sd_tolerance(1e-6) {
-                        let run = || {
-                            Executor::new(prob, nm)
-                                .configure(|st| st.max_iters(per as u64))
-                                .add_observer(IterCounter(iters.clone()), ObserverMode::Always)
-                                .run()
-                        };
-                        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run));
-                    }
-                    Some(log.into_new())
-                })
-                .collect();
-            d.merge(logs);
-        }
-        if d.remaining() == 0 || d.out_of_time() {
-            break;
-        }
-
-        // (d) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member, the
+        // (c) Refine the front: amplitude +-10%, tau +-1, hk +-1 around every member, the
         // members taken in the order of their hypervolume contribution.
         let front = if oc.runs(SearchPhase::Refine) {
             d.front()

@@ -474,7 +474,7 @@ pub struct RawOptimize {
     pub validation_seeds: Option<Vec<u64>>,
     /// Noise seeds of the hold-out scenarios, disjoint from both: the settings chosen on
     /// validation figures (knee, pick) and the baselines are re-simulated on them, so their
-    /// reported figures carry no selection bias; default the 32 seeds above the largest
+    /// reported figures carry no selection bias; default the 64 seeds above the largest
     /// validation seed.
     pub holdout_seeds: Option<Vec<u64>>,
     /// Smallest number of knocker-off limit-cycle periods the scored window must hold; the
@@ -496,7 +496,7 @@ pub struct RawOptimize {
     /// Share of scored samples at an output limit above which a setting is infeasible
     /// (default 0.05).
     pub max_saturation: Option<f64>,
-    /// The search phases that run (default all four); a phase left out gives its budget
+    /// The search phases that run (default all three); a phase left out gives its budget
     /// to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
     /// runs; with no phase the rest of the budget is filled with space-filling points.
     pub phases: Option<Vec<SearchPhase>>,
@@ -510,34 +510,26 @@ pub enum SearchPhase {
     Brent,
     /// clarabel cone programs (Chebyshev scalarisation of local quadratic models and the exact energy, in a trust region), one per weight.
     Qp,
-    /// argmin's Nelder-Mead on the relaxed encoding, every other round.
-    NelderMead,
     /// Neighbourhood refinement of the front (amplitude +-10 %, tau +-1, hk +-1).
     Refine,
 }
 
 impl SearchPhase {
     /// Every phase, in the order a round runs them.
-    pub const ALL: [SearchPhase; 4] = [
-        SearchPhase::Brent,
-        SearchPhase::Qp,
-        SearchPhase::NelderMead,
-        SearchPhase::Refine,
-    ];
+    pub const ALL: [SearchPhase; 3] = [SearchPhase::Brent, SearchPhase::Qp, SearchPhase::Refine];
 
     /// The name used in problem files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             SearchPhase::Brent => "brent",
             SearchPhase::Qp => "qp",
-            SearchPhase::NelderMead => "nelder_mead",
             SearchPhase::Refine => "refine",
         }
     }
 
-    /// Parse a name (`nelder-mead` is accepted for `nelder_mead`).
+    /// Parse a name (surrounding blanks ignored).
     pub fn parse(s: &str) -> Option<SearchPhase> {
-        let s = s.trim().replace('-', "_");
+        let s = s.trim();
         SearchPhase::ALL.into_iter().find(|p| p.name() == s)
     }
 }
