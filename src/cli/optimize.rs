@@ -157,7 +157,11 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
                 } else {
                     ""
                 };
-                format!("--phases: '{t}' is not a phase{removed}; allowed: brent, qp, refine (comma-separated), or none")
+                let allowed: Vec<&str> = SearchPhase::ALL.iter().map(|p| p.name()).collect();
+                format!(
+                    "--phases: '{t}' is not a phase{removed}; allowed: {} (comma-separated), or none",
+                    allowed.join(", ")
+                )
             })?);
         }
         raw.phases = Some(v);
