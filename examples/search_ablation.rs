@@ -23,7 +23,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{Study, fresh_hv, front_of, mean_sd, run_at, validated_front};
+use common::{Study, env_u64, fresh_hv, front_of, mean_sd, run_at, validated_front};
 use knockopt::problem::{SearchPhase, load};
 
 fn main() {
@@ -35,12 +35,6 @@ fn main() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(&problem);
     let cfg = load(&path).unwrap();
     let budgets = [200usize, 500];
-    let env_u64 = |name: &str, default: u64| -> u64 {
-        std::env::var(name)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(default)
-    };
     let s0 = env_u64("SEED0", 0);
     let seeds: Vec<u64> = (s0..s0 + env_u64("NSEEDS", if quick { 3 } else { 10 })).collect();
     let n_a = if quick { 50 } else { 200 };
@@ -78,18 +72,20 @@ fn main() {
         en_front.len()
     );
     println!(
-        "| phases | budget | fresh HV (mean ± std) | % of the reference | change against all phases (% of the reference, ± its standard error over the seeds) | seeds where all phases did better | argmin iterations |"
+        "| phases | budget | fresh HV (mean ± std) | % of the reference | change against all phases (% of the reference, ± its standard error over the seeds) | seeds where all phases did better | argmin iterations | validated front (settings) |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for &b in &budgets {
         // The first row's per-seed figures, which every row is paired with.
         let mut all_hv: Option<Vec<f64>> = None;
         for (name, phases) in &configs {
-            let (mut hv, mut iters) = (Vec::new(), Vec::new());
+            let (mut hv, mut iters, mut sizes) = (Vec::new(), Vec::new(), Vec::new());
             for &seed in &seeds {
                 let r = run_at(&cfg, b, Some(seed), Some(phases.clone()));
                 assert_eq!(r.window.samples, study.base.window.samples);
-                hv.push(fresh_hv(fresh, &validated_front(&r), reference));
+                let front = validated_front(&r);
+                sizes.push(front.len() as f64);
+                hv.push(fresh_hv(fresh, &front, reference));
                 iters.push(r.search.solver_iterations as f64);
             }
             if std::env::var_os("PER_SEED").is_some() {
@@ -122,9 +118,10 @@ fn main() {
                 )
             };
             println!(
-                "| {name} | {b} | {m:.2} ± {sd:.2} | {:.2} | {change} | {better} | {:.0} |",
+                "| {name} | {b} | {m:.2} ± {sd:.2} | {:.2} | {change} | {better} | {:.0} | {:.0} |",
                 100.0 * m / en_hv,
-                mean_sd(&iters).0
+                mean_sd(&iters).0,
+                mean_sd(&sizes).0
             );
         }
     }

@@ -122,23 +122,62 @@ fn the_scored_window_is_lengthened_to_hold_30_periods_or_warned_about() {
     );
 }
 
-/// Pooled ISE ratio and mean reversal rate of `k`'s setting on the validation seeds,
-/// simulated independently of the optimiser's code.
-fn resimulate(r: &OptimizeRun, cfg: &knockopt::LoopConfig, k: usize) -> [f64; 3] {
+/// Pooled ISE ratio, mean reversal rate and energy of `k`'s setting on the validation
+/// seeds, and per seed `(knocker ISE, knocker-off ISE, reversals per hour)`, simulated
+/// independently of the optimiser's code.
+fn resimulate(r: &OptimizeRun, cfg: &knockopt::LoopConfig, k: usize) -> ([f64; 3], Vec<[f64; 3]>) {
     let mut cw = cfg.clone();
     cw.timing.n_steps = cw.timing.k_score + r.window.samples;
     let s = r.candidate(k).setting;
-    let (mut ik, mut ib, mut rev) = (0.0, 0.0, 0.0);
-    for &seed in &r.optimizer.validation_seeds {
-        // The optimiser scores the setting regardless of the logic switch; level-d4's band
-        // (4 %) is above the cutoff, so `evaluate` applies it too.
-        let c = evaluate(&cw, &Exogenous::new(&cw, seed), Some(s)).unwrap();
-        ik += c.knocker.ise;
-        ib += c.baseline.ise;
-        rev += c.knocker.reversals_per_hour;
-    }
-    let n = r.optimizer.validation_seeds.len() as f64;
-    [ik / ib, rev / n, s.a * s.tau as f64 * cfg.timing.h]
+    let per: Vec<[f64; 3]> = r
+        .optimizer
+        .validation_seeds
+        .iter()
+        .map(|&seed| {
+            // The optimiser scores the setting regardless of the logic switch; level-d4's
+            // band (4 %) is above the cutoff, so `evaluate` applies it too.
+            let c = evaluate(&cw, &Exogenous::new(&cw, seed), Some(s)).unwrap();
+            [c.knocker.ise, c.baseline.ise, c.knocker.reversals_per_hour]
+        })
+        .collect();
+    let n = per.len() as f64;
+    let sum = |i: usize| per.iter().map(|p| p[i]).sum::<f64>();
+    (
+        [
+            sum(0) / sum(1),
+            sum(2) / n,
+            s.a * s.tau as f64 * cfg.timing.h,
+        ],
+        per,
+    )
+}
+
+/// Whether the paired per-seed differences `k - j` clear 2 standard errors of their mean in
+/// the ISE ratio (scaled by the mean knocker-off ISE) and in the reversal rate.
+fn clears_two_standard_errors(j: &[[f64; 3]], k: &[[f64; 3]]) -> bool {
+    let n = j.len() as f64;
+    let scale = j.iter().map(|p| p[1]).sum::<f64>() / n;
+    let clears = |d: Vec<f64>| {
+        let m = d.iter().sum::<f64>() / n;
+        let var = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+        m >= 2.0 * (var / n).sqrt()
+    };
+    clears(
+        j.iter()
+            .zip(k)
+            .map(|(a, b)| (b[0] - a[0]) / scale)
+            .collect(),
+    ) && clears(j.iter().zip(k).map(|(a, b)| b[2] - a[2]).collect())
+}
+
+/// The evaluation index a note names after `prefix`.
+fn named(note: &str, prefix: &str) -> Option<usize> {
+    note.strip_prefix(prefix)?
+        .split_whitespace()
+        .next()?
+        .trim_end_matches(',')
+        .parse()
+        .ok()
 }
 
 #[test]
@@ -157,6 +196,7 @@ fn a_setting_good_on_one_training_seed_only_is_not_confirmed() {
     )
     .unwrap();
     let v = &r.validation;
+    assert_eq!(v.dominance_z, 2.0);
     let not_confirmed: Vec<usize> = (0..v.candidates.len())
         .filter(|&k| v.candidates[k].training_front && !v.candidates[k].confirmed)
         .collect();
@@ -164,21 +204,26 @@ fn a_setting_good_on_one_training_seed_only_is_not_confirmed() {
         !not_confirmed.is_empty(),
         "every training-front member was confirmed on 16 fresh seeds"
     );
-    // Each not-confirmed training-front member is dominated on the validation seeds: check
-    // a few against independent re-simulations.
+    let position = |j: usize| v.candidates.iter().position(|c| c.index == j).unwrap();
+    // Each not-confirmed training-front member is dominated on the validation seeds beyond
+    // their noise: check a few against independent re-simulations.
     let mut checked = 0;
     for &k in not_confirmed.iter().take(3) {
         let note = v.candidates[k].note.clone().unwrap_or_default();
-        let fk = resimulate(&r, &cfg, k);
-        if let Some(j) = note
-            .strip_prefix("dominated on validation by evaluation ")
-            .and_then(|x| x.parse::<usize>().ok())
-        {
-            let jj = v.candidates.iter().position(|c| c.index == j).unwrap();
-            let fj = resimulate(&r, &cfg, jj);
+        let (fk, pk) = resimulate(&r, &cfg, k);
+        if let Some(j) = named(&note, "dominated on validation by evaluation ") {
+            assert!(
+                note.contains("beyond the noise of the 16 validation scenarios"),
+                "{note}"
+            );
+            let (fj, pj) = resimulate(&r, &cfg, position(j));
             assert!(
                 dominates(&fj, &fk),
                 "{fj:?} does not dominate {fk:?} ({note})"
+            );
+            assert!(
+                clears_two_standard_errors(&pj, &pk),
+                "{note}: within the noise"
             );
             checked += 1;
         } else {
@@ -191,9 +236,91 @@ fn a_setting_good_on_one_training_seed_only_is_not_confirmed() {
         }
     }
     assert!(checked > 0, "no dominance claim was checked");
+    // Confirmed members dominated on validation means say by whom; the dominance is within
+    // the noise (independent re-simulation).
+    let within: Vec<usize> = (0..v.candidates.len())
+        .filter(|&k| v.candidates[k].confirmed && v.candidates[k].note.is_some())
+        .collect();
+    assert!(
+        !within.is_empty(),
+        "no confirmed member was dominated on means"
+    );
+    for &k in within.iter().take(3) {
+        let note = v.candidates[k].note.clone().unwrap();
+        let j = named(&note, "dominated on validation means by evaluation ").expect(&note);
+        assert!(
+            note.ends_with("within the noise of the 16 validation scenarios"),
+            "{note}"
+        );
+        let (fk, pk) = resimulate(&r, &cfg, k);
+        let (fj, pj) = resimulate(&r, &cfg, position(j));
+        assert!(
+            dominates(&fj, &fk),
+            "{fj:?} does not dominate {fk:?} ({note})"
+        );
+        assert!(
+            !clears_two_standard_errors(&pj, &pk),
+            "{note}: beyond the noise"
+        );
+    }
     // The report and front.csv say so.
-    assert!(r.to_string().contains("not confirmed"));
+    let text = r.to_string();
+    assert!(text.contains("not confirmed"));
+    assert!(text.contains(&format!(
+        "{} of the front dominated on validation means but within 2 standard errors",
+        within.len()
+    )));
     assert!(r.front_csv().contains(",not confirmed,"));
+}
+
+#[test]
+fn a_dominance_margin_of_zero_drops_every_member_dominated_on_means() {
+    let cfg = level();
+    let mut s = settings(RawOptimize {
+        budget: Some(150),
+        seeds: Some(vec![1]),
+        min_periods: Some(0.0),
+        ..Default::default()
+    });
+    s.dominance_z = 0.0;
+    let r = run(&cfg, &s).unwrap();
+    let v = &r.validation;
+    let front: Vec<[f64; 3]> = v
+        .front
+        .iter()
+        .map(|&k| v.candidates[k].validation.objectives().unwrap())
+        .collect();
+    for (a, fa) in front.iter().enumerate() {
+        for fb in &front {
+            assert!(!dominates(fb, fa), "front member {a} is dominated on means");
+        }
+    }
+    assert!(
+        v.candidates
+            .iter()
+            .all(|c| !c.confirmed || c.note.is_none())
+    );
+    // With the default margin the front is a superset of this one.
+    let d = run(&cfg, &settings(s.overrides.clone())).unwrap();
+    assert!(d.validation.front.len() > v.front.len());
+    for &k in &v.front {
+        assert!(d.validation.front.contains(&k));
+    }
+}
+
+#[test]
+fn a_dominance_margin_outside_0_to_10_is_refused_with_the_field() {
+    for z in [-1.0, 10.5, f64::NAN] {
+        let s = OptimizeSettings {
+            dominance_z: z,
+            ..OptimizeSettings::default()
+        };
+        let e = run(&level(), &s).unwrap_err().to_string();
+        assert!(
+            e.contains("dominance_z") && e.contains("from 0 to 10"),
+            "{e}"
+        );
+    }
 }
 
 #[test]

@@ -7,6 +7,14 @@ use knockopt::optimize::pareto::{hypervolume_3d, non_dominated};
 use knockopt::optimize::validate::evaluate_all;
 use knockopt::problem::KnockerSetting;
 
+/// The environment variable `name` as a number, or `default` when unset or not a number.
+pub fn env_u64(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 /// Mean and sample standard deviation.
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;

@@ -129,14 +129,21 @@ impl fmt::Display for OptimizeRun {
             .iter()
             .filter(|c| c.training_front && c.confirmed)
             .count();
+        let within = v
+            .candidates
+            .iter()
+            .filter(|c| c.confirmed && c.note.is_some())
+            .count();
         writeln!(
             f,
-            "front: {} of {} training-front settings confirmed on validation; validated front {} settings ({} validated, {} not confirmed); hypervolume on a log ISE scale (ln ISE ratio up to ln {}, reversals/h up to {}, energy up to {}): training {:.6e}, validation {:.6e} (linear ISE scale: {:.6e}, {:.6e})",
+            "front: {} of {} training-front settings confirmed on validation; validated front {} settings ({} validated, {} not confirmed; {} of the front dominated on validation means but within {} standard errors of the noise); hypervolume on a log ISE scale (ln ISE ratio up to ln {}, reversals/h up to {}, energy up to {}): training {:.6e}, validation {:.6e} (linear ISE scale: {:.6e}, {:.6e})",
             tf_conf,
             tf,
             v.front.len(),
             v.candidates.len(),
             nc,
+            within,
+            fmt_num(v.dominance_z),
             fmt_num(self.search.reference[0]),
             fmt_num(self.search.reference[1]),
             fmt_num(self.search.reference[2]),

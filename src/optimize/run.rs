@@ -158,7 +158,7 @@ pub fn run_with_progress(
         }
     });
     let reference = oc.reference_point(cfg.timing.time_unit.seconds());
-    let mut v = validate::validate(&r, &val, s.layers, reference);
+    let mut v = validate::validate(&r, &val, s.layers, s.dominance_z, reference);
     v.seeds = oc.validation_seeds.clone();
     let pick = validate::pick(&v, &s.costs);
     // The settings chosen on validation figures (and the baselines) on the hold-out seeds.

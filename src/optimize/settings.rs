@@ -24,6 +24,11 @@ pub struct OptimizeSettings {
     pub time_limit: Option<f64>,
     /// Non-dominated layers of the training evaluations validated (default 2).
     pub layers: usize,
+    /// Standard errors of the paired per-scenario difference that a dominance on validation
+    /// means must clear, in the ISE ratio and in the reversal rate, before it drops a setting
+    /// from the validated front (default [`validate::NOISE_Z`] = 2; 0 drops every setting
+    /// dominated on validation means; 0 to [`MAX_DOMINANCE_Z`]).
+    pub dominance_z: f64,
     /// Also enumerate every `(tau, hk)` pair of the box x this many log-spaced amplitudes on
     /// the training scenarios and report the front's log-ISE hypervolume gap to it (None,
     /// the default: no enumeration; 2 to [`MAX_REFERENCE_AMPLITUDES`], and at most
@@ -33,6 +38,8 @@ pub struct OptimizeSettings {
     pub source: String,
 }
 
+/// Largest `dominance_z` accepted (at 10 practically every candidate is kept).
+pub const MAX_DOMINANCE_Z: f64 = 10.0;
 /// Most amplitudes per pair of the reference enumeration.
 pub const MAX_REFERENCE_AMPLITUDES: usize = 1000;
 /// Most evaluations of the reference enumeration (pairs x amplitudes).
@@ -50,6 +57,7 @@ impl Default for OptimizeSettings {
             },
             time_limit: None,
             layers: validate::DEFAULT_LAYERS,
+            dominance_z: validate::NOISE_Z,
             reference_amplitudes: None,
             source: "<memory>".into(),
         }
@@ -111,6 +119,15 @@ impl OptimizeSettings {
             return Err(OptimizeError::Option {
                 field: "layers",
                 message: format!("must be 1 to 20 layers, got {}", self.layers),
+            });
+        }
+        if !(0.0..=MAX_DOMINANCE_Z).contains(&self.dominance_z) {
+            return Err(OptimizeError::Option {
+                field: "dominance_z",
+                message: format!(
+                    "must be a number of standard errors from 0 to {MAX_DOMINANCE_Z}, got {}",
+                    self.dominance_z
+                ),
             });
         }
         if let Some(n) = self.reference_amplitudes {

@@ -6,9 +6,18 @@
 //! and the marked settings: the paper's heuristic and Hägglund's defaults) on validation
 //! scenarios whose seeds the search never saw, and reports for each the validation ISE ratio
 //! (pooled: total knocker ISE over total knocker-off ISE), the reversal and travel rates (arithmetic), their 10th-90th
-//! percentiles over the scenarios and a 90 % bootstrap interval of the mean. The validated
-//! front is the non-dominated set on those figures; candidates off it stay listed as "not
-//! confirmed" with the reason. Knee and cost-weighted pick are chosen on validation figures.
+//! percentiles over the scenarios and a 90 % bootstrap interval of the mean.
+//!
+//! The validated front keeps every candidate that no other candidate dominates *beyond the
+//! noise* of the validation scenarios: a dominance on validation means drops a setting only
+//! when, in the ISE ratio and in the reversal rate, the paired per-scenario differences
+//! (both settings ran on the same noise) clear [`NOISE_Z`] standard errors. With 16
+//! validation seeds a setting that was lucky on them otherwise dominates its robust
+//! neighbours, and dropping them lost up to 1.4 % of the fresh hypervolume (README,
+//! "Validation"). A confirmed setting that is dominated on means says so in its note.
+//! Candidates off the front stay listed as "not confirmed" with the reason. Knee and
+//! cost-weighted pick are chosen on validation figures among the members no other member
+//! dominates on means.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -62,6 +71,11 @@ pub struct Figures {
     /// scenarios: what the setting gives if the band is that one. Empty when the scenarios
     /// hold one variant or a scenario failed.
     pub by_variant: Vec<VariantFigures>,
+    /// Per-scenario `(ISE, reversals per hour)` in the order of the scenarios, for paired
+    /// comparisons of two settings on the same noise (empty when a scenario failed; not
+    /// written to `result.json`).
+    #[serde(skip)]
+    pub per_scenario: Vec<(f64, f64)>,
 }
 
 /// A setting's figures on the scenarios of one loop variant.
@@ -106,7 +120,8 @@ pub struct Candidate {
     pub holdout: Option<Figures>,
     /// On the validated front.
     pub confirmed: bool,
-    /// Why it is not confirmed (None when confirmed).
+    /// Why it is not confirmed; for a confirmed setting that another dominates on validation
+    /// means within the noise, which one (None for the others).
     pub note: Option<String>,
 }
 
@@ -176,6 +191,8 @@ pub struct Validation {
     pub log_hypervolume: f64,
     /// Rollouts spent on validation (candidates x scenarios, plus the knocker-off runs).
     pub rollouts: usize,
+    /// Standard errors a dominance had to clear to drop a setting (see [`NOISE_Z`]).
+    pub dominance_z: f64,
 }
 
 /// How many non-dominated layers of the training evaluations are validated by default.
@@ -267,6 +284,7 @@ pub fn figures(
             energy: e.energy,
             status: e.status,
             by_variant: Vec::new(),
+            per_scenario: Vec::new(),
         };
     }
     // The variants in the order of the scenarios, each pooled over its own scenarios.
@@ -315,6 +333,10 @@ pub fn figures(
         energy: e.energy,
         status: e.status,
         by_variant,
+        per_scenario: ok
+            .iter()
+            .map(|x| (x.0.ise, x.0.reversals_per_hour))
+            .collect(),
     }
 }
 
@@ -362,11 +384,14 @@ fn layered_candidates(r: &SearchResult, layers: usize, cap: usize) -> Vec<usize>
 }
 
 /// Validate the search result `r` on the validation scenarios `val` (see the module doc);
-/// `layers` non-dominated layers of the training evaluations are candidates.
+/// `layers` non-dominated layers of the training evaluations are candidates, and a
+/// candidate leaves the front only when another dominates it by `z` standard errors
+/// ([`NOISE_Z`] by default; see [`crate::optimize::run::OptimizeSettings::dominance_z`]).
 pub fn validate(
     r: &SearchResult,
     val: &Evaluator,
     layers: usize,
+    z: f64,
     reference: [f64; 3],
 ) -> Validation {
     let mut idx = layered_candidates(r, layers.max(1), MAX_CANDIDATES);
@@ -398,16 +423,36 @@ pub fn validate(
         .enumerate()
         .filter_map(|(k, c)| c.validation.objectives().map(|f| (k, f)))
         .collect();
-    let pts: Vec<[f64; 3]> = feas.iter().map(|p| p.1).collect();
-    let mut front: Vec<usize> = non_dominated(&pts)
-        .into_iter()
-        .map(|i| feas[i].0)
-        .filter(|&k| {
-            cands[k]
-                .validation
-                .objectives()
-                .is_some_and(|f| !dominates(&off, &f))
-        })
+    let base_ise: Vec<f64> = val.scenarios.iter().map(|s| s.baseline.ise).collect();
+    // For each candidate, the evaluation index of a candidate dominating it beyond the
+    // noise, and of one dominating it on validation means.
+    let mut by_noise: Vec<Option<usize>> = vec![None; cands.len()];
+    let mut on_means: Vec<Option<usize>> = vec![None; cands.len()];
+    for &(k, f) in &feas {
+        on_means[k] = feas
+            .iter()
+            .find(|(j, g)| *j != k && dominates(g, &f))
+            .map(|&(j, _)| cands[j].index);
+        if on_means[k].is_some() {
+            by_noise[k] = feas
+                .iter()
+                .find(|&&(j, _)| {
+                    j != k
+                        && dominates_beyond_noise(
+                            &cands[j].validation,
+                            &cands[k].validation,
+                            &base_ise,
+                            z,
+                        )
+                })
+                .map(|&(j, _)| cands[j].index);
+        }
+    }
+    let mut front: Vec<usize> = feas
+        .iter()
+        .filter(|(_, f)| !dominates(&off, f))
+        .filter(|&&(k, _)| by_noise[k].is_none())
+        .map(|&(k, _)| k)
         .collect();
     front.sort_by(|&a, &b| {
         cands[a]
@@ -417,35 +462,60 @@ pub fn validate(
             .total_cmp(&cands[b].validation.ise_ratio.mean)
             .then(a.cmp(&b))
     });
+    let n_val = val.scenarios.len();
     for k in 0..cands.len() {
+        let f = cands[k].validation.objectives();
         if front.contains(&k) {
             cands[k].confirmed = true;
+            cands[k].note = on_means[k].map(|j| {
+                format!(
+                    "dominated on validation means by evaluation {j}, within the noise of the {n_val} validation scenarios"
+                )
+            });
             continue;
         }
-        cands[k].note = Some(match cands[k].validation.objectives() {
+        cands[k].note = Some(match f {
             None => format!("infeasible on validation: {:?}", cands[k].validation.status),
             Some(f) if dominates(&off, &f) => {
                 "dominated by the knocker-off loop on validation".to_string()
             }
-            Some(f) => {
-                let by = feas
-                    .iter()
-                    .find(|(_, g)| dominates(g, &f))
-                    .map(|(j, _)| cands[*j].index);
-                match by {
-                    Some(j) => format!("dominated on validation by evaluation {j}"),
-                    None => "dominated on validation".to_string(),
-                }
-            }
+            Some(_) => match by_noise[k] {
+                Some(j) => format!(
+                    "dominated on validation by evaluation {j} beyond the noise of the {n_val} validation scenarios"
+                ),
+                None => "dominated on validation".to_string(),
+            },
         });
     }
+    // The knee is chosen among the members no other member dominates on validation means
+    // (a member within the noise of its dominator is never the better knee, and it would
+    // stretch the normalisation).
+    let strict: Vec<usize> = front
+        .iter()
+        .copied()
+        .filter(|&k| {
+            cands[k].validation.objectives().is_some_and(|f| {
+                front.iter().all(|&j| {
+                    j == k
+                        || cands[j]
+                            .validation
+                            .objectives()
+                            .is_none_or(|g| !dominates(&g, &f))
+                })
+            })
+        })
+        .collect();
     let fpts: Vec<[f64; 3]> = front
         .iter()
         .filter_map(|&k| cands[k].validation.objectives())
         .collect();
     let hv = hypervolume_3d(&fpts, reference);
     let log_hv = log_ise_hypervolume(&fpts, reference);
-    let kn = knee(&fpts).map(|i| front[i]);
+    let spts: Vec<[f64; 3]> = strict
+        .iter()
+        .filter_map(|&k| cands[k].validation.objectives())
+        .collect();
+    let kn = knee(&spts).map(|i| strict[i]);
     let pos = |m: Option<usize>| m.and_then(|i| cands.iter().position(|c| c.index == i));
     Validation {
         seeds: Vec::new(),
@@ -461,7 +531,39 @@ pub fn validate(
         baseline_reversals_per_hour: base_rev,
         hypervolume: hv,
         log_hypervolume: log_hv,
+        dominance_z: z,
     }
+}
+
+/// Standard errors of the paired difference that a dominance on validation means must clear
+/// in each simulated objective before it drops a setting (one-sided; 2 is about 98 % under
+/// normal errors). Each setting is compared with every other candidate, and the best of
+/// many neighbours is flattered by its luck on the validation seeds (the winner's curse), so
+/// the margin is wider than a single comparison's. Measured in README ("Validation").
+pub const NOISE_Z: f64 = 2.0;
+
+/// Whether `j` dominates `k` beyond the noise of the validation scenarios: `j` dominates
+/// `k` on validation means and, in each simulated objective (the pooled ISE ratio and the
+/// reversal rate), the paired per-scenario differences `k - j` (both settings ran on the
+/// same noise) have a mean at least `z` standard errors of that mean above zero. Energy is
+/// exact and needs no margin. The ISE differences are scaled by the mean knocker-off ISE
+/// `base_ise`, so that their mean is the difference of the pooled ratios.
+fn dominates_beyond_noise(j: &Figures, k: &Figures, base_ise: &[f64], z: f64) -> bool {
+    let (Some(fj), Some(fk)) = (j.objectives(), k.objectives()) else {
+        return false;
+    };
+    let n = j.per_scenario.len();
+    if !dominates(&fj, &fk) || n != k.per_scenario.len() || n != base_ise.len() || n < 2 {
+        return false;
+    }
+    let scale = base_ise.iter().sum::<f64>() / n as f64;
+    let clears = |d: &dyn Fn(usize) -> f64| {
+        let mean = (0..n).map(d).sum::<f64>() / n as f64;
+        let var = (0..n).map(|s| (d(s) - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        mean >= z * (var / n as f64).sqrt()
+    };
+    clears(&|s| (k.per_scenario[s].0 - j.per_scenario[s].0) / scale)
+        && clears(&|s| k.per_scenario[s].1 - j.per_scenario[s].1)
 }
 
 /// Hourly cost of validation figures under `c`.
@@ -514,4 +616,89 @@ pub fn pick(v: &Validation, c: &Costs) -> Option<usize> {
                 .then(a.cmp(&b))
         })
         .filter(|&k| hourly_cost(fig(k), c) < off)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Figures from per-scenario ISE and reversal rates (knocker-off ISE 1 on each scenario).
+    fn fig(ise: &[f64], rev: &[f64], energy: f64) -> Figures {
+        let n = ise.len() as f64;
+        let sp = |m: f64| Spread {
+            mean: m,
+            p10: m,
+            p90: m,
+            ci90: [m, m],
+        };
+        Figures {
+            ise_ratio: sp(ise.iter().sum::<f64>() / n),
+            ise_ratio_geometric: 0.0,
+            reversals_per_hour: sp(rev.iter().sum::<f64>() / n),
+            travel_per_hour: sp(0.0),
+            reversal_events: 0,
+            energy,
+            status: Status::Ok,
+            by_variant: Vec::new(),
+            per_scenario: ise.iter().copied().zip(rev.iter().copied()).collect(),
+        }
+    }
+
+    #[test]
+    fn a_consistent_dominance_clears_the_margin_a_noisy_one_does_not() {
+        let base = [1.0; 6];
+        let rev = [50.0, 52.0, 48.0, 51.0, 49.0, 50.0];
+        let rev_k: Vec<f64> = rev.iter().map(|r| r + 5.0).collect();
+        let j = fig(&[0.10, 0.12, 0.08, 0.11, 0.09, 0.10], &rev, 1.0);
+        // Worse by 0.02 on every scenario: the differences have no spread.
+        let k = fig(&[0.12, 0.14, 0.10, 0.13, 0.11, 0.12], &rev_k, 1.5);
+        assert!(dominates_beyond_noise(&j, &k, &base, 2.0));
+        // Worse by 0.01 on average, but better on half the scenarios: mean 0.01, standard
+        // error about 0.019.
+        let noisy = fig(&[0.16, 0.06, 0.14, 0.07, 0.15, 0.08], &rev_k, 1.5);
+        assert!(dominates(
+            &j.objectives().unwrap(),
+            &noisy.objectives().unwrap()
+        ));
+        assert!(!dominates_beyond_noise(&j, &noisy, &base, 2.0));
+        assert!(!dominates_beyond_noise(&j, &noisy, &base, 1.0));
+        // A margin of 0 drops it (any dominance on means).
+        assert!(dominates_beyond_noise(&j, &noisy, &base, 0.0));
+        // The margin applies to the reversal rate too.
+        let rev_noisy = [60.0, 45.0, 58.0, 44.0, 59.0, 46.0];
+        let k2 = fig(&[0.12, 0.14, 0.10, 0.13, 0.11, 0.12], &rev_noisy, 1.5);
+        assert!(dominates(
+            &j.objectives().unwrap(),
+            &k2.objectives().unwrap()
+        ));
+        assert!(!dominates_beyond_noise(&j, &k2, &base, 2.0));
+    }
+
+    #[test]
+    fn identical_simulated_figures_and_more_energy_are_dominated_at_any_margin() {
+        let base = [2.0; 4];
+        let ise = [0.3, 0.5, 0.2, 0.4];
+        let rev = [10.0, 12.0, 9.0, 11.0];
+        let j = fig(&ise, &rev, 1.0);
+        let k = fig(&ise, &rev, 2.0);
+        assert!(dominates_beyond_noise(
+            &j,
+            &k,
+            &base,
+            crate::optimize::settings::MAX_DOMINANCE_Z
+        ));
+        // Not the other way round, and not itself.
+        assert!(!dominates_beyond_noise(&k, &j, &base, 0.0));
+        assert!(!dominates_beyond_noise(&j, &j, &base, 0.0));
+    }
+
+    #[test]
+    fn a_failed_scenario_or_a_length_mismatch_never_dominates() {
+        let j = fig(&[0.1, 0.1], &[1.0, 1.0], 1.0);
+        let mut k = fig(&[0.2, 0.2], &[2.0, 2.0], 2.0);
+        assert!(dominates_beyond_noise(&j, &k, &[1.0, 1.0], 2.0));
+        k.per_scenario.clear();
+        assert!(!dominates_beyond_noise(&j, &k, &[1.0, 1.0], 2.0));
+        assert!(!dominates_beyond_noise(&j, &j, &[1.0, 1.0, 1.0], 0.0));
+    }
 }

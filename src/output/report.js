@@ -250,7 +250,7 @@
       line("pulse width tau", `${c.tau} samples (${num(c.tau_t, 3)} ${D.time_unit})`);
       line("period hk", `${c.hk} samples (${num(c.hk_t, 3)} ${D.time_unit})`);
       line("pulse energy a·tau", `${num(c.energy, 4)} %·${D.time_unit}`);
-      line("status", c.front ? "on the validated front" : "not confirmed: " + (c.note || "dominated on validation"));
+      line("status", c.front ? "on the validated front" + (c.note ? ` (${c.note})` : "") : "not confirmed: " + (c.note || "dominated on validation"));
       line("training ISE ratio", num(c.train.ise, 4));
       line("validation ISE ratio", c.ok ? figs(c.val) : c.val_status);
       if (c.hold) line(`hold-out ISE ratio (${D.seeds.holdout} seeds)`, figs(c.hold));
