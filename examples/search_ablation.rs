@@ -16,7 +16,8 @@
 //! environment `SEED0` and `FRESH0` move the optimiser seeds and the fresh noise seeds, for a
 //! tuning set apart from the reported one: `SEED0=10 FRESH0=3000000`; `NSEEDS` sets the
 //! number of optimiser seeds, `PROBLEM` another problem file, e.g.
-//! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,2`; `PER_SEED=1`
+//! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,2`; `NFRESH` the
+//! number of fresh seeds, default 16; `PER_SEED=1`
 //! also prints each seed's figure to standard error).
 
 mod common;
@@ -39,7 +40,8 @@ fn main() {
     let seeds: Vec<u64> = (s0..s0 + env_u64("NSEEDS", if quick { 3 } else { 10 })).collect();
     let n_a = if quick { 50 } else { 200 };
     let f0 = env_u64("FRESH0", 2_000_000);
-    let fresh_seeds: Vec<u64> = (f0..f0 + 16).collect();
+    let n_fresh = env_u64("NFRESH", 16);
+    let fresh_seeds: Vec<u64> = (f0..f0 + n_fresh).collect();
     let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
         ("all phases", SearchPhase::ALL.to_vec()),
         ("without Brent (argmin)", vec![Qp, Refine]),
@@ -126,8 +128,8 @@ fn main() {
         }
     }
     println!(
-        "(mean ± std over {} optimiser seeds from {s0}; 16 fresh noise seeds {f0}..{})",
+        "(mean ± std over {} optimiser seeds from {s0}; {n_fresh} fresh noise seeds {f0}..{})",
         seeds.len(),
-        f0 + 15
+        f0 + n_fresh - 1
     );
 }
