@@ -489,23 +489,15 @@ pub fn validate(
             },
         });
     }
-    // The knee is chosen among the members no other member dominates on validation means
-    // (a member within the noise of its dominator is never the better knee, and it would
-    // stretch the normalisation).
+    // The knee is chosen among the members no other candidate dominates on validation
+    // means (a member within the noise of its dominator is never the better knee, and it
+    // would stretch the normalisation). Dominance is transitive, so a candidate dominated
+    // on means is also dominated by a front member: these are the front's members without
+    // a dominator on means.
     let strict: Vec<usize> = front
         .iter()
         .copied()
-        .filter(|&k| {
-            cands[k].validation.objectives().is_some_and(|f| {
-                front.iter().all(|&j| {
-                    j == k
-                        || cands[j]
-                            .validation
-                            .objectives()
-                            .is_none_or(|g| !dominates(&g, &f))
-                })
-            })
-        })
+        .filter(|&k| on_means[k].is_none())
         .collect();
     let fpts: Vec<[f64; 3]> = front
         .iter()
