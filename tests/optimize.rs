@@ -192,6 +192,7 @@ impl Qp {
                 ideal: 0.0,
             }],
             exponential: vec![],
+            exp_quadratic: vec![],
             lower: self.lower.clone(),
             upper: self.upper.clone(),
             g: self.g.clone(),

@@ -31,7 +31,9 @@ use crate::optimize::objective::{
 use crate::optimize::pareto::{
     hypervolume_3d, hypervolume_contributions, knee, log_ise_hypervolume, non_dominated,
 };
-use crate::optimize::subproblem::{ChebyshevCone, ExpTerm, QuadraticTerm, fit_quadratic};
+use crate::optimize::subproblem::{
+    ChebyshevCone, ExpQuadraticTerm, ExpTerm, QuadraticTerm, fit_quadratic,
+};
 use crate::problem::{KnockerSetting, SearchPhase};
 
 /// Options of a search run.
@@ -310,10 +312,21 @@ fn ln_tau_hk_pair(z: &[f64], oc: &crate::optimize::OptimizeConfig) -> Vec<(u32, 
     v
 }
 
+/// Evaluations the cone programs' local models are fitted to: the nearest to the incumbent
+/// in (`ln a`, `ln tau`, `ln hk`), each axis scaled by the box's span (a full quadratic in
+/// three variables has 10 coefficients). Chosen among 12, 13, 15, 18 and 25 (the earlier
+/// value) on optimiser seeds 0-39, judged on seeds 200-239 (README, "Quality of the search").
+const QP_NEAREST: usize = 15;
+
+/// The shift of the reversal model's logarithm, `ln(rate + shift)`, as a fraction of the
+/// Chebyshev scale of the reversal rate (the reference point's wear).
+const REVERSAL_SHIFT: f64 = 0.01;
+
 /// One clarabel step for the weight `w` around the incumbent: the Chebyshev scalarisation of
-/// local quadratic models of `ln` ISE ratio and reversal rate (fitted to the 25 nearest
-/// evaluations) and the exact energy `h e^{ln a + ln tau}` as a cone program in a trust
-/// region. Returns the rounded setting the model predicts best, with that prediction.
+/// local quadratic models of `ln` ISE ratio and of `ln` reversal rate (fitted to the
+/// [`QP_NEAREST`] nearest evaluations; the rate enters as the exponential of its model) and
+/// the exact energy `h e^{ln a + ln tau}` as a cone program in a trust region. Returns the
+/// rounded setting the model predicts best, with that prediction.
 fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting, f64)> {
     let oc = &d.ev.oc;
     let inc = d.best_under(cheb)?;
@@ -335,7 +348,7 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         })
         .collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
-    near.truncate(25);
+    near.truncate(QP_NEAREST);
     if near.len() < 12 {
         return None;
     }
@@ -347,7 +360,11 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         fit_quadratic(&s, &z0)
     };
     let m1 = fit(&|e| e.ise_ratio.ln())?;
-    let m2 = fit(&|e| e.reversals_per_hour)?;
+    // The reversal rate spans orders of magnitude across the box (a few per hour to tens of
+    // thousands): modelled on the log scale, shifted by 1 % of its scale so that a rate of
+    // 0 stays finite.
+    let shift = REVERSAL_SHIFT * cheb.s[1];
+    let m2 = fit(&|e| (e.reversals_per_hour + shift).ln())?;
     let mut g = Vec::new();
     let mut h = Vec::new();
     if let Some(e) = oc.max_energy {
@@ -362,21 +379,20 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
     if let Some(rmax) = oc.max_reversals_per_hour {
         // Linearised wear limit.
         g.push(m2.g.iter().copied().collect());
-        h.push(rmax - m2.c + m2.g.dot(&DVector::from_row_slice(&z0)));
+        h.push((rmax + shift).ln() - m2.c + m2.g.dot(&DVector::from_row_slice(&z0)));
     }
     let p = ChebyshevCone {
-        quadratic: vec![
-            QuadraticTerm {
-                model: m1,
-                weight: cheb.w[0] / cheb.s[0],
-                ideal: cheb.z[0],
-            },
-            QuadraticTerm {
-                model: m2,
-                weight: cheb.w[1] / cheb.s[1],
-                ideal: cheb.z[1],
-            },
-        ],
+        quadratic: vec![QuadraticTerm {
+            model: m1,
+            weight: cheb.w[0] / cheb.s[0],
+            ideal: cheb.z[0],
+        }],
+        exp_quadratic: vec![ExpQuadraticTerm {
+            model: m2,
+            shift,
+            weight: cheb.w[1] / cheb.s[1],
+            ideal: cheb.z[1],
+        }],
         exponential: vec![ExpTerm {
             coef: vec![1.0, 1.0, 0.0],
             log_k: oc.h.ln(),

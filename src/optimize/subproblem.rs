@@ -149,9 +149,26 @@ pub struct ExpTerm {
     pub ideal: f64,
 }
 
-/// The weighted Chebyshev scalarisation of quadratic models (and an exact exponential
-/// term) as a cone program, solved exactly by clarabel:
-/// `min t` over `(z, t)` s.t. every term `<= t`, `lower <= z <= upper`, `G z <= h` and
+/// The term `weight * (exp(m(z)) - shift - ideal) <= t`, with `m` a convex quadratic model of
+/// `ln(f + shift)` (its Hessian projected onto the PSD cone): a model of an objective `f`
+/// fitted on the log scale. It becomes `m(z) <= v` (a rotated second-order cone, as a
+/// [`QuadraticTerm`]) and `e^v <= shift + ideal + t / weight` (an exponential cone).
+#[derive(Debug, Clone)]
+pub struct ExpQuadraticTerm {
+    /// The model of `ln(f + shift)`.
+    pub model: Quadratic,
+    /// The shift (>= 0) that keeps the logarithm finite where `f` is 0.
+    pub shift: f64,
+    /// Weight over scale (> 0).
+    pub weight: f64,
+    /// Ideal point of the objective.
+    pub ideal: f64,
+}
+
+/// The weighted Chebyshev scalarisation of quadratic models, exponentials of quadratic
+/// models ([`ExpQuadraticTerm`], one auxiliary variable each) and exact exponential terms
+/// as a cone program, solved exactly by clarabel:
+/// `min t` over `(z, t, v)` s.t. every term `<= t`, `lower <= z <= upper`, `G z <= h` and
 /// `||z - centre|| <= radius`. A quadratic term `1/2 dz'H dz + g'dz + c - ideal <=
 /// t / weight` becomes, with `H = L L'`, the rotated cone `||L'dz||^2 <= 2 u`, written as
 /// the second-order cone `||(sqrt 2 L'dz, u - 1)|| <= u + 1`; the exponential term is
@@ -162,6 +179,8 @@ pub struct ChebyshevCone {
     pub quadratic: Vec<QuadraticTerm>,
     /// Exponential terms.
     pub exponential: Vec<ExpTerm>,
+    /// Exponentials of quadratic models.
+    pub exp_quadratic: Vec<ExpQuadraticTerm>,
     /// Lower bounds of `z`.
     pub lower: Vec<f64>,
     /// Upper bounds of `z`.
@@ -178,7 +197,8 @@ impl ChebyshevCone {
     /// Solve; returns the minimiser `z` and the optimal `t` (the model's scalarised value).
     pub fn solve(&self) -> Result<(Vec<f64>, f64), QpError> {
         let n = self.lower.len();
-        let nx = n + 1; // (z, t)
+        let nv = self.exp_quadratic.len();
+        let nx = n + 1 + nv; // (z, t, v)
         if self.upper.len() != n
             || self.g.len() != self.h.len()
             || self.g.iter().any(|r| r.len() != n)
@@ -189,13 +209,20 @@ impl ChebyshevCone {
                     || q.model.h.ncols() != n
             })
             || self.exponential.iter().any(|e| e.coef.len() != n)
+            || self.exp_quadratic.iter().any(|q| {
+                q.model.z0.len() != n
+                    || q.model.g.len() != n
+                    || q.model.h.nrows() != n
+                    || q.model.h.ncols() != n
+            })
             || self.trust.as_ref().is_some_and(|(c, _)| c.len() != n)
         {
             return Err(QpError::Dimensions(
                 "bounds, G, models and centre must all have n entries".into(),
             ));
         }
-        if self.quadratic.is_empty() && self.exponential.is_empty() {
+        if self.quadratic.is_empty() && self.exponential.is_empty() && self.exp_quadratic.is_empty()
+        {
             return Err(QpError::Dimensions("no term to minimise".into()));
         }
         if self
@@ -203,7 +230,12 @@ impl ChebyshevCone {
             .iter()
             .map(|q| q.weight)
             .chain(self.exponential.iter().map(|e| e.weight))
+            .chain(self.exp_quadratic.iter().map(|e| e.weight))
             .any(|w| !(w.is_finite() && w > 0.0))
+            || self
+                .exp_quadratic
+                .iter()
+                .any(|e| !(e.shift.is_finite() && e.shift >= 0.0))
         {
             return Err(QpError::Dimensions("weights must be finite and > 0".into()));
         }
@@ -213,7 +245,9 @@ impl ChebyshevCone {
         let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
         // Affine expression alpha + beta'x as a cone component: b = alpha, A row = -beta.
         let push = |rows: &mut Vec<Vec<f64>>, b: &mut Vec<f64>, alpha: f64, beta: &[f64]| {
-            rows.push(beta.iter().map(|x| -x).collect());
+            let mut r: Vec<f64> = beta.iter().map(|x| -x).collect();
+            r.resize(nx, 0.0);
+            rows.push(r);
             b.push(alpha);
         };
         let unit = |i: usize, s: f64| {
@@ -269,6 +303,39 @@ impl ChebyshevCone {
             push(&mut rows, &mut b, e.ideal, &unit(n, 1.0 / e.weight));
             cones.push(SupportedConeT::ExponentialConeT());
         }
+        for (j, q) in self.exp_quadratic.iter().enumerate() {
+            let m = &q.model;
+            let vj = n + 1 + j;
+            let hp = psd_projection(&m.h, 0.0);
+            let e = hp.symmetric_eigen();
+            // u = v_j - c + g'z0 - g'z >= 1/2 dz'H dz.
+            let g0 = m.g.dot(&DVector::from_row_slice(&m.z0));
+            let alpha = -m.c + g0;
+            let mut beta: Vec<f64> = m.g.iter().map(|x| -x).collect();
+            beta.resize(nx, 0.0);
+            beta[vj] = 1.0;
+            push(&mut rows, &mut b, alpha + 1.0, &beta);
+            for k in 0..n {
+                let lam = e.eigenvalues[k].max(0.0);
+                let s = (2.0 * lam).sqrt();
+                let v = e.eigenvectors.column(k);
+                let row: Vec<f64> = v.iter().map(|x| s * x).collect();
+                let off: f64 = row.iter().zip(&m.z0).map(|(a, z)| a * z).sum();
+                push(&mut rows, &mut b, -off, &row);
+            }
+            push(&mut rows, &mut b, alpha - 1.0, &beta);
+            cones.push(SecondOrderConeT(n + 2));
+            // e^{v_j} <= shift + ideal + t / weight.
+            push(&mut rows, &mut b, 0.0, &unit(vj, 1.0));
+            push(&mut rows, &mut b, 1.0, &vec![0.0; nx]);
+            push(
+                &mut rows,
+                &mut b,
+                q.shift + q.ideal,
+                &unit(n, 1.0 / q.weight),
+            );
+            cones.push(SupportedConeT::ExponentialConeT());
+        }
         if let Some((c, radius)) = &self.trust {
             push(&mut rows, &mut b, *radius, &vec![0.0; nx]);
             for (i, ci) in c.iter().enumerate() {
@@ -310,7 +377,14 @@ impl ChebyshevCone {
             let x: f64 = e.coef.iter().zip(z).map(|(c, z)| c * z).sum::<f64>() + e.log_k;
             e.weight * (x.exp() - e.ideal)
         });
-        q.chain(e).fold(f64::MIN, f64::max)
+        let x = self.exp_quadratic.iter().map(|q| {
+            let m = &q.model;
+            let dz = DVector::from_iterator(z.len(), z.iter().zip(&m.z0).map(|(a, b)| a - b));
+            let hp = psd_projection(&m.h, 0.0);
+            let lnf = m.c + m.g.dot(&dz) + 0.5 * dz.dot(&(&hp * &dz));
+            q.weight * (lnf.exp() - q.shift - q.ideal)
+        });
+        q.chain(e).chain(x).fold(f64::MIN, f64::max)
     }
 }
 
@@ -326,6 +400,22 @@ mod tests {
             g: DVector::from_row_slice(g),
             h: DMatrix::from_row_slice(n, n, h),
         }
+    }
+
+    /// The minimum of `f` over the points of an 801 x 801 grid of `[-1, 1]^2` that are `inside`.
+    fn grid_minimum(inside: impl Fn(f64, f64) -> bool, f: impl Fn(f64, f64) -> f64) -> f64 {
+        let n = 801;
+        let mut best = f64::MAX;
+        for i in 0..n {
+            for j in 0..n {
+                let x = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
+                let y = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
+                if inside(x, y) {
+                    best = best.min(f(x, y));
+                }
+            }
+        }
+        best
     }
 
     /// The cone program's optimum equals a brute-force minimum of the max of the terms over
@@ -356,24 +446,55 @@ mod tests {
             upper: vec![1.0, 1.0],
             g: vec![vec![1.0, 1.0]],
             h: vec![0.8],
+            exp_quadratic: vec![],
             trust: Some((vec![0.1, -0.1], 0.9)),
         };
         let (z, t) = p.solve().unwrap();
         assert!((p.value(&z) - t).abs() < 1e-5, "{} vs {t}", p.value(&z));
-        let mut best = f64::MAX;
-        let n = 801;
-        for i in 0..n {
-            for j in 0..n {
-                let x = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
-                let y = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
-                let inside = x + y <= 0.8 && ((x - 0.1).powi(2) + (y + 0.1).powi(2)).sqrt() <= 0.9;
-                if inside {
-                    best = best.min(p.value(&[x, y]));
-                }
-            }
-        }
+        let best = grid_minimum(
+            |x, y| x + y <= 0.8 && ((x - 0.1).powi(2) + (y + 0.1).powi(2)).sqrt() <= 0.9,
+            |x, y| p.value(&[x, y]),
+        );
         assert!(t <= best + 1e-6, "cone {t} above grid {best}");
         assert!(t >= best - 1e-2, "cone {t} far below grid {best}");
+    }
+
+    /// A term on the log scale, `w (exp(m(z)) - shift - ideal)`, beside a plain quadratic
+    /// one: the cone program's optimum equals a brute-force grid minimum of the terms written
+    /// out here by hand (both Hessians positive definite, so no projection is involved).
+    #[test]
+    fn exp_quadratic_term_matches_a_grid_minimum() {
+        let p = ChebyshevCone {
+            quadratic: vec![QuadraticTerm {
+                model: quad(&[0.0, 0.0], 0.2, &[0.8, -0.3], &[1.5, 0.2, 0.2, 0.8]),
+                weight: 1.0,
+                ideal: -0.5,
+            }],
+            exponential: vec![],
+            exp_quadratic: vec![ExpQuadraticTerm {
+                model: quad(&[0.2, 0.0], 1.0, &[-1.2, 0.9], &[0.6, -0.1, -0.1, 0.4]),
+                shift: 0.3,
+                weight: 0.4,
+                ideal: 0.1,
+            }],
+            lower: vec![-1.0, -1.0],
+            upper: vec![1.0, 1.0],
+            g: vec![],
+            h: vec![],
+            trust: Some((vec![0.0, 0.0], 1.2)),
+        };
+        let f = |x: f64, y: f64| {
+            let a = 0.2 + 0.8 * x - 0.3 * y + 0.5 * (1.5 * x * x + 0.4 * x * y + 0.8 * y * y);
+            let (u, v) = (x - 0.2, y);
+            let l = 1.0 - 1.2 * u + 0.9 * v + 0.5 * (0.6 * u * u - 0.2 * u * v + 0.4 * v * v);
+            (a + 0.5).max(0.4 * (l.exp() - 0.3 - 0.1))
+        };
+        let (z, t) = p.solve().unwrap();
+        assert!((f(z[0], z[1]) - t).abs() < 1e-5, "{} vs {t}", f(z[0], z[1]));
+        let best = grid_minimum(|x, y| (x * x + y * y).sqrt() <= 1.2, f);
+        assert!(t <= best + 1e-6, "cone {t} above grid {best}");
+        assert!(t >= best - 1e-2, "cone {t} far below grid {best}");
+        assert!((p.value(&z) - t).abs() < 1e-5);
     }
 
     #[test]
@@ -381,6 +502,7 @@ mod tests {
         let p = ChebyshevCone {
             quadratic: vec![],
             exponential: vec![],
+            exp_quadratic: vec![],
             lower: vec![0.0],
             upper: vec![1.0],
             g: vec![],
@@ -388,5 +510,16 @@ mod tests {
             trust: None,
         };
         assert!(matches!(p.solve(), Err(QpError::Dimensions(_))));
+        // A log-scale term needs a shift >= 0 (the logarithm's argument is `f + shift`).
+        let bad = ChebyshevCone {
+            exp_quadratic: vec![ExpQuadraticTerm {
+                model: quad(&[0.0], 0.0, &[1.0], &[1.0]),
+                shift: -1.0,
+                weight: 1.0,
+                ideal: 0.0,
+            }],
+            ..p
+        };
+        assert!(matches!(bad.solve(), Err(QpError::Dimensions(_))));
     }
 }
