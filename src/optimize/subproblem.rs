@@ -232,12 +232,17 @@ impl ChebyshevCone {
             .chain(self.exponential.iter().map(|e| e.weight))
             .chain(self.exp_quadratic.iter().map(|e| e.weight))
             .any(|w| !(w.is_finite() && w > 0.0))
-            || self
-                .exp_quadratic
-                .iter()
-                .any(|e| !(e.shift.is_finite() && e.shift >= 0.0))
         {
             return Err(QpError::Dimensions("weights must be finite and > 0".into()));
+        }
+        if self
+            .exp_quadratic
+            .iter()
+            .any(|e| !(e.shift.is_finite() && e.shift >= 0.0))
+        {
+            return Err(QpError::Dimensions(
+                "the shift of a log-scale term must be finite and >= 0".into(),
+            ));
         }
         // Rows of A and b with s = b - A x in the cones, in cone order.
         let mut rows: Vec<Vec<f64>> = Vec::new();
@@ -272,28 +277,36 @@ impl ChebyshevCone {
         if rows.len() > lin {
             cones.push(NonnegativeConeT(rows.len() - lin));
         }
-        for q in &self.quadratic {
-            let m = &q.model;
+        // `1/2 dz'H dz <= u` for `u = alpha + beta'x` (H projected onto the PSD cone, `H =
+        // L L'`) as the second-order cone `||(sqrt 2 L'dz, u - 1)|| <= u + 1`.
+        let rotated = |rows: &mut Vec<Vec<f64>>,
+                       b: &mut Vec<f64>,
+                       cones: &mut Vec<SupportedConeT<f64>>,
+                       m: &Quadratic,
+                       alpha: f64,
+                       beta: &[f64]| {
             let hp = psd_projection(&m.h, 0.0);
             let e = hp.symmetric_eigen();
-            // u = t / weight + ideal - c + g'z0 - g'z.
-            let g0 = m.g.dot(&DVector::from_row_slice(&m.z0));
-            let alpha = q.ideal - m.c + g0;
-            let mut beta: Vec<f64> = m.g.iter().map(|x| -x).collect();
-            beta.push(1.0 / q.weight);
-            push(&mut rows, &mut b, alpha + 1.0, &beta);
+            push(rows, b, alpha + 1.0, beta);
             for k in 0..n {
                 let lam = e.eigenvalues[k].max(0.0);
                 // y_k = sqrt(lam) v_k'(z - z0), scaled by sqrt 2.
                 let s = (2.0 * lam).sqrt();
                 let v = e.eigenvectors.column(k);
-                let mut row: Vec<f64> = v.iter().map(|x| s * x).collect();
+                let row: Vec<f64> = v.iter().map(|x| s * x).collect();
                 let off: f64 = row.iter().zip(&m.z0).map(|(a, z)| a * z).sum();
-                row.push(0.0);
-                push(&mut rows, &mut b, -off, &row);
+                push(rows, b, -off, &row);
             }
-            push(&mut rows, &mut b, alpha - 1.0, &beta);
+            push(rows, b, alpha - 1.0, beta);
             cones.push(SecondOrderConeT(n + 2));
+        };
+        for q in &self.quadratic {
+            let m = &q.model;
+            // u = t / weight + ideal - c + g'z0 - g'z.
+            let g0 = m.g.dot(&DVector::from_row_slice(&m.z0));
+            let mut beta: Vec<f64> = m.g.iter().map(|x| -x).collect();
+            beta.push(1.0 / q.weight);
+            rotated(&mut rows, &mut b, &mut cones, m, q.ideal - m.c + g0, &beta);
         }
         for e in &self.exponential {
             let mut beta = e.coef.clone();
@@ -306,25 +319,12 @@ impl ChebyshevCone {
         for (j, q) in self.exp_quadratic.iter().enumerate() {
             let m = &q.model;
             let vj = n + 1 + j;
-            let hp = psd_projection(&m.h, 0.0);
-            let e = hp.symmetric_eigen();
-            // u = v_j - c + g'z0 - g'z >= 1/2 dz'H dz.
+            // u = v_j - c + g'z0 - g'z.
             let g0 = m.g.dot(&DVector::from_row_slice(&m.z0));
-            let alpha = -m.c + g0;
             let mut beta: Vec<f64> = m.g.iter().map(|x| -x).collect();
             beta.resize(nx, 0.0);
             beta[vj] = 1.0;
-            push(&mut rows, &mut b, alpha + 1.0, &beta);
-            for k in 0..n {
-                let lam = e.eigenvalues[k].max(0.0);
-                let s = (2.0 * lam).sqrt();
-                let v = e.eigenvectors.column(k);
-                let row: Vec<f64> = v.iter().map(|x| s * x).collect();
-                let off: f64 = row.iter().zip(&m.z0).map(|(a, z)| a * z).sum();
-                push(&mut rows, &mut b, -off, &row);
-            }
-            push(&mut rows, &mut b, alpha - 1.0, &beta);
-            cones.push(SecondOrderConeT(n + 2));
+            rotated(&mut rows, &mut b, &mut cones, m, g0 - m.c, &beta);
             // e^{v_j} <= shift + ideal + t / weight.
             push(&mut rows, &mut b, 0.0, &unit(vj, 1.0));
             push(&mut rows, &mut b, 1.0, &vec![0.0; nx]);
@@ -520,6 +520,10 @@ mod tests {
             }],
             ..p
         };
-        assert!(matches!(bad.solve(), Err(QpError::Dimensions(_))));
+        assert!(
+            matches!(bad.solve(), Err(QpError::Dimensions(ref m)) if m.contains("shift")),
+            "{:?}",
+            bad.solve()
+        );
     }
 }
