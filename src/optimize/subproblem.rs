@@ -61,6 +61,14 @@ impl Quadratic {
         let dz = DVector::from_iterator(z.len(), z.iter().zip(&self.z0).map(|(a, b)| a - b));
         self.c + self.g.dot(&dz) + 0.5 * dz.dot(&(&self.h * &dz))
     }
+
+    /// Value at `z` of the convex model the cone program uses: the Hessian projected onto
+    /// the PSD cone (eigenvalues clipped at 0).
+    pub(crate) fn eval_convex(&self, z: &[f64]) -> f64 {
+        let dz = DVector::from_iterator(z.len(), z.iter().zip(&self.z0).map(|(a, b)| a - b));
+        let hp = psd_projection(&self.h, 0.0);
+        self.c + self.g.dot(&dz) + 0.5 * dz.dot(&(&hp * &dz))
+    }
 }
 
 /// Least-squares fit of a full quadratic in `n` variables around `z0` to `(z, value)`
@@ -199,22 +207,15 @@ impl ChebyshevCone {
         let n = self.lower.len();
         let nv = self.exp_quadratic.len();
         let nx = n + 1 + nv; // (z, t, v)
+        let bad_model = |m: &Quadratic| {
+            m.z0.len() != n || m.g.len() != n || m.h.nrows() != n || m.h.ncols() != n
+        };
         if self.upper.len() != n
             || self.g.len() != self.h.len()
             || self.g.iter().any(|r| r.len() != n)
-            || self.quadratic.iter().any(|q| {
-                q.model.z0.len() != n
-                    || q.model.g.len() != n
-                    || q.model.h.nrows() != n
-                    || q.model.h.ncols() != n
-            })
+            || self.quadratic.iter().any(|q| bad_model(&q.model))
             || self.exponential.iter().any(|e| e.coef.len() != n)
-            || self.exp_quadratic.iter().any(|q| {
-                q.model.z0.len() != n
-                    || q.model.g.len() != n
-                    || q.model.h.nrows() != n
-                    || q.model.h.ncols() != n
-            })
+            || self.exp_quadratic.iter().any(|q| bad_model(&q.model))
             || self.trust.as_ref().is_some_and(|(c, _)| c.len() != n)
         {
             return Err(QpError::Dimensions(
@@ -367,23 +368,18 @@ impl ChebyshevCone {
 
     /// The scalarised model value at `z`: the largest weighted term.
     pub fn value(&self, z: &[f64]) -> f64 {
-        let q = self.quadratic.iter().map(|q| {
-            let m = &q.model;
-            let dz = DVector::from_iterator(z.len(), z.iter().zip(&m.z0).map(|(a, b)| a - b));
-            let hp = psd_projection(&m.h, 0.0);
-            q.weight * (m.c + m.g.dot(&dz) + 0.5 * dz.dot(&(&hp * &dz)) - q.ideal)
-        });
+        let q = self
+            .quadratic
+            .iter()
+            .map(|q| q.weight * (q.model.eval_convex(z) - q.ideal));
         let e = self.exponential.iter().map(|e| {
             let x: f64 = e.coef.iter().zip(z).map(|(c, z)| c * z).sum::<f64>() + e.log_k;
             e.weight * (x.exp() - e.ideal)
         });
-        let x = self.exp_quadratic.iter().map(|q| {
-            let m = &q.model;
-            let dz = DVector::from_iterator(z.len(), z.iter().zip(&m.z0).map(|(a, b)| a - b));
-            let hp = psd_projection(&m.h, 0.0);
-            let lnf = m.c + m.g.dot(&dz) + 0.5 * dz.dot(&(&hp * &dz));
-            q.weight * (lnf.exp() - q.shift - q.ideal)
-        });
+        let x = self
+            .exp_quadratic
+            .iter()
+            .map(|q| q.weight * (q.model.eval_convex(z).exp() - q.shift - q.ideal));
         q.chain(e).chain(x).fold(f64::MIN, f64::max)
     }
 }

@@ -13,8 +13,8 @@
 //! when, in the ISE ratio and in the reversal rate, the paired per-scenario differences
 //! (both settings ran on the same noise) clear [`NOISE_Z`] standard errors. With 16
 //! validation seeds a setting that was lucky on them otherwise dominates its robust
-//! neighbours: without the margin the front kept 78 % of the candidates that 64 fresh seeds
-//! find non-dominated, with it 99.5 % (README, "Validation"). A confirmed setting that is
+//! neighbours: without the margin the front kept 77 % of the candidates that 64 fresh seeds
+//! find non-dominated, with it 99.3 % (README, "Validation"). A confirmed setting that is
 //! dominated on means says so in its note. Candidates off the front stay listed as "not
 //! confirmed" with the reason. The knee is chosen on validation figures among the members
 //! no other member dominates on means; the cost-weighted pick over the whole front (on
