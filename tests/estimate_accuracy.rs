@@ -171,13 +171,18 @@ fn the_fine_scan_finds_the_band_of_the_slow_third_order_loop() {
             m.d,
             m.sharp
         );
-        // Without the extended stage (`--quick`) there is no scan.
+        // Without the extended stage (`--quick`) there is no scan, and on this oscillating
+        // window no one-step fit either, although the paper's methods find no band (the
+        // sinusoidal rule overrules them) and the OP travels: the quick stage is the
+        // paper's methods (README "Speed": 4x the cost on 10,000 samples with the fit).
         let q = knockopt::estimate::estimate_with(&data, LoopType::Temperature, 0.5, false);
         assert!(
             q.model
                 .as_ref()
                 .is_some_and(|m| m.sharp.is_none() && !m.sharpened)
         );
+        assert!(q.quick && !e.quick && q.d.is_none() && q.one_step.is_none());
+        assert!(q.op_travel >= 20.0 * q.stick_slip.op_noise);
     }
 }
 
@@ -660,7 +665,20 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
         assert!(lo <= d && d <= hi, "{d} outside {lo} .. {hi}");
         assert!(f.interval.0 < got && got < f.interval.1, "{:?}", f.interval);
         assert!(matches!(e.verdict, Verdict::Stiction { .. }));
+        assert!(!e.quick);
     }
+    // The quick stage (`--quick`) runs no fit beyond the paper's on a window that passes
+    // as regularly oscillating, as this one does, and says so.
+    let data = study_window("first-order.toml", 2, 0.4, 1.0, 0);
+    let q = knockopt::estimate::estimate_with(&data, LoopType::Flow, 0.5, false);
+    assert!(q.error_oscillation.regular || q.op_oscillation.regular);
+    assert!(q.quick && q.one_step.is_none(), "{:?}", q.one_step);
+    assert!(!q.detected_by.contains(&"model (one-step eq 1 fit)"));
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &q);
+    assert!(
+        text.contains("quick: the paper's two methods and the stick-slip pass only"),
+        "{text}"
+    );
     // The fit scores its bands in parallel: the same result with one thread and three.
     let data = study_window("first-order.toml", 2, 0.4, 1.0, 0);
     let (one, three) = (

@@ -72,6 +72,26 @@ fn stick_slip_without_an_oscillation_is_stiction_with_its_band() {
 }
 
 #[test]
+fn the_quick_stage_reads_a_window_without_an_oscillation_as_the_default_does() {
+    // `--quick` trims the oscillating path only (the fine scan, the valve fits and the
+    // one-step fit there): here the one-step fit runs as a check of the episodes' band in
+    // both stages, and everything but the stage's own flag is the same.
+    let data = ramps(2.0);
+    let (e, q) = (
+        estimate(&data, LoopType::Flow, 0.5),
+        knockopt::estimate::estimate_with(&data, LoopType::Flow, 0.5, false),
+    );
+    assert!(!e.error_oscillation.regular && !e.op_oscillation.regular);
+    assert!(e.one_step.is_some() && !e.quick && q.quick);
+    let json = |x: &knockopt::estimate::Estimate| {
+        let mut v = serde_json::to_value(x).unwrap();
+        v.as_object_mut().unwrap().remove("quick");
+        v
+    };
+    assert_eq!(json(&e), json(&q));
+}
+
+#[test]
 fn a_good_valve_under_the_same_op_is_no_stiction() {
     let e = estimate(&ramps(0.0), LoopType::Flow, 0.5);
     assert_eq!(e.verdict, Verdict::NoStiction, "{:?}", e.stick_slip);

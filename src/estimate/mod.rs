@@ -185,8 +185,8 @@ pub struct Estimate {
     /// The asymmetric (eq 4) and Kano fits on a regularly oscillating record ([`valve_fit`];
     /// each says whether the data support it over eq 1).
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
-    /// Eq 1 fitted by one-step prediction ([`one_step`]), where no other method found a
-    /// band, or where the stick-slip episodes gave it outside a limit cycle (a check
+    /// Eq 1 fitted by one-step prediction ([`one_step`]; not in the quick stage,
+    /// [`Estimate::quick`]), where no other method found a band, or where the stick-slip episodes gave it outside a limit cycle (a check
     /// against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window whose OP travelled
     /// beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when supported, its band is the
     /// finding where there was none or where the episodes' band is half of it.
@@ -209,6 +209,10 @@ pub struct Estimate {
     /// oscillation methods here ([`Estimate::no_slip_overrule`]'s conditions), so it could
     /// not change the verdict. The paper's two methods still run and are reported.
     pub extended_skipped: bool,
+    /// The quick stage ran (`--quick`, [`estimate_with`] without `extended`): the paper's
+    /// two methods and the stick-slip pass only, without the fine eq 1 scan, the
+    /// two-parameter valve fits and the one-step eq 1 fit.
+    pub quick: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
     /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy
@@ -254,9 +258,10 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     estimate_with(data, loop_type, cutoff, true)
 }
 
-/// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]) and the two-parameter
-/// valve fits ([`valve_fit`]) run only if `extended` (without them: the paper's two
-/// methods only, about ten times faster).
+/// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]), the two-parameter
+/// valve fits ([`valve_fit`]) and the one-step eq 1 fit ([`one_step`]) run only if
+/// `extended` (without them: the paper's two methods and the O(n) stick-slip pass, about
+/// ten times faster on 10,000 samples; README "Speed").
 ///
 /// Where the stick-slip evidence overrules any finding of the oscillation methods (the
 /// conditions of [`Estimate::no_slip_overrule`]), the extended stage is not run
@@ -314,6 +319,10 @@ fn run(
                 .episodes
                 .is_empty());
     let extended_skipped = skip_moot && extended && oscillating && slips_rule_out;
+    // `--quick` (not `extended`): on a regularly oscillating window the paper's two
+    // methods and the O(n) stick-slip pass only, without any fit beyond the paper (the
+    // one-step fit below included); a window without an oscillation is read as without it.
+    let quick = !extended;
     let extended = extended && !extended_skipped;
     let (shape, model) = if oscillating {
         let po = oscillation::detect(&data.pv, data.ts);
@@ -440,7 +449,8 @@ fn run(
     // fit checks it against eq 1's lattice (`LATTICE_TOLERANCE`).
     let from_slips = detected_by.last() == Some(&"stick-slip");
     let lattice_check = from_slips && !limit_cycle;
-    let one_step = ((d.is_none() || lattice_check)
+    let one_step = ((!quick || !oscillating)
+        && (d.is_none() || lattice_check)
         && !frozen
         && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
         .then(|| {
@@ -508,6 +518,7 @@ fn run(
         stick_slip,
         no_slip_overrule,
         extended_skipped,
+        quick,
         unseen_slips,
         band_from_slips,
         interval,

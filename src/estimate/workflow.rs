@@ -59,7 +59,8 @@ pub struct DataSettings {
     /// Refuse files whose samples would take more memory than this (MB, estimated from the
     /// file size and the length of its first lines). Default [`DEFAULT_MAX_MEMORY_MB`].
     pub max_memory_mb: f64,
-    /// The paper's two methods only (no fine eq 1 scan, no eq 4 and Kano fits).
+    /// The paper's two methods and the stick-slip pass only (no fine eq 1 scan, no eq 4
+    /// and Kano fits, no one-step eq 1 fit).
     pub quick: bool,
     /// Factor applied to the OP column on reading (100 for an OP exported as 0-1). Default 1.
     pub op_scale: f64,
@@ -346,6 +347,12 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         None => {
             let _ = writeln!(s, "model-based: not run (no regular oscillation)");
         }
+    }
+    if e.quick {
+        let _ = writeln!(
+            s,
+            "quick: the paper's two methods and the stick-slip pass only (the fine eq 1 scan, the valve fits and the one-step eq 1 fit not run)"
+        );
     }
     if e.extended_skipped {
         let _ = writeln!(
