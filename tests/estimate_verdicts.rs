@@ -89,6 +89,11 @@ fn the_quick_stage_reads_a_window_without_an_oscillation_as_the_default_does() {
         v
     };
     assert_eq!(json(&e), json(&q));
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &q);
+    assert!(
+        text.contains("quick: no effect without a regular oscillation"),
+        "{text}"
+    );
 }
 
 #[test]

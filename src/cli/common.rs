@@ -229,10 +229,10 @@ pub struct DataArgs {
     /// file size and the length of its first lines; 44 bytes per sample while loading).
     #[arg(long, default_value_t = knockopt::estimate::workflow::DEFAULT_MAX_MEMORY_MB)]
     pub max_memory: f64,
-    /// The paper's two methods and the stick-slip pass only: skip the fine eq 1 scan and
-    /// the asymmetric (eq 4) and Kano valve fits that otherwise run on every regularly
-    /// oscillating record, and the one-step eq 1 fit that otherwise runs where no method
-    /// finds a band (about ten times faster, less accurate; see README).
+    /// On a regularly oscillating record, the paper's two methods and the stick-slip pass
+    /// only: skip the fine eq 1 scan, the asymmetric (eq 4) and Kano valve fits and the
+    /// one-step eq 1 fit that otherwise run there (about ten times faster, less accurate;
+    /// see README). No effect on a record without a regular oscillation.
     #[arg(long)]
     pub quick: bool,
     /// Multiply the OP column by this factor on reading: 100 for an OP exported as 0-1

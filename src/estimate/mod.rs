@@ -185,9 +185,10 @@ pub struct Estimate {
     /// The asymmetric (eq 4) and Kano fits on a regularly oscillating record ([`valve_fit`];
     /// each says whether the data support it over eq 1).
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
-    /// Eq 1 fitted by one-step prediction ([`one_step`]; not in the quick stage,
-    /// [`Estimate::quick`]), where no other method found a band, or where the stick-slip episodes gave it outside a limit cycle (a check
-    /// against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window whose OP travelled
+    /// Eq 1 fitted by one-step prediction ([`one_step`]; in the quick stage,
+    /// [`Estimate::quick`], only on a window without a regular oscillation), where no
+    /// other method found a band, or where the stick-slip episodes gave it outside a
+    /// limit cycle (a check against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window whose OP travelled
     /// beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when supported, its band is the
     /// finding where there was none or where the episodes' band is half of it.
     pub one_step: Option<one_step::OneStepFit>,
@@ -209,9 +210,10 @@ pub struct Estimate {
     /// oscillation methods here ([`Estimate::no_slip_overrule`]'s conditions), so it could
     /// not change the verdict. The paper's two methods still run and are reported.
     pub extended_skipped: bool,
-    /// The quick stage ran (`--quick`, [`estimate_with`] without `extended`): the paper's
-    /// two methods and the stick-slip pass only, without the fine eq 1 scan, the
-    /// two-parameter valve fits and the one-step eq 1 fit.
+    /// The quick stage ran (`--quick`, [`estimate_with`] without `extended`): on a
+    /// regularly oscillating window the paper's two methods and the stick-slip pass only,
+    /// without the fine eq 1 scan, the two-parameter valve fits and the one-step eq 1 fit;
+    /// a window without a regular oscillation is read as by the default stage.
     pub quick: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
@@ -258,10 +260,11 @@ pub fn estimate(data: &LoopData, loop_type: LoopType, cutoff: f64) -> Estimate {
     estimate_with(data, loop_type, cutoff, true)
 }
 
-/// [`estimate`]; the fine eq 1 scan ([`hammerstein::sharp_scan`]), the two-parameter
-/// valve fits ([`valve_fit`]) and the one-step eq 1 fit ([`one_step`]) run only if
-/// `extended` (without them: the paper's two methods and the O(n) stick-slip pass, about
-/// ten times faster on 10,000 samples; README "Speed").
+/// [`estimate`]; on a regularly oscillating window the fine eq 1 scan
+/// ([`hammerstein::sharp_scan`]), the two-parameter valve fits ([`valve_fit`]) and the
+/// one-step eq 1 fit ([`one_step`]) run only if `extended` (without them: the paper's two
+/// methods and the O(n) stick-slip pass, about ten times faster on 10,000 samples; README
+/// "Speed"); a window without a regular oscillation is read the same either way.
 ///
 /// Where the stick-slip evidence overrules any finding of the oscillation methods (the
 /// conditions of [`Estimate::no_slip_overrule`]), the extended stage is not run

@@ -59,8 +59,9 @@ pub struct DataSettings {
     /// Refuse files whose samples would take more memory than this (MB, estimated from the
     /// file size and the length of its first lines). Default [`DEFAULT_MAX_MEMORY_MB`].
     pub max_memory_mb: f64,
-    /// The paper's two methods and the stick-slip pass only (no fine eq 1 scan, no eq 4
-    /// and Kano fits, no one-step eq 1 fit).
+    /// On a regularly oscillating window, the paper's two methods and the stick-slip pass
+    /// only (no fine eq 1 scan, no eq 4 and Kano fits, no one-step eq 1 fit); no effect on
+    /// a window without a regular oscillation.
     pub quick: bool,
     /// Factor applied to the OP column on reading (100 for an OP exported as 0-1). Default 1.
     pub op_scale: f64,
@@ -348,10 +349,15 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             let _ = writeln!(s, "model-based: not run (no regular oscillation)");
         }
     }
-    if e.quick {
+    if e.quick && (e.error_oscillation.regular || e.op_oscillation.regular) {
         let _ = writeln!(
             s,
             "quick: the paper's two methods and the stick-slip pass only (the fine eq 1 scan, the valve fits and the one-step eq 1 fit not run)"
+        );
+    } else if e.quick {
+        let _ = writeln!(
+            s,
+            "quick: no effect without a regular oscillation (read as by the default stage)"
         );
     }
     if e.extended_skipped {
