@@ -679,8 +679,8 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
         text.contains("quick: the paper's two methods and the stick-slip pass only"),
         "{text}"
     );
-    // The fit scores its bands in parallel: the same result with one thread and three.
-    let data = study_window("first-order.toml", 2, 0.4, 1.0, 0);
+    // The fit scores its bands in parallel: the same result with one thread and three
+    // (the same window).
     let (one, three) = (
         with_threads(1, &data, LoopType::Flow),
         with_threads(3, &data, LoopType::Flow),

@@ -188,9 +188,9 @@ pub struct Estimate {
     /// Eq 1 fitted by one-step prediction ([`one_step`]; in the quick stage,
     /// [`Estimate::quick`], only on a window without a regular oscillation), where no
     /// other method found a band, or where the stick-slip episodes gave it outside a
-    /// limit cycle (a check against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window whose OP travelled
-    /// beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when supported, its band is the
-    /// finding where there was none or where the episodes' band is half of it.
+    /// limit cycle (a check against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window
+    /// whose OP travelled beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when supported, its
+    /// band is the finding where there was none or where the episodes' band is half of it.
     pub one_step: Option<one_step::OneStepFit>,
     /// The stick-slip band that the one-step fit's replaced: half of the fit's band
     /// ([`LATTICE_TOLERANCE`]).
