@@ -1,6 +1,6 @@
 //! One optimisation run with validation (issue 12: the default run at budget 500 stays under
 //! 2 s wall on 2 cores): window sizing, the search on 4 training seeds, validation of the
-//! front layers on 16 seeds and the hold-out re-simulation of knee, pick and baselines on 32.
+//! front layers on 16 seeds and the hold-out re-simulation of knee, pick and baselines on 64.
 //! `cargo bench --bench optimize`.
 
 use std::path::Path;
