@@ -261,6 +261,46 @@ fn optimize_ok(file: &str, args: &[&str]) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
+/// Without a value of quality or a reversal budget there is nothing to weigh wear against:
+/// no pick is made, and the report says so instead of "no knocker" (with no costs every
+/// setting would cost 0/h, the knocker-off loop "winning" the tie). A wear cost alone does
+/// not make a pick either; the knee is the recommendation in both.
+#[test]
+fn without_a_quality_value_no_pick_is_made() {
+    for extra in [&[][..], &["--cost-per-1000-reversals", "2"][..]] {
+        let mut args = vec!["--budget", "60", "--seeds", "0..2"];
+        args.extend_from_slice(extra);
+        let s = optimize_ok("level-d4.toml", &args);
+        assert!(
+            s.contains(
+                "cost-weighted pick: not made (no value of quality and no reversal budget given)"
+            ),
+            "{s}"
+        );
+        assert!(!s.contains("costs more than it saves"), "{s}");
+        assert!(
+            s.contains("(the knee is chosen on the validation seeds"),
+            "{s}"
+        );
+        assert!(s.contains("recommended: the knee"), "{s}");
+    }
+    // With a value of quality the pick is made and the line names it.
+    let s = optimize_ok(
+        "level-d4.toml",
+        &[
+            "--budget",
+            "60",
+            "--seeds",
+            "0..2",
+            "--variability-cost",
+            "10",
+        ],
+    );
+    assert!(s.contains("cost-weighted pick: a = "), "{s}");
+    assert!(s.contains("(knee and pick are chosen"), "{s}");
+    assert!(s.contains("recommended: the cost-weighted pick"), "{s}");
+}
+
 #[test]
 fn optimize_scenarios_spec() {
     let s = optimize_ok(

@@ -361,10 +361,16 @@ impl fmt::Display for OptimizeRun {
                 writeln!(f)?;
                 by_band(f, k)?;
             }
-            None => writeln!(
-                f,
-                "cost-weighted pick: no knocker (every validated front setting costs more than it saves under the given costs)"
-            )?,
+            None => match self.rule {
+                Rule::CostWeightedPick => writeln!(
+                    f,
+                    "cost-weighted pick: no knocker (every validated front setting costs more than it saves under the given costs)"
+                )?,
+                Rule::Knee => writeln!(
+                    f,
+                    "cost-weighted pick: not made (no value of quality and no reversal budget given)"
+                )?,
+            },
         }
         if let Some(k) = v.knee {
             line(f, "knee", k)?;
@@ -373,7 +379,12 @@ impl fmt::Display for OptimizeRun {
         }
         writeln!(
             f,
-            "(knee and pick are chosen on the validation seeds and reported on hold-out seeds {} that neither the search nor the choice saw)",
+            "({} chosen on the validation seeds and reported on hold-out seeds {} that neither the search nor the choice saw)",
+            if self.pick.is_some() {
+                "knee and pick are"
+            } else {
+                "the knee is"
+            },
             seeds_text(&v.holdout_seeds)
         )?;
         match self.rule {

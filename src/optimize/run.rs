@@ -84,7 +84,10 @@ pub struct OptimizeRun {
     pub search: SearchResult,
     /// The validation.
     pub validation: Validation,
-    /// Cost-weighted pick (position in `validation.candidates`; None: knocker off).
+    /// Cost-weighted pick (position in `validation.candidates`). None under
+    /// [`Rule::CostWeightedPick`]: the knocker-off loop is cheaper than every validated
+    /// setting; under [`Rule::Knee`] (no value of quality and no reversal budget given) no
+    /// pick is made.
     pub pick: Option<usize>,
     /// The rule behind [`OptimizeRun::recommended`].
     pub rule: Rule,
@@ -160,7 +163,19 @@ pub fn run_with_progress(
     let reference = oc.reference_point(cfg.timing.time_unit.seconds());
     let mut v = validate::validate(&r, &val, s.layers, s.dominance_z, reference);
     v.seeds = oc.validation_seeds.clone();
-    let pick = validate::pick(&v, &s.costs);
+    let rule = if s.costs.variability_per_hour.is_some() || s.costs.max_reversals_per_hour.is_some()
+    {
+        Rule::CostWeightedPick
+    } else {
+        Rule::Knee
+    };
+    // Without a value of quality or a reversal budget there is nothing to weigh wear
+    // against: no pick is made (with no costs at all every setting would cost 0/h, and the
+    // knocker-off loop would "win" the tie).
+    let pick = match rule {
+        Rule::CostWeightedPick => validate::pick(&v, &s.costs),
+        Rule::Knee => None,
+    };
     // The settings chosen on validation figures (and the baselines) on the hold-out seeds.
     let hold = Evaluator::for_seeds(&cfg_w, &oc, &oc.holdout_seeds)?;
     let mut marked: Vec<usize> = [v.knee, pick, v.heuristic, v.hagglund]
@@ -188,12 +203,6 @@ pub fn run_with_progress(
         .collect();
     let traces = crate::optimize::html::traces(&val, &traced);
     v.holdout_baseline_reversals_per_hour = hold.baseline_reversals_per_hour();
-    let rule = if s.costs.variability_per_hour.is_some() || s.costs.max_reversals_per_hour.is_some()
-    {
-        Rule::CostWeightedPick
-    } else {
-        Rule::Knee
-    };
     let mut warnings = window.warnings.clone();
     let training = ScenarioSummary::of(&ev);
     let thin = training
