@@ -43,6 +43,24 @@ fn huge_time_limits_are_refused() {
     refused(&["--time-limit=-1"], &["--time-limit"]);
 }
 
+/// A negative number after a flag, space-separated, is that flag's value: the flag's own
+/// check names it and says what is allowed (clap read `-1` as an unknown argument and
+/// suggested `-- -1`, which would pass it as a file).
+#[test]
+fn negative_values_after_a_space_reach_the_flags_check() {
+    refused(
+        &["--variability-cost", "-1"],
+        &["--variability-cost: must be a finite number >= 0, got -1"],
+    );
+    refused(
+        &["--cost-per-1000-reversals", "-0.5"],
+        &["--cost-per-1000-reversals: must be a finite number >= 0, got -0.5"],
+    );
+    refused(&["--time-limit", "-1"], &["--time-limit", "(0, 1000000]"]);
+    refused(&["--reversal-budget", "-3"], &["--reversal-budget", ">= 0"]);
+    refused(&["--band-scale", "-1"], &["band_scale[0]", "(0, 10]"]);
+}
+
 #[test]
 fn huge_seed_ranges_are_refused_before_allocation() {
     refused(

@@ -1,6 +1,6 @@
 //! Subcommands of the `knockopt` binary.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 mod batch;
 mod check;
@@ -50,7 +50,19 @@ enum Cmd {
 
 /// Parse arguments, run, and return the exit code (0 ok, 1 error, 2 usage).
 pub fn run() -> i32 {
-    let cli = Cli::parse();
+    // A negative number after a flag is that flag's value (`--variability-cost -1`), so
+    // that the flag's own check names it and says what is allowed; clap would otherwise
+    // read `-1` as an unknown flag and suggest `-- -1`, which passes it as a file.
+    let command = Cli::command().mut_subcommands(|sc| {
+        sc.mut_args(|a| {
+            if a.get_action().takes_values() {
+                a.allow_negative_numbers(true)
+            } else {
+                a
+            }
+        })
+    });
+    let cli = Cli::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     let res = match cli.cmd {
         Cmd::Check(a) => check::run(a),
         Cmd::Simulate(a) => simulate::run(a),
