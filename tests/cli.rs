@@ -273,7 +273,7 @@ fn without_a_quality_value_no_pick_is_made() {
         let s = optimize_ok("level-d4.toml", &args);
         assert!(
             s.contains(
-                "cost-weighted pick: not made (no value of quality and no reversal budget given)"
+                "cost-weighted pick: not made (no value of quality and no reversal budget given"
             ),
             "{s}"
         );
@@ -283,6 +283,11 @@ fn without_a_quality_value_no_pick_is_made() {
             "{s}"
         );
         assert!(s.contains("recommended: the knee"), "{s}");
+        assert_eq!(
+            s.contains("a wear cost alone has nothing to weigh against"),
+            !extra.is_empty(),
+            "{s}"
+        );
     }
     // With a value of quality the pick is made and the line names it.
     let s = optimize_ok(
