@@ -289,6 +289,15 @@ fn without_a_quality_value_no_pick_is_made() {
             "{s}"
         );
     }
+    // --worst-band judges the pick only: without one it has no effect, and the line says so.
+    let s = optimize_ok(
+        "level-d4.toml",
+        &["--budget", "60", "--seeds", "0..2", "--worst-band"],
+    );
+    assert!(
+        s.contains("given; worst_band, which judges the pick, has no effect)"),
+        "{s}"
+    );
     // With a value of quality the pick is made and the line names it.
     let s = optimize_ok(
         "level-d4.toml",

@@ -368,9 +368,14 @@ impl fmt::Display for OptimizeRun {
                 )?,
                 Rule::Knee => writeln!(
                     f,
-                    "cost-weighted pick: not made (no value of quality and no reversal budget given{})",
+                    "cost-weighted pick: not made (no value of quality and no reversal budget given{}{})",
                     if c.per_1000_reversals > 0.0 {
                         "; a wear cost alone has nothing to weigh against"
+                    } else {
+                        ""
+                    },
+                    if c.worst_band {
+                        "; worst_band, which judges the pick, has no effect"
                     } else {
                         ""
                     }
