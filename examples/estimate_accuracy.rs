@@ -3,7 +3,9 @@
 //! `cargo run --release --example estimate_accuracy` (`-- valve-fits` for the valve fits
 //! only, `-- real` for the shared real windows only: ISDB and the StictionGPT dev windows,
 //! per window and per loop tag beside the published figures; `-- quick` for the paper's
-//! two methods only, as `knockopt estimate --quick`).
+//! two methods only, as `knockopt estimate --quick`; `-- stick-slip` for issue 17's study
+//! of windows that do not oscillate, `-- stick-slip-valves` for the same windows with eq 4
+//! and Kano valves).
 
 use std::path::Path;
 
@@ -121,6 +123,10 @@ fn main() {
         ("foptd-physical.toml", LoopType::Temperature),
         ("level-d4.toml", LoopType::Level),
     ];
+    if std::env::args().any(|a| a == "stick-slip-valves") {
+        stick_slip_valves();
+        return;
+    }
     if std::env::args().any(|a| a == "stick-slip") {
         stick_slip_study();
         return;
@@ -230,6 +236,12 @@ fn simulated(cases: &[(&str, LoopType)]) {
     valve_fits(cases);
 }
 
+/// The study's loops: file, loop type, samples per kept one, set-point step.
+const STUDY_CASES: [(&str, LoopType, usize, f64); 2] = [
+    ("first-order.toml", LoopType::Flow, 2, 0.4),
+    ("level-d4.toml", LoopType::Level, 4, 2.0),
+];
+
 /// Issue 17's simulated study: windows of 750 samples (every `q`-th sample of the
 /// simulation, as a historian keeps them) of a flow-like loop (`first-order.toml`, q = 2)
 /// and the level pilot plant (`level-d4.toml`, q = 4) with a drifting load (AR(1) at the
@@ -256,16 +268,12 @@ fn stick_slip_study() {
         0..6u64
     };
     println!("noise seeds 100 + {seeds:?}");
-    let cases = [
-        ("first-order.toml", LoopType::Flow, 2usize, 0.4),
-        ("level-d4.toml", LoopType::Level, 4usize, 2.0),
-    ];
     println!(
         "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
-    for (file, lt, q, sp_step) in cases {
+    for (file, lt, q, sp_step) in STUDY_CASES {
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
             for nx in [1.0, 3.0] {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
@@ -341,6 +349,71 @@ fn stick_slip_study() {
         100.0 * within as f64 / sticky as f64,
         100.0 * flagged as f64 / good as f64
     );
+}
+
+/// The study's windows (as [`stick_slip_study`]) with two-parameter valves in place of
+/// eq 1: asymmetric bands (eq 4) and Kano's `S`/`J`. Right: a stiction verdict with the
+/// equivalent band (eq 4: the mean of the two bands; Kano: `S`, the OP travel that reverses
+/// the stem) within 20 %; printed with the methods that made the finding.
+fn stick_slip_valves() {
+    let seeds = if std::env::args().any(|a| a == "--held-out") {
+        6..12u64
+    } else {
+        0..6u64
+    };
+    println!("noise seeds 100 + {seeds:?}");
+    let valves = [
+        RawValve::Asymmetric {
+            d_up: 2.0,
+            d_down: 6.0,
+        },
+        RawValve::Kano { s: 4.0, j: 2.0 },
+        RawValve::Kano { s: 4.0, j: 0.5 },
+        RawValve::Kano { s: 2.0, j: 0.2 },
+    ];
+    println!(
+        "| loop | valve | noise x | windows | stiction verdict | equivalent band within 20 % | no stiction verdict | found / equivalent band (methods) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let (mut total, mut right) = (0, 0);
+    for (file, lt, q, sp_step) in STUDY_CASES {
+        for v in &valves {
+            let eq = match *v {
+                RawValve::Asymmetric { d_up, d_down } => 0.5 * (d_up + d_down),
+                RawValve::Kano { s, .. } => s,
+                _ => unreachable!(),
+            };
+            for nx in [1.0, 3.0] {
+                let (mut n, mut st, mut ok, mut no) = (0, 0, 0, 0);
+                let mut rows = Vec::new();
+                for seed in seeds.clone() {
+                    let w = study_window::study_window_valve(
+                        file,
+                        q,
+                        sp_step,
+                        v.clone(),
+                        seed,
+                        750,
+                        nx,
+                    );
+                    let e = estimate(&w.data, lt, 0.5);
+                    let b = e.d.unwrap_or(f64::NAN);
+                    n += 1;
+                    st += e.stiction() as usize;
+                    ok += (e.stiction() && (b - eq).abs() <= 0.2 * eq) as usize;
+                    no += (e.verdict == knockopt::estimate::Verdict::NoStiction) as usize;
+                    rows.push(format!("{:.2} ({})", b / eq, e.detected_by.join(" + ")));
+                }
+                total += n;
+                right += ok;
+                println!(
+                    "| {file} | {v:?} | {nx} | {n} | {st} | {ok} | {no} | {} |",
+                    rows.join(", ")
+                );
+            }
+        }
+    }
+    println!("\ntwo-parameter valves with the equivalent band within 20 %: {right} of {total}");
 }
 
 /// The shared real windows of `folder` (`isdb/` or `stictiongpt_dev/`) beside the published

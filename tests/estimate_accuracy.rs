@@ -825,3 +825,35 @@ fn long_good_valve_windows_under_a_drifting_load_are_not_flagged() {
         }
     }
 }
+
+/// A valve that is mostly deadband (Kano `S` = 4, `J` = 0.5) on the study's flow window: no
+/// stick-slip episode and no regular oscillation, so no two-parameter valve is fitted and
+/// the verdict is "no stiction" (issue 17's limit, README "Two-parameter valves on windows
+/// that do not oscillate"); the report says that such a valve is not ruled out. A
+/// stiction-free loop under an external oscillation, whose two-parameter fits ran, carries
+/// no such remark.
+#[test]
+fn a_no_stiction_verdict_without_an_oscillation_says_a_deadband_is_not_ruled_out() {
+    let data = study_window::study_window_valve(
+        "first-order.toml",
+        2,
+        0.4,
+        RawValve::Kano { s: 4.0, j: 0.5 },
+        0,
+        750,
+        1.0,
+    )
+    .data;
+    let e = estimate(&data, LoopType::Flow, 0.5);
+    assert_eq!(e.verdict, Verdict::NoStiction, "{:?}", e.detected_by);
+    assert!(e.valve_fits.is_none());
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
+    assert!(text.contains("deadband"), "{text}");
+
+    let data = simulate("first-order.toml", RawValve::Linear, 1.0, Some(20.0));
+    let e = estimate(&data, LoopType::Flow, 0.5);
+    assert_eq!(e.verdict, Verdict::NoStiction, "{:?}", e.detected_by);
+    assert!(e.valve_fits.is_some());
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
+    assert!(!text.contains("deadband"), "{text}");
+}

@@ -36,6 +36,27 @@ pub fn study_window(
     samples: usize,
     nx: f64,
 ) -> StudyWindow {
+    study_window_valve(
+        file,
+        q,
+        sp_step,
+        RawValve::OneParameter { d },
+        seed,
+        samples,
+        nx,
+    )
+}
+
+/// [`study_window`] with any valve model in place of eq 1.
+pub fn study_window_valve(
+    file: &str,
+    q: usize,
+    sp_step: f64,
+    valve: RawValve,
+    seed: u64,
+    samples: usize,
+    nx: f64,
+) -> StudyWindow {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("problems")
         .join(file);
@@ -45,7 +66,7 @@ pub fn study_window(
     raw.timing.duration = (samples * q * 4 / 3) as f64 * h;
     raw.timing.knocker_on = raw.timing.duration - 10.0 * h;
     raw.timing.settle = 0.0;
-    raw.valve = RawValve::OneParameter { d };
+    raw.valve = valve;
     let noise = raw.noise.clone().unwrap_or_default();
     raw.noise = Some(RawNoise {
         std: noise.std * nx,
