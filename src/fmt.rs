@@ -2,7 +2,9 @@
 //! optimiser reports and figures alike).
 
 /// Compact number formatting: four decimals with trailing zeros dropped (`0.5`, `12`,
-/// `0.0001`).
+/// `0.0001`); magnitudes of 1e9 and above, and non-zero ones below 1e-4 (which four
+/// decimals would print as 0), in scientific notation with up to four decimals of the
+/// mantissa (`1.3e14`, `2.5e-7`).
 ///
 /// ```
 /// use knockopt::fmt::fmt_num;
@@ -10,8 +12,18 @@
 /// assert_eq!(fmt_num(2.0), "2");
 /// assert_eq!(fmt_num(0.0), "0");
 /// assert_eq!(fmt_num(1.23456), "1.2346");
+/// assert_eq!(fmt_num(123456789.0), "123456789");
+/// assert_eq!(fmt_num(1.3e14), "1.3e14");
+/// assert_eq!(fmt_num(-2.5e-7), "-2.5e-7");
+/// assert_eq!(fmt_num(f64::NAN), "NaN");
 /// ```
 pub fn fmt_num(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && (x.abs() >= 1e9 || x.abs() < 1e-4) {
+        let s = format!("{x:.4e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = m.trim_end_matches('0').trim_end_matches('.');
+        return format!("{m}e{e}");
+    }
     let s = format!("{x:.4}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s.is_empty() || s == "-" {

@@ -280,3 +280,55 @@ fn every_nth_keeps_every_qth_sample_from_the_first_and_scales_ts() {
     assert_eq!(d.every_nth(0).pv, d.pv);
     assert_eq!(d.every_nth(1).ts, d.ts);
 }
+
+/// The loader's error for `text` (which must be refused), as printed.
+fn refusal(text: &str) -> String {
+    parse_lines(lines(text), Path::new("x.csv"), &LoadOptions::default())
+        .unwrap_err()
+        .to_string()
+}
+
+/// Values whose squares overflow made the figures meaningless (an OP of 1e300 read as
+/// "too little OP travel"; a time step of 1e300 made a regular oscillation irregular).
+/// They are refused, naming the line and column; nanosecond epoch stamps, a step of 1e9 in
+/// time units of 1.7e18, load and give the same samples as a plain index.
+#[test]
+fn values_beyond_the_magnitude_limit_are_refused_with_their_line() {
+    let mut text = record(300, ",");
+    text += "150,50,2e120,40\n";
+    let e = refusal(&text);
+    assert!(e.contains("x.csv:302"), "{e}");
+    assert!(e.contains("pv cell 2e120") && e.contains("1e100"), "{e}");
+    let text = record(300, ",") + "150,-3e200,50,40\n";
+    let e = refusal(&text);
+    assert!(
+        e.contains("x.csv:302") && e.contains("sp cell -3e200"),
+        "{e}"
+    );
+    let text = record(300, ",") + "150,50,50,1e101\n";
+    let e = refusal(&text);
+    assert!(e.contains("op cell 1e101"), "{e}");
+    // A time step of 1e300.
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..300 {
+        let x = (k as f64 * 0.1).sin();
+        text += &format!("{:e},50,{},{}\n", k as f64 * 1e300, 50.0 + x, 40.0 + x);
+    }
+    let e = refusal(&text);
+    assert!(e.contains("sampling time 1e300"), "{e}");
+    // Nanosecond epoch stamps: the same samples, ts = 1e9.
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..300u64 {
+        let x = (k as f64 * 0.1).sin();
+        text += &format!(
+            "{},50,{},{}\n",
+            1_700_000_000_000_000_000u64 + k * 1_000_000_000,
+            50.0 + x,
+            40.0 + x
+        );
+    }
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &LoadOptions::default()).unwrap();
+    assert_eq!(d.ts, 1e9);
+    assert_eq!(d.pv.len(), 300);
+    assert_eq!(d.pv[7], 50.0 + (7.0f64 * 0.1).sin());
+}

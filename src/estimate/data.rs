@@ -3,6 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
+/// Largest magnitude accepted in a PV, OP or set-point cell: the estimators square the
+/// signals and sum the squares over the window (beyond about 1e154 a square overflows to
+/// infinity, and the figures built on it say nothing). No signal in % of span or in
+/// engineering units comes near it.
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
 /// What to do with empty or non-numeric cells in `pv`/`op`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub enum Missing {
@@ -249,6 +255,18 @@ where
                 ),
             ));
         }
+        let spv = sp.last().copied().filter(|x| !x.is_nan());
+        for (name, v) in [("pv", p), ("op", u), ("sp", spv)] {
+            if let Some(x) = v.filter(|x| x.abs() > MAX_MAGNITUDE) {
+                return Err(err(
+                    path,
+                    Some(line),
+                    format!(
+                        "{name} cell {x:e} is beyond {MAX_MAGNITUDE:e} in magnitude: the methods square and sum the signals, which would overflow (rescale the column)"
+                    ),
+                ));
+            }
+        }
         pv.push(p.unwrap_or(f64::NAN));
         op.push(u.unwrap_or(f64::NAN));
     }
@@ -332,6 +350,17 @@ where
             med
         }
     };
+    // The methods square periods and lags in time units: a step beyond MAX_MAGNITUDE would
+    // overflow them (nanosecond epoch stamps, steps of 1e9, are far inside).
+    if ts > MAX_MAGNITUDE {
+        return Err(err(
+            path,
+            None,
+            format!(
+                "the sampling time {ts:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give ts (--ts))"
+            ),
+        ));
+    }
     let mut repaired = 0;
     // Linear interpolation over NaN gaps, in place (ends: the nearest good value).
     let fix = |mut v: Vec<f64>, name: &str| -> Result<(Vec<f64>, usize), DataError> {
