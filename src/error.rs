@@ -69,8 +69,8 @@ impl ProblemError {
 pub enum SimError {
     /// A state or the process output became non-finite or left the divergence bound.
     #[error(
-        "the closed loop diverged at t = {t} (sample {step}): {what} = {value} (bound {limit}); \
-         the loop is unstable with these settings"
+        "the closed loop diverged at t = {t} (sample {step}): {what} = {value:.4e} (bound \
+         {limit:e}); the loop is unstable with these settings"
     )]
     Diverged {
         /// Sample index.

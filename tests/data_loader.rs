@@ -315,7 +315,7 @@ fn values_beyond_the_magnitude_limit_are_refused_with_their_line() {
         text += &format!("{:e},50,{},{}\n", k as f64 * 1e300, 50.0 + x, 40.0 + x);
     }
     let e = refusal(&text);
-    assert!(e.contains("sampling time 1e300"), "{e}");
+    assert!(e.contains("step 1e300"), "{e}");
     // Nanosecond epoch stamps: the same samples, ts = 1e9.
     let mut text = String::from("t,sp,pv,op\n");
     for k in 0..300u64 {
@@ -331,4 +331,43 @@ fn values_beyond_the_magnitude_limit_are_refused_with_their_line() {
     assert_eq!(d.ts, 1e9);
     assert_eq!(d.pv.len(), 300);
     assert_eq!(d.pv[7], 50.0 + (7.0f64 * 0.1).sin());
+}
+
+/// One header column named for two roles was analysed as both (`--columns t,sp,pv,pv` gave
+/// a verdict on the PV against itself); `--from` after `--to` said only "0 samples".
+#[test]
+fn a_column_named_for_two_roles_and_an_empty_time_range_are_refused_plainly() {
+    let text = record(300, ",");
+    let o = LoadOptions {
+        columns: ["t", "sp", "pv", "PV"].map(String::from),
+        ..LoadOptions::default()
+    };
+    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("PV and OP columns are both 'pv'"), "{e}");
+    let o = LoadOptions {
+        columns: ["t", "pv", "pv", "op"].map(String::from),
+        ..LoadOptions::default()
+    };
+    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("set point and PV columns are both 'pv'"), "{e}");
+    // With ts the time column is not read: naming it for another role is allowed.
+    let o = LoadOptions {
+        columns: ["op", "sp", "pv", "op"].map(String::from),
+        ts: Some(0.5),
+        ..LoadOptions::default()
+    };
+    assert!(parse_lines(lines(&text), Path::new("x.csv"), &o).is_ok());
+    let o = LoadOptions {
+        from: Some(10.0),
+        to: Some(5.0),
+        ..LoadOptions::default()
+    };
+    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("from (--from) 10 is after to (--to) 5"), "{e}");
 }

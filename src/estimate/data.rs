@@ -187,6 +187,39 @@ where
             ),
         ));
     }
+    // One header column read in two roles (e.g. the OP named as the PV's column) would be
+    // analysed as both: refused, naming the roles. The time column is not read with ts.
+    let roles = [
+        ("time", it.filter(|_| o.ts.is_none())),
+        ("set point", isp),
+        ("PV", Some(ipv)),
+        ("OP", Some(iop)),
+    ];
+    for (i, (r1, c1)) in roles.iter().enumerate() {
+        for (r2, c2) in &roles[i + 1..] {
+            if let (Some(a), Some(b)) = (c1, c2)
+                && a == b
+            {
+                return Err(err(
+                    path,
+                    Some(1),
+                    format!(
+                        "the {r1} and {r2} columns are both '{}': each role needs its own column (columns, --columns t,sp,pv,op)",
+                        names[*a]
+                    ),
+                ));
+            }
+        }
+    }
+    if let (Some(f), Some(t)) = (o.from, o.to)
+        && f > t
+    {
+        return Err(err(
+            path,
+            None,
+            format!("from (--from) {f} is after to (--to) {t}: no sample can be kept"),
+        ));
+    }
     let dc = sep == ';';
     // Missing cells are NaN here (parsed cells are finite by construction).
     let mut t = Vec::new();
@@ -300,11 +333,14 @@ where
     // Sampling time and time checks.
     let ts = match o.ts {
         Some(ts) => {
-            if !ts.is_finite() || ts <= 0.0 {
+            if !ts.is_finite() || ts <= 0.0 || ts > MAX_MAGNITUDE {
                 return Err(err(
                     path,
                     None,
-                    format!("the sampling time must be > 0, got {ts}"),
+                    format!(
+                        "the sampling time (ts, --ts) must be > 0 and at most {MAX_MAGNITUDE:e}, got {}",
+                        crate::fmt::fmt_num(ts)
+                    ),
                 ));
             }
             ts
@@ -357,7 +393,7 @@ where
             path,
             None,
             format!(
-                "the sampling time {ts:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give ts (--ts))"
+                "the time column's step {ts:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give the sampling time: ts, --ts)"
             ),
         ));
     }
