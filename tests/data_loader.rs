@@ -281,11 +281,16 @@ fn every_nth_keeps_every_qth_sample_from_the_first_and_scales_ts() {
     assert_eq!(d.every_nth(1).ts, d.ts);
 }
 
-/// The loader's error for `text` (which must be refused), as printed.
-fn refusal(text: &str) -> String {
-    parse_lines(lines(text), Path::new("x.csv"), &LoadOptions::default())
+/// The loader's error for `text` under `o` (which must refuse it), as printed.
+fn refusal_under(text: &str, o: &LoadOptions) -> String {
+    parse_lines(lines(text), Path::new("x.csv"), o)
         .unwrap_err()
         .to_string()
+}
+
+/// [`refusal_under`] the default options.
+fn refusal(text: &str) -> String {
+    refusal_under(text, &LoadOptions::default())
 }
 
 /// Values whose squares overflow made the figures meaningless (an OP of 1e300 read as
@@ -342,17 +347,13 @@ fn a_column_named_for_two_roles_and_an_empty_time_range_are_refused_plainly() {
         columns: ["t", "sp", "pv", "PV"].map(String::from),
         ..LoadOptions::default()
     };
-    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
-        .unwrap_err()
-        .to_string();
+    let e = refusal_under(&text, &o);
     assert!(e.contains("PV and OP columns are both 'pv'"), "{e}");
     let o = LoadOptions {
         columns: ["t", "pv", "pv", "op"].map(String::from),
         ..LoadOptions::default()
     };
-    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
-        .unwrap_err()
-        .to_string();
+    let e = refusal_under(&text, &o);
     assert!(e.contains("set point and PV columns are both 'pv'"), "{e}");
     // With ts the time column is not read: naming it for another role is allowed.
     let o = LoadOptions {
@@ -366,8 +367,6 @@ fn a_column_named_for_two_roles_and_an_empty_time_range_are_refused_plainly() {
         to: Some(5.0),
         ..LoadOptions::default()
     };
-    let e = parse_lines(lines(&text), Path::new("x.csv"), &o)
-        .unwrap_err()
-        .to_string();
+    let e = refusal_under(&text, &o);
     assert!(e.contains("from (--from) 10 is after to (--to) 5"), "{e}");
 }
