@@ -108,13 +108,19 @@ fn manifest_rows(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String
                 .map(|k| f[k].trim().to_string())
                 .filter(|v| !v.is_empty())
         };
-        let num = |name: &str| -> Result<Option<f64>, String> {
+        // Gains, times and scales must be > 0 (as their flags); costs may be 0.
+        let num = |name: &str, positive: bool| -> Result<Option<f64>, String> {
             get(name)
                 .map(|v| {
                     v.parse::<f64>()
                         .ok()
-                        .filter(|x| x.is_finite() && *x >= 0.0)
-                        .ok_or_else(|| at(format!("{name}: '{v}' is not a finite number >= 0")))
+                        .filter(|x| x.is_finite() && (*x > 0.0 || (!positive && *x == 0.0)))
+                        .ok_or_else(|| {
+                            at(format!(
+                                "{name}: '{v}' is not a finite number {}",
+                                if positive { "> 0" } else { ">= 0" }
+                            ))
+                        })
                 })
                 .transpose()
         };
@@ -140,14 +146,14 @@ fn manifest_rows(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String
         }
         let job = DataJob {
             loop_type: get("loop_type"),
-            kc: num("kc")?,
-            ti: num("ti")?,
+            kc: num("kc", true)?,
+            ti: num("ti", true)?,
             action: get("action"),
             columns: get("columns"),
-            ts: num("ts")?,
-            cost_per_1000_reversals: num("cost_per_1000_reversals")?,
-            variability_cost: num("variability_cost")?,
-            op_scale: num("op_scale")?,
+            ts: num("ts", true)?,
+            cost_per_1000_reversals: num("cost_per_1000_reversals", false)?,
+            variability_cost: num("variability_cost", false)?,
+            op_scale: num("op_scale", true)?,
         };
         if job.op_scale == Some(0.0) {
             return Err(at(
