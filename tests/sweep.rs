@@ -302,3 +302,32 @@ fn a_grid_whose_widths_or_amplitudes_are_all_invalid_is_refused_at_once() {
     assert_eq!(g.count_valid(), 0);
     assert!(g.settings().0.is_empty());
 }
+
+/// A width or period of 0 samples in a sweep's lists was dropped and counted among the
+/// "skipped with tau >= hk" combinations (`--tau 0:1:2` printed "180 points (180 skipped
+/// with tau >= hk)" though half the grid had tau = 0): refused, naming the list.
+#[test]
+fn a_sweep_list_holding_zero_samples_is_refused_naming_it() {
+    use knockopt::sweep::SweepSettings;
+    let cfg = load_with("first-order.toml", |_| {});
+    for (tau, hk, name) in [
+        (vec![0.0, 1.0], vec![5.0], "tau"),
+        (vec![1.0], vec![0.0, 5.0], "hk"),
+    ] {
+        let s = SweepSettings {
+            tau,
+            hk,
+            ..SweepSettings::default()
+        };
+        let e = s.grid(&cfg).unwrap_err();
+        assert_eq!(e.field, name, "{e}");
+        assert!(e.to_string().contains("0 samples"), "{e}");
+    }
+    // Zeros kept out, the same lists are a grid.
+    let s = SweepSettings {
+        tau: vec![1.0],
+        hk: vec![5.0],
+        ..SweepSettings::default()
+    };
+    assert!(s.grid(&cfg).is_ok());
+}

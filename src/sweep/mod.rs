@@ -478,6 +478,16 @@ impl SweepSettings {
             tau: samples("tau", &self.tau)?,
             hk: samples("hk", &self.hk)?,
         };
+        // A width or period of 0 samples is no pulse: refused here rather than dropped
+        // with the tau >= hk combinations, which the report counts as skipped.
+        for (name, v) in [("tau", &g.tau), ("hk", &g.hk)] {
+            if v.contains(&0) {
+                return Err(ValueError::new(
+                    name,
+                    "0 samples: a pulse width and a period are at least 1 sample",
+                ));
+            }
+        }
         if g.count_valid() == 0 {
             return Err(ValueError::new(
                 "tau",
