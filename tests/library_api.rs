@@ -58,6 +58,15 @@ fn tune_settings_defaults_and_checks() {
         ..TuneSettings::new("x.csv")
     };
     assert_eq!(field(s.check()), "seeds");
+    // The budget is refused before any data is read (it was, after the estimate, on the
+    // built problem file).
+    for budget in [3, 100_001] {
+        let s = TuneSettings {
+            budget,
+            ..TuneSettings::new("x.csv")
+        };
+        assert_eq!(field(s.check()), "budget");
+    }
 }
 
 #[test]

@@ -73,10 +73,21 @@ impl TuneSettings {
         }
     }
 
-    /// Check the settings that need no data (the optimiser checks the budget and costs on
+    /// Check the settings that need no data: the budget here too, so that a bad one is
+    /// refused before the estimate runs (the optimiser checks it, and the costs, again on
     /// the built problem).
     pub fn check(&self) -> Result<(), ValueError> {
         self.data.check()?;
+        if !(10..=crate::optimize::MAX_BUDGET).contains(&self.budget) {
+            return Err(ValueError::new(
+                "budget",
+                format!(
+                    "must be 10 to {} evaluations, got {}",
+                    crate::optimize::MAX_BUDGET,
+                    self.budget
+                ),
+            ));
+        }
         if let Some(k) = self.kc
             && !(k.is_finite() && k > 0.0)
         {
