@@ -371,15 +371,23 @@ fn a_column_named_for_two_roles_and_an_empty_time_range_are_refused_plainly() {
     assert!(e.contains("from (--from) 10 is after to (--to) 5"), "{e}");
 }
 
-/// A manifest's gains, times and scales must be > 0, as their flags (`--kc`, `--ti`,
-/// `--ts`, `--op-scale`); its costs may be 0. An `op_scale` of 0 used to pass the manifest
-/// and fail later, on the loop's row.
+/// A manifest's gains and times must be > 0, as their flags (`--kc`, `--ti`, `--ts`); a
+/// 0 used to pass the manifest and fail later, on the loop's row. An `op_scale` of 0 was
+/// and is refused with a hint; costs may be 0.
 #[test]
 fn a_manifest_refuses_a_zero_gain_or_scale_and_accepts_a_zero_cost() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("a.csv"), record(300, ",")).unwrap();
     let m = &dir.path().join("m.csv");
-    for col in ["kc", "ti", "ts", "op_scale"] {
+    let text = "file,loop_type,op_scale\na.csv,flow,0\n";
+    let e = knockopt::batch::parse_manifest_text(text, m)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("m.csv:2") && e.contains("op_scale: must be a factor > 0"),
+        "{e}"
+    );
+    for col in ["kc", "ti", "ts"] {
         let text = format!("file,loop_type,{col}\na.csv,flow,0\n");
         let e = knockopt::batch::parse_manifest_text(&text, m)
             .unwrap_err()

@@ -108,7 +108,8 @@ fn manifest_rows(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String
                 .map(|k| f[k].trim().to_string())
                 .filter(|v| !v.is_empty())
         };
-        // Gains, times and scales must be > 0 (as their flags); costs may be 0.
+        // Gains and times must be > 0 (as their flags); costs may be 0; op_scale is
+        // refused at 0 below, with a hint.
         let num = |name: &str, positive: bool| -> Result<Option<f64>, String> {
             get(name)
                 .map(|v| {
@@ -153,7 +154,7 @@ fn manifest_rows(text: &str, p: &Path) -> Result<Vec<(PathBuf, DataJob)>, String
             ts: num("ts", true)?,
             cost_per_1000_reversals: num("cost_per_1000_reversals", false)?,
             variability_cost: num("variability_cost", false)?,
-            op_scale: num("op_scale", true)?,
+            op_scale: num("op_scale", false)?,
         };
         if job.op_scale == Some(0.0) {
             return Err(at(

@@ -383,20 +383,21 @@ where
                     }
                 }
             }
+            // The methods square periods and lags in time units: a step beyond
+            // MAX_MAGNITUDE would overflow them (nanosecond epoch stamps, steps of 1e9, are
+            // far inside). A given ts is checked above.
+            if med > MAX_MAGNITUDE {
+                return Err(err(
+                    path,
+                    None,
+                    format!(
+                        "the time column's step {med:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give the sampling time: ts, --ts)"
+                    ),
+                ));
+            }
             med
         }
     };
-    // The methods square periods and lags in time units: a step beyond MAX_MAGNITUDE would
-    // overflow them (nanosecond epoch stamps, steps of 1e9, are far inside).
-    if ts > MAX_MAGNITUDE {
-        return Err(err(
-            path,
-            None,
-            format!(
-                "the time column's step {ts:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give the sampling time: ts, --ts)"
-            ),
-        ));
-    }
     let mut repaired = 0;
     // Linear interpolation over NaN gaps, in place (ends: the nearest good value).
     let fix = |mut v: Vec<f64>, name: &str| -> Result<(Vec<f64>, usize), DataError> {

@@ -31,6 +31,18 @@ pub use crate::problem::seeds::{
 
 /// Largest evaluation budget (the front pass per round is quadratic in the archive).
 pub const MAX_BUDGET: usize = 100_000;
+/// An evaluation budget is 10 to [`MAX_BUDGET`] (the field `budget`).
+pub fn check_budget(budget: usize) -> Result<(), crate::error::ValueError> {
+    if (10..=MAX_BUDGET).contains(&budget) {
+        Ok(())
+    } else {
+        Err(crate::error::ValueError::new(
+            "budget",
+            format!("must be 10 to {MAX_BUDGET} evaluations, got {budget}"),
+        ))
+    }
+}
+
 /// Most integer `(tau, hk)` pairs a box may hold.
 pub const MAX_PAIRS: u64 = 1_000_000;
 /// Default number of hold-out seeds.
@@ -316,11 +328,8 @@ impl OptimizeConfig {
             );
         }
         let budget = raw.budget.unwrap_or(500);
-        if !(10..=MAX_BUDGET).contains(&budget) {
-            bad(
-                "budget",
-                format!("must be 10 to {MAX_BUDGET} evaluations, got {budget}"),
-            );
+        if let Err(e) = check_budget(budget) {
+            bad(&e.field, e.message);
         }
         if let Some(r) = raw.reference
             && r.iter().any(|x| !x.is_finite() || *x <= 0.0)

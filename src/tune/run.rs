@@ -78,16 +78,7 @@ impl TuneSettings {
     /// the built problem).
     pub fn check(&self) -> Result<(), ValueError> {
         self.data.check()?;
-        if !(10..=crate::optimize::MAX_BUDGET).contains(&self.budget) {
-            return Err(ValueError::new(
-                "budget",
-                format!(
-                    "must be 10 to {} evaluations, got {}",
-                    crate::optimize::MAX_BUDGET,
-                    self.budget
-                ),
-            ));
-        }
+        crate::optimize::check_budget(self.budget)?;
         if let Some(k) = self.kc
             && !(k.is_finite() && k > 0.0)
         {
