@@ -32,3 +32,32 @@ pub fn fmt_num(x: f64) -> String {
         s.to_string()
     }
 }
+
+/// A number as messages echo it back: exact (Rust's shortest representation that reads
+/// back to the same `f64`, so a refused `0.40001` is not shown as `0.4`), in scientific
+/// notation from 1e16 up and below 1e-6 (where plain `{}` prints every digit: 1e300 as a
+/// 301-digit number).
+///
+/// ```
+/// use knockopt::fmt::Exact;
+/// assert_eq!(Exact(0.40001).to_string(), "0.40001");
+/// assert_eq!(Exact(-1.0).to_string(), "-1");
+/// assert_eq!(Exact(1e300).to_string(), "1e300");
+/// assert_eq!(Exact(-2.5e-7).to_string(), "-2.5e-7");
+/// assert_eq!(Exact(123456789.0).to_string(), "123456789");
+/// assert_eq!(Exact(f64::INFINITY).to_string(), "inf");
+/// assert_eq!(Exact(f64::NAN).to_string(), "NaN");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exact(pub f64);
+
+impl std::fmt::Display for Exact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = self.0;
+        if x.is_finite() && x != 0.0 && (x.abs() >= 1e16 || x.abs() < 1e-6) {
+            write!(f, "{x:e}")
+        } else {
+            write!(f, "{x}")
+        }
+    }
+}

@@ -5,22 +5,23 @@
 use std::path::{Path, PathBuf};
 
 /// Top-level library modules and their layer: a module may use only modules of a lower
-/// layer.
+/// layer. `fmt` (number formatting, no imports) is below all, so that messages of every
+/// layer can echo numbers through it.
 const LAYERS: &[(&str, u8)] = &[
-    ("error", 0),
     ("fmt", 0),
-    ("linear", 0),
-    ("output", 1),
-    ("problem", 1),
-    ("sim", 2),
-    ("metrics", 3),
-    ("heuristic", 3),
-    ("estimate", 4),
-    ("optimize", 4),
-    ("sweep", 4),
-    ("tune", 5),
-    ("reproduce", 5),
-    ("batch", 6),
+    ("error", 1),
+    ("linear", 1),
+    ("output", 2),
+    ("problem", 2),
+    ("sim", 3),
+    ("metrics", 4),
+    ("heuristic", 4),
+    ("estimate", 5),
+    ("optimize", 5),
+    ("sweep", 5),
+    ("tune", 6),
+    ("reproduce", 6),
+    ("batch", 7),
 ];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {

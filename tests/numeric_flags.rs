@@ -208,3 +208,27 @@ fn a_sweep_of_a_very_long_problem_is_refused_by_its_memory() {
     assert!(e.contains("--max-memory"), "{e}");
     assert!(took < Duration::from_secs(10), "{took:?}");
 }
+
+/// Huge and tiny values are echoed in scientific notation, in refusals and in reports
+/// (`{}` printed 1e300 as 301 digits).
+#[test]
+fn huge_and_tiny_values_are_echoed_readably() {
+    refused(
+        &["--time-limit", "1e300"],
+        &["--time-limit: must be a number of seconds in (0, 1000000], got 1e300"],
+    );
+    let d = tempfile::tempdir().unwrap();
+    let (code, e, _) = knockopt_in(d.path(), &["heuristic", "--d", "1e300", "--h", "1"]);
+    assert_eq!(code, Some(1), "{e}");
+    assert!(e.contains("got 1e300") && e.len() < 200, "{e}");
+    let o = Command::new(env!("CARGO_BIN_EXE_knockopt"))
+        .args(["heuristic", "--d", "2", "--h", "1e-300"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(
+        out.contains("tau = 2h = 2e-300 s (2 samples)") && out.len() < 600,
+        "{out}"
+    );
+}

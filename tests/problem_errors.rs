@@ -148,6 +148,13 @@ fn each_bad_value_names_its_field() {
         ("knocker", "a", "a = -1.0", "knocker.a", "[0, 100]"),
         ("knocker", "a", "a = inf", "knocker.a", "finite"),
         ("noise", "std", "std = -0.1", "noise.std", ">= 0"),
+        // A refused value is echoed exactly as given (0.40001 is not rounded to a value that
+        // would pass) and huge or tiny magnitudes in scientific notation: `{}` printed 1e300
+        // as a 301-digit number.
+        ("noise", "std", "std = -1e300", "noise.std", "got -1e300"),
+        ("valve", "d", "d = 1e300", "valve.d", "got 1e300"),
+        ("valve", "d", "d = 100.00001", "valve.d", "got 100.00001"),
+        ("timing", "h", "h = -2.5e-300", "timing.h", "got -2.5e-300"),
     ];
     for (sec, key, line, field, words) in cases {
         let (fields, msg) = invalid_fields(&edit(sec, key, line));

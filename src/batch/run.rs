@@ -86,8 +86,9 @@ impl BatchSettings {
             return Err(ValueError::new(
                 "time_limit",
                 format!(
-                    "must be a number of seconds in (0, {}], got {t}",
-                    crate::optimize::run::MAX_TIME_LIMIT
+                    "must be a number of seconds in (0, {}], got {}",
+                    crate::optimize::run::MAX_TIME_LIMIT,
+                    crate::fmt::Exact(t)
                 ),
             )
             .into());

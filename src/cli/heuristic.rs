@@ -1,5 +1,6 @@
 //! `knockopt heuristic --d D --h H`.
 
+use knockopt::fmt::Exact;
 use knockopt::heuristic::{Recommendation, hagglund, paper};
 use knockopt::problem::DEFAULT_CUTOFF;
 
@@ -25,45 +26,47 @@ pub fn run(a: Args) -> Result<(), String> {
     if !a.d.is_finite() || !(0.0..=100.0).contains(&a.d) {
         return Err(format!(
             "--d must be a finite band in [0, 100] % of span, got {}",
-            a.d
+            Exact(a.d)
         ));
     }
     if !a.h.is_finite() || a.h <= 0.0 {
         return Err(format!(
             "--h must be a finite sampling time > 0, got {}",
-            a.h
+            Exact(a.h)
         ));
     }
     if !a.cutoff.is_finite() || a.cutoff < 0.0 {
         return Err(format!(
             "--cutoff must be a finite number >= 0, got {}",
-            a.cutoff
+            Exact(a.cutoff)
         ));
     }
     let u = &a.unit;
     match paper(a.d, a.cutoff) {
         Recommendation::NoCompensation { d, cutoff } => println!(
-            "paper (Srinivasan & Rengaswamy 2005): no compensation: d = {d}% is below the cutoff {cutoff}%"
+            "paper (Srinivasan & Rengaswamy 2005): no compensation: d = {}% is below the cutoff {}%",
+            Exact(d),
+            Exact(cutoff)
         ),
         Recommendation::Knocker(s) => println!(
             "paper (Srinivasan & Rengaswamy 2005): a = d/2 = {}%, tau = 2h = {} {u} ({} samples), hk = 5h = {} {u} ({} samples), a*tau = {} %·{u}",
-            s.a,
-            s.tau as f64 * a.h,
+            Exact(s.a),
+            Exact(s.tau as f64 * a.h),
             s.tau,
-            s.hk as f64 * a.h,
+            Exact(s.hk as f64 * a.h),
             s.hk,
-            s.energy(a.h)
+            Exact(s.energy(a.h))
         ),
     }
     let g = hagglund();
     println!(
         "Hägglund (2002) defaults:         a = {}%, tau = h = {} {u} ({} sample), hk = 2h = {} {u} ({} samples), a*tau = {} %·{u}",
-        g.a,
-        g.tau as f64 * a.h,
+        Exact(g.a),
+        Exact(g.tau as f64 * a.h),
         g.tau,
-        g.hk as f64 * a.h,
+        Exact(g.hk as f64 * a.h),
         g.hk,
-        g.energy(a.h)
+        Exact(g.energy(a.h))
     );
     Ok(())
 }

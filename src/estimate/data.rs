@@ -339,7 +339,7 @@ where
                     None,
                     format!(
                         "the sampling time (ts, --ts) must be > 0 and at most {MAX_MAGNITUDE:e}, got {}",
-                        crate::fmt::fmt_num(ts)
+                        crate::fmt::Exact(ts)
                     ),
                 ));
             }
@@ -469,7 +469,7 @@ where
             None,
             format!(
                 "op_scale (--op-scale) must be a finite factor > 0, got {}",
-                o.op_scale
+                crate::fmt::Exact(o.op_scale)
             ),
         ));
     }

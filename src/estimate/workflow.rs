@@ -110,7 +110,7 @@ impl DataSettings {
                 "cutoff",
                 format!(
                     "must be a finite band >= 0 (% of span), got {}",
-                    self.cutoff
+                    crate::fmt::Exact(self.cutoff)
                 ),
             ));
         }

@@ -122,14 +122,20 @@ impl Lti {
         if !dead_time.is_finite() || dead_time < 0.0 {
             return Err((
                 "dead_time",
-                format!("must be a finite time >= 0, got {dead_time}"),
+                format!(
+                    "must be a finite time >= 0, got {}",
+                    crate::fmt::Exact(dead_time)
+                ),
             ));
         }
         let dsamples = dead_time / h;
         if dsamples > 100_000.0 {
             return Err((
                 "dead_time",
-                format!("at most 100000 samples of dead time, got {dsamples:.0}"),
+                format!(
+                    "at most 100000 samples of dead time, got {}",
+                    crate::fmt::Exact(dsamples.round())
+                ),
             ));
         }
         // Controllable canonical form of the monic denominator.
@@ -161,7 +167,8 @@ impl Lti {
             (
                 "den",
                 format!(
-                    "sampling time h = {h} against this process gives a ZOH matrix of 1-norm {norm:e}; at most {ZOH_NORM_MAX:e} (h at most about 1e12 times the process's fastest time scale)"
+                    "sampling time h = {} against this process gives a ZOH matrix of 1-norm {norm:e}; at most {ZOH_NORM_MAX:e} (h at most about 1e12 times the process's fastest time scale)",
+                    crate::fmt::Exact(h)
                 ),
             )
         };

@@ -21,6 +21,7 @@ pub mod window;
 use serde::Serialize;
 
 use crate::error::FieldIssue;
+use crate::fmt::Exact;
 use crate::problem::{LoopConfig, SearchPhase};
 
 pub use crate::problem::RawOptimize;
@@ -135,20 +136,28 @@ impl OptimizeConfig {
             bad(
                 "a_min",
                 format!(
-                    "must be a finite amplitude > 0 (% of span), got {a_min} (the default 0.05 d needs a stiction estimate d > 0)"
+                    "must be a finite amplitude > 0 (% of span), got {} (the default 0.05 d needs a stiction estimate d > 0)",
+                    Exact(a_min)
                 ),
             );
         }
         if !a_max.is_finite() || a_max > 100.0 {
             bad(
                 "a_max",
-                format!("must be a finite amplitude <= 100 (% of span), got {a_max}"),
+                format!(
+                    "must be a finite amplitude <= 100 (% of span), got {}",
+                    Exact(a_max)
+                ),
             );
         }
         if a_min.is_finite() && a_max.is_finite() && a_min > a_max {
             bad(
                 "a_max",
-                format!("the amplitude box is empty: a_min = {a_min} > a_max = {a_max}"),
+                format!(
+                    "the amplitude box is empty: a_min = {} > a_max = {}",
+                    Exact(a_min),
+                    Exact(a_max)
+                ),
             );
         }
         let tau_min = raw.tau_min.unwrap_or(1);
@@ -207,14 +216,18 @@ impl OptimizeConfig {
             if !e.is_finite() || e <= 0.0 {
                 bad(
                     "max_energy",
-                    format!("must be a finite energy > 0 (% x time units), got {e}"),
+                    format!(
+                        "must be a finite energy > 0 (% x time units), got {}",
+                        Exact(e)
+                    ),
                 );
             } else if a_min * tau_min as f64 * h > e {
                 bad(
                     "max_energy",
                     format!(
-                        "no setting fits: the smallest energy in the box is a_min * tau_min * h = {}, above max_energy = {e}",
-                        a_min * tau_min as f64 * h
+                        "no setting fits: the smallest energy in the box is a_min * tau_min * h = {}, above max_energy = {}",
+                        Exact(a_min * tau_min as f64 * h),
+                        Exact(e)
                     ),
                 );
             }
@@ -224,7 +237,7 @@ impl OptimizeConfig {
         {
             bad(
                 "max_reversals_per_hour",
-                format!("must be a finite rate > 0, got {r}"),
+                format!("must be a finite rate > 0, got {}", Exact(r)),
             );
         }
         let seeds = raw
@@ -268,7 +281,10 @@ impl OptimizeConfig {
         if !min_periods.is_finite() || !(0.0..=10_000.0).contains(&min_periods) {
             bad(
                 "min_periods",
-                format!("must be a number of periods in [0, 10000], got {min_periods}"),
+                format!(
+                    "must be a number of periods in [0, 10000], got {}",
+                    Exact(min_periods)
+                ),
             );
         }
         let max_window_samples = raw.max_window_samples.unwrap_or(DEFAULT_MAX_WINDOW_SAMPLES);
@@ -289,7 +305,7 @@ impl OptimizeConfig {
             if !k.is_finite() || *k <= 0.0 || *k > 10.0 {
                 bad(
                     &format!("band_scale[{i}]"),
-                    format!("must be in (0, 10], got {k}"),
+                    format!("must be in (0, 10], got {}", Exact(*k)),
                 );
             } else if cfg.valve.scaled(*k).nominal_band() > 100.0 {
                 bad(
@@ -343,7 +359,7 @@ impl OptimizeConfig {
         if !(0.0..=1.0).contains(&max_saturation) {
             bad(
                 "max_saturation",
-                format!("must be a share in [0, 1], got {max_saturation}"),
+                format!("must be a share in [0, 1], got {}", Exact(max_saturation)),
             );
         }
         let mut phases = raw.phases.clone().unwrap_or(SearchPhase::ALL.to_vec());

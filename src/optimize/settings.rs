@@ -112,7 +112,10 @@ impl OptimizeSettings {
         {
             return Err(OptimizeError::Option {
                 field: "time_limit",
-                message: format!("must be a number of seconds in (0, {MAX_TIME_LIMIT}], got {t}"),
+                message: format!(
+                    "must be a number of seconds in (0, {MAX_TIME_LIMIT}], got {}",
+                    crate::fmt::Exact(t)
+                ),
             });
         }
         if !(1..=20).contains(&self.layers) {
@@ -126,7 +129,7 @@ impl OptimizeSettings {
                 field: "dominance_z",
                 message: format!(
                     "must be a number of standard errors from 0 to {MAX_DOMINANCE_Z}, got {}",
-                    self.dominance_z
+                    crate::fmt::Exact(self.dominance_z)
                 ),
             });
         }
@@ -158,7 +161,7 @@ impl OptimizeSettings {
 pub fn check_costs(c: &Costs) -> Result<(), OptimizeError> {
     let bad = |field, x: f64| OptimizeError::Option {
         field,
-        message: format!("must be a finite number >= 0, got {x}"),
+        message: format!("must be a finite number >= 0, got {}", crate::fmt::Exact(x)),
     };
     if !c.per_1000_reversals.is_finite() || c.per_1000_reversals < 0.0 {
         return Err(bad("cost_per_1000_reversals", c.per_1000_reversals));

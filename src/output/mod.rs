@@ -79,7 +79,10 @@ pub(crate) fn check_memory_limit(limit_mb: f64) -> Result<(), crate::error::Valu
     } else {
         Err(crate::error::ValueError::new(
             "max_memory",
-            format!("must be a finite number of MB > 0, got {limit_mb}"),
+            format!(
+                "must be a finite number of MB > 0, got {}",
+                crate::fmt::Exact(limit_mb)
+            ),
         ))
     }
 }

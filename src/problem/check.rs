@@ -6,6 +6,7 @@ use std::path::Path;
 
 use super::*;
 use crate::error::{FieldIssue, ProblemError, SampleTimeError};
+use crate::fmt::Exact;
 
 /// The timing of `[timing]` in samples (zero where the field was rejected).
 struct Steps {
@@ -31,10 +32,16 @@ impl Checker {
     /// Finite and within `[lo, hi]`; returns whether it passed.
     fn range(&mut self, field: &str, v: f64, lo: f64, hi: f64, what: &str) -> bool {
         if !v.is_finite() {
-            self.push(field, format!("must be a finite number ({what}), got {v}"));
+            self.push(
+                field,
+                format!("must be a finite number ({what}), got {}", Exact(v)),
+            );
             false
         } else if v < lo || v > hi {
-            self.push(field, format!("must be in [{lo}, {hi}] ({what}), got {v}"));
+            self.push(
+                field,
+                format!("must be in [{lo}, {hi}] ({what}), got {}", Exact(v)),
+            );
             false
         } else {
             true
@@ -48,7 +55,7 @@ impl Checker {
         if !v.is_finite() || v <= 0.0 {
             self.push(
                 field,
-                format!("must be a finite number > 0 ({what}), got {v}"),
+                format!("must be a finite number > 0 ({what}), got {}", Exact(v)),
             );
             false
         } else {
@@ -59,7 +66,7 @@ impl Checker {
         if !v.is_finite() || v < 0.0 {
             self.push(
                 field,
-                format!("must be a finite number >= 0 ({what}), got {v}"),
+                format!("must be a finite number >= 0 ({what}), got {}", Exact(v)),
             );
             false
         } else {
@@ -72,18 +79,26 @@ impl Checker {
 pub fn whole_samples(t: f64, h: f64) -> Result<u64, SampleTimeError> {
     if !t.is_finite() || t < 0.0 {
         return Err(SampleTimeError(format!(
-            "must be a finite time >= 0, got {t}"
+            "must be a finite time >= 0, got {}",
+            Exact(t)
         )));
     }
     let n = t / h;
     let r = n.round();
     if (n - r).abs() > 1e-6 * r.max(1.0) {
         return Err(SampleTimeError(format!(
-            "must be a whole multiple of the sampling time h = {h}, got {t} ({n:.4} samples)"
+            "must be a whole multiple of the sampling time h = {}, got {} ({} samples)",
+            Exact(h),
+            Exact(t),
+            crate::fmt::fmt_num(n)
         )));
     }
     if r > 1e12 {
-        return Err(SampleTimeError(format!("{t} is {r} samples, too many")));
+        return Err(SampleTimeError(format!(
+            "{} is {} samples, too many",
+            Exact(t),
+            Exact(r)
+        )));
     }
     Ok(r as u64)
 }
@@ -94,14 +109,18 @@ fn check_points(c: &mut Checker, field: &str, pts: &[[f64; 2]], lo_x: f64) -> Ve
         if !p[0].is_finite() || p[0] < lo_x {
             c.push(
                 format!("{field}[{i}][0]"),
-                format!("must be a finite number >= {lo_x}, got {}", p[0]),
+                format!(
+                    "must be a finite number >= {}, got {}",
+                    Exact(lo_x),
+                    Exact(p[0])
+                ),
             );
             ok = false;
         }
         if !p[1].is_finite() || p[1] < 0.0 || p[1] > 100.0 {
             c.push(
                 format!("{field}[{i}][1]"),
-                format!("band must be in [0, 100] (% of span), got {}", p[1]),
+                format!("band must be in [0, 100] (% of span), got {}", Exact(p[1])),
             );
             ok = false;
         }
@@ -110,8 +129,8 @@ fn check_points(c: &mut Checker, field: &str, pts: &[[f64; 2]], lo_x: f64) -> Ve
                 format!("{field}[{i}][0]"),
                 format!(
                     "points must be strictly increasing in their first value, got {} after {}",
-                    p[0],
-                    pts[i - 1][0]
+                    Exact(p[0]),
+                    Exact(pts[i - 1][0])
                 ),
             );
             ok = false;
@@ -309,7 +328,8 @@ impl ProblemFile {
                         "process.coolant_span",
                         format!(
                             "the steady coolant flow {} ft3/h must fit in the span, got span {}",
-                            p.fjs, coolant_span
+                            Exact(p.fjs),
+                            Exact(*coolant_span)
                         ),
                     );
                 }
@@ -336,7 +356,11 @@ impl ProblemFile {
         if op_min >= op_max {
             c.push(
                 "controller.op_max",
-                format!("must be greater than op_min ({op_min}), got {op_max}"),
+                format!(
+                    "must be greater than op_min ({}), got {}",
+                    Exact(op_min),
+                    Exact(op_max)
+                ),
             );
         }
         let bias = k.bias.unwrap_or(u0);
@@ -447,7 +471,9 @@ impl ProblemFile {
                     c.push(
                         "valve.fc",
                         format!(
-                            "Coulomb friction must not exceed static friction fs = {fs}, got {fc}"
+                            "Coulomb friction must not exceed static friction fs = {}, got {}",
+                            Exact(*fs),
+                            Exact(*fc)
                         ),
                     );
                 }
@@ -479,7 +505,8 @@ impl ProblemFile {
                         c.push(
                             "valve.substeps",
                             format!(
-                                "too few sub-steps: the stem's natural frequency {w:.3} rad/s needs dt <= {:.3e} s, got {dt:.3e} s; raise substeps to at least {}",
+                                "too few sub-steps: the stem's natural frequency {} rad/s needs dt <= {:.3e} s, got {dt:.3e} s; raise substeps to at least {}",
+                                crate::fmt::fmt_num(w),
                                 0.2 / w,
                                 ((h * unit.seconds()) * w / 0.2).ceil() as u64
                             ),

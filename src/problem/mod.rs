@@ -288,7 +288,8 @@ impl KnockerSetting {
             return Err(ValueError::new(
                 "a",
                 format!(
-                    "must be a finite amplitude in [0, 100] (% of span; larger pulses are clipped to the output range, so their energy would be misreported), got {a}"
+                    "must be a finite amplitude in [0, 100] (% of span; larger pulses are clipped to the output range, so their energy would be misreported), got {}",
+                    crate::fmt::Exact(a)
                 ),
             ));
         }

@@ -450,7 +450,10 @@ impl SweepSettings {
         if let Some(x) = a.iter().find(|x| !(0.0..=100.0).contains(*x)) {
             return Err(ValueError::new(
                 "a",
-                format!("amplitude {x}% is outside [0, 100] % of span"),
+                format!(
+                    "amplitude {}% is outside [0, 100] % of span",
+                    crate::fmt::Exact(*x)
+                ),
             ));
         }
         let samples = |name: &str, v: &[f64]| -> Result<Vec<u32>, ValueError> {
@@ -458,14 +461,15 @@ impl SweepSettings {
                 .map(|&x| {
                     if self.time {
                         cfg.samples_of(x)
-                            .map_err(|e| ValueError::new(name, format!("{x}: {e}")))
+                            .map_err(|e| ValueError::new(name, format!("{}: {e}", crate::fmt::Exact(x))))
                     } else if x >= 0.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
                         Ok(x as u32)
                     } else {
                         Err(ValueError::new(
                             name,
                             format!(
-                                "{x}: must be a whole number of samples (for a value in {}, set time: --time)",
+                                "{}: must be a whole number of samples (for a value in {}, set time: --time)",
+                                crate::fmt::Exact(x),
                                 cfg.timing.time_unit.name()
                             ),
                         ))

@@ -287,7 +287,9 @@ fn controller(
                 Action::Direct
             });
             assumptions.push(format!(
-                "controller: PI Kc = {kc}, Ti = {ti} as given, {action:?} action{}",
+                "controller: PI Kc = {}, Ti = {} as given, {action:?} action{}",
+                crate::fmt::Exact(kc),
+                crate::fmt::Exact(ti),
                 if o.action.is_none() {
                     " (from the sign of the identified process gain)"
                 } else {
@@ -462,9 +464,10 @@ pub fn build_problem(
     let problem = ProblemFile {
         name: Some(o.name.clone()),
         description: Some(format!(
-            "Built by `knockopt tune` from {} ({} samples, ts = {ts}). Assumptions:\n- {}",
+            "Built by `knockopt tune` from {} ({} samples, ts = {}). Assumptions:\n- {}",
             data.path.display(),
             data.pv.len(),
+            crate::fmt::Exact(ts),
             assumptions.join("\n- ")
         )),
         timing: RawTiming {

@@ -84,7 +84,7 @@ impl TuneSettings {
         {
             return Err(ValueError::new(
                 "kc",
-                format!("must be a finite gain > 0, got {k}"),
+                format!("must be a finite gain > 0, got {}", crate::fmt::Exact(k)),
             ));
         }
         if let Some(t) = self.ti
@@ -92,7 +92,7 @@ impl TuneSettings {
         {
             return Err(ValueError::new(
                 "ti",
-                format!("must be a finite time > 0, got {t}"),
+                format!("must be a finite time > 0, got {}", crate::fmt::Exact(t)),
             ));
         }
         if self.seeds.is_empty() {
