@@ -848,7 +848,10 @@ fn a_no_stiction_verdict_without_an_oscillation_says_a_deadband_is_not_ruled_out
     assert_eq!(e.verdict, Verdict::NoStiction, "{:?}", e.detected_by);
     assert!(e.valve_fits.is_none());
     let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
-    assert!(text.contains("deadband"), "{text}");
+    assert!(
+        text.contains("deadband") && text.contains("where the eq 4 and Kano fits did not run"),
+        "{text}"
+    );
 
     let data = simulate("first-order.toml", RawValve::Linear, 1.0, Some(20.0));
     let e = estimate(&data, LoopType::Flow, 0.5);

@@ -529,11 +529,12 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
     };
     let _ = writeln!(s, "verdict: {verdict}");
     if e.verdict == Verdict::NoStiction && e.valve_fits.is_none() {
-        // Without a regular oscillation no two-parameter valve was fitted: the verdict
-        // rests on eq 1's stick and slip, which a deadband with little slip jump lacks.
+        // No two-parameter valve was fitted (no regular oscillation, or the oscillation
+        // methods were overruled for want of stick-slip episodes): the verdict rests on
+        // eq 1's stick and slip, which a deadband with little slip jump lacks.
         let _ = writeln!(
             s,
-            "  (eq 1's stick and slip not seen; a valve with a deadband and little slip jump (Kano's J well below S), which shows no stick-slip episode, is not ruled out on a window without a regular oscillation: see README)"
+            "  (eq 1's stick and slip not seen; a valve with a deadband and little slip jump (Kano's J well below S), which shows no stick-slip episode, is not ruled out where the eq 4 and Kano fits did not run: see README)"
         );
     }
     s
