@@ -185,7 +185,8 @@ impl ValueError {
 /// Work refused before its memory is taken: the estimate is above the limit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "{what} would take about {mb:.0} MB of memory, more than the limit of {limit_mb} MB (max_memory, --max-memory); narrow it or raise the limit"
+    "{what} would take about {mb:.0} MB of memory, more than the limit of {} MB (max_memory, --max-memory); narrow it or raise the limit",
+    crate::fmt::Exact(*.limit_mb)
 )]
 pub struct MemoryError {
     /// The work refused.

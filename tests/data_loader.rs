@@ -369,6 +369,38 @@ fn a_column_named_for_two_roles_and_an_empty_time_range_are_refused_plainly() {
     };
     let e = refusal_under(&text, &o);
     assert!(e.contains("from (--from) 10 is after to (--to) 5"), "{e}");
+    // A window that keeps too few samples names itself and the file's time span (it said
+    // only "0 samples: at least 200 needed").
+    let o = LoadOptions {
+        from: Some(1e300),
+        ..LoadOptions::default()
+    };
+    let e = refusal_under(&text, &o);
+    assert!(
+        e.contains("0 samples from (--from) 1e300 on: at least 200 needed")
+            && e.contains("the file's time runs from 0 to 149.5"),
+        "{e}"
+    );
+    let o = LoadOptions {
+        from: Some(100.0),
+        to: Some(199.0),
+        ..LoadOptions::default()
+    };
+    let e = refusal_under(&text, &o);
+    assert!(
+        e.contains("100 samples between from (--from) 100 and to (--to) 199"),
+        "{e}"
+    );
+    let o = LoadOptions {
+        to: Some(-1.0),
+        ts: Some(2.0),
+        ..LoadOptions::default()
+    };
+    let e = refusal_under(&text, &o);
+    assert!(
+        e.contains("0 samples up to (--to) -1") && e.contains("runs from 0 to 598"),
+        "{e}"
+    );
 }
 
 /// A manifest's gains and times must be > 0, as their flags (`--kc`, `--ti`, `--ts`); a

@@ -227,6 +227,30 @@ fn huge_and_tiny_values_are_echoed_readably() {
         .unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{out}");
+    // A cutoff is a band: above 100 % of span nothing could ever be compensated (1e300 was
+    // accepted and printed "stiction ... below the cutoff 1e300").
+    let plant = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/problems/plant-data/level-pilot-plant.csv"
+    );
+    for args in [
+        &[
+            "estimate",
+            plant,
+            "--loop-type",
+            "level",
+            "--cutoff",
+            "1e300",
+        ][..],
+        &["heuristic", "--d", "2", "--h", "1", "--cutoff", "101"][..],
+    ] {
+        let (code, e, _) = knockopt_in(d.path(), args);
+        assert_eq!(code, Some(1), "{args:?}: {e}");
+        assert!(
+            e.contains("cutoff") && e.contains("[0, 100]"),
+            "{args:?}: {e}"
+        );
+    }
     assert!(
         out.contains("tau = 2h = 2e-300 s (2 samples)") && out.len() < 600,
         "{out}"

@@ -35,9 +35,9 @@ pub fn run(a: Args) -> Result<(), String> {
             Exact(a.h)
         ));
     }
-    if !a.cutoff.is_finite() || a.cutoff < 0.0 {
+    if !(0.0..=100.0).contains(&a.cutoff) {
         return Err(format!(
-            "--cutoff must be a finite number >= 0, got {}",
+            "--cutoff must be a band in [0, 100] % of span, got {}",
             Exact(a.cutoff)
         ));
     }

@@ -1,6 +1,7 @@
 //! Routine operating data: a CSV of `t, sp, pv, op` (column names configurable), checked
 //! line by line.
 
+use crate::fmt::Exact;
 use std::path::{Path, PathBuf};
 
 /// Largest magnitude accepted in a PV, OP or set-point cell: the estimators square the
@@ -217,7 +218,11 @@ where
         return Err(err(
             path,
             None,
-            format!("from (--from) {f} is after to (--to) {t}: no sample can be kept"),
+            format!(
+                "from (--from) {} is after to (--to) {}: no sample can be kept",
+                Exact(f),
+                Exact(t)
+            ),
         ));
     }
     let dc = sep == ';';
@@ -228,6 +233,10 @@ where
     let mut op: Vec<f64> = Vec::new();
     let mut lineno: Vec<u32> = Vec::new();
     let mut row_k: u64 = 0;
+    // The first and last time of the file (every row's, kept or not), for a window that
+    // keeps too few samples.
+    let mut span: Option<(f64, f64)> = None;
+    let mut seen = |tv: f64| span = Some(span.map_or((tv, tv), |(a, _)| (a, tv)));
     for item in lines {
         let (i, l) = item?;
         let cells: Vec<&str> = l.split(sep).collect();
@@ -248,6 +257,7 @@ where
         if let Some(ts) = o.ts {
             let tv = row_k as f64 * ts;
             row_k += 1;
+            seen(tv);
             if o.from.is_some_and(|f| tv < f) || o.to.is_some_and(|x| tv > x) {
                 continue;
             }
@@ -269,6 +279,7 @@ where
             _ => None,
         };
         if let Some(tv) = tv {
+            seen(tv);
             if o.from.is_some_and(|f| tv < f) || o.to.is_some_and(|x| tv > x) {
                 continue;
             }
@@ -302,6 +313,31 @@ where
         }
         pv.push(p.unwrap_or(f64::NAN));
         op.push(u.unwrap_or(f64::NAN));
+    }
+    if (o.from.is_some() || o.to.is_some()) && pv.len() < o.min_samples {
+        let window = match (o.from, o.to) {
+            (Some(f), Some(t)) => format!(
+                "between from (--from) {} and to (--to) {}",
+                Exact(f),
+                Exact(t)
+            ),
+            (Some(f), None) => format!("from (--from) {} on", Exact(f)),
+            (None, t) => format!("up to (--to) {}", Exact(t.unwrap_or(f64::NAN))),
+        };
+        return Err(err(
+            path,
+            None,
+            format!(
+                "{} samples {window}: at least {} needed ({})",
+                pv.len(),
+                o.min_samples,
+                span.map_or("the file has no data rows".to_string(), |(a, b)| format!(
+                    "the file's time runs from {} to {}",
+                    Exact(a),
+                    Exact(b)
+                ))
+            ),
+        ));
     }
     let mut notes = Vec::new();
     if o.ts.is_none() && t.len() > 1 {
@@ -339,7 +375,7 @@ where
                     None,
                     format!(
                         "the sampling time (ts, --ts) must be > 0 and at most {MAX_MAGNITUDE:e}, got {}",
-                        crate::fmt::Exact(ts)
+                        Exact(ts)
                     ),
                 ));
             }
@@ -353,8 +389,8 @@ where
                         Some(lineno[k] as usize),
                         format!(
                             "time {} is not after the previous {}: time must increase",
-                            t[k],
-                            t[k - 1]
+                            Exact(t[k]),
+                            Exact(t[k - 1])
                         ),
                     ));
                 }
@@ -469,7 +505,7 @@ where
             None,
             format!(
                 "op_scale (--op-scale) must be a finite factor > 0, got {}",
-                crate::fmt::Exact(o.op_scale)
+                Exact(o.op_scale)
             ),
         ));
     }

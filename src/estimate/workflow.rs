@@ -105,11 +105,11 @@ impl DataSettings {
                 "no data file given (a CSV with time, set point, PV and OP columns)",
             ));
         }
-        if !(self.cutoff.is_finite() && self.cutoff >= 0.0) {
+        if !(0.0..=100.0).contains(&self.cutoff) {
             return Err(ValueError::new(
                 "cutoff",
                 format!(
-                    "must be a finite band >= 0 (% of span), got {}",
+                    "must be a band in [0, 100] (% of span), got {}",
                     crate::fmt::Exact(self.cutoff)
                 ),
             ));
