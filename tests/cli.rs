@@ -315,6 +315,33 @@ fn without_a_quality_value_no_pick_is_made() {
     assert!(s.contains("recommended: the cost-weighted pick"), "{s}");
 }
 
+/// A reversal budget that no validated setting meets gives "no knocker" with the budget and
+/// the rates it was judged against (the report said the settings "cost more than they save
+/// under the given costs", naming no cost); huge values print in scientific notation.
+#[test]
+fn a_reversal_budget_nothing_meets_says_so_with_the_rates() {
+    let level = |extra: &[&str]| {
+        let mut args = vec!["--budget", "60", "--seeds", "0..2"];
+        args.extend_from_slice(extra);
+        optimize_ok("level-d4.toml", &args)
+    };
+    let s = level(&["--reversal-budget", "1"]);
+    assert!(
+        s.contains("cost-weighted pick: no knocker (no validated front setting stays within the reversal budget of 1/h; the fewest on the front: "),
+        "{s}"
+    );
+    assert!(
+        s.contains("the knocker-off loop: ") && !s.contains("costs more than it saves"),
+        "{s}"
+    );
+    let s = level(&["--variability-cost", "1e300", "--max-energy", "1e300"]);
+    assert!(
+        s.contains("(knocker off 1e300/h)") && s.contains("a·tau <= 1e300"),
+        "{s}"
+    );
+    assert!(s.lines().all(|l| l.len() < 1000), "{s}");
+}
+
 #[test]
 fn optimize_scenarios_spec() {
     let s = optimize_ok(

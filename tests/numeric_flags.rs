@@ -217,6 +217,11 @@ fn huge_and_tiny_values_are_echoed_readably() {
         &["--time-limit", "1e300"],
         &["--time-limit: must be a number of seconds in (0, 1000000], got 1e300"],
     );
+    // A hypervolume reference so large that the hypervolume overflowed to "inf".
+    refused(
+        &["--reference", "1e300,1,1"],
+        &["optimize.reference", "at most 1e100", "got [1e300, 1, 1]"],
+    );
     let d = tempfile::tempdir().unwrap();
     let (code, e, _) = knockopt_in(d.path(), &["heuristic", "--d", "1e300", "--h", "1"]);
     assert_eq!(code, Some(1), "{e}");

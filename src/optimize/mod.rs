@@ -48,6 +48,9 @@ pub fn check_budget(budget: usize) -> Result<(), crate::error::ValueError> {
 pub const MAX_PAIRS: u64 = 1_000_000;
 /// Default number of hold-out seeds.
 pub const DEFAULT_HOLDOUT_SEEDS: usize = 64;
+/// Largest component of a hypervolume reference (`[optimize] reference`, `--reference`):
+/// the hypervolume is a product of three spans and must stay finite.
+pub const MAX_REFERENCE: f64 = 1e100;
 /// Default number of knocker-off limit-cycle periods a scored window must hold.
 pub const DEFAULT_MIN_PERIODS: f64 = 30.0;
 /// Default cap on a lengthened scored window (samples).
@@ -347,12 +350,20 @@ impl OptimizeConfig {
         if let Err(e) = check_budget(budget) {
             bad(&e.field, e.message);
         }
+        // Bounded so that the hypervolume (a product of the three spans) stays finite: a
+        // reference of 1e300 each gave "inf".
         if let Some(r) = raw.reference
-            && r.iter().any(|x| !x.is_finite() || *x <= 0.0)
+            && r.iter().any(|x| !(*x > 0.0 && *x <= MAX_REFERENCE))
         {
             bad(
                 "reference",
-                format!("must be three finite numbers > 0, got {r:?}"),
+                format!(
+                    "must be three numbers > 0 and at most {MAX_REFERENCE:e} (ISE ratio, reversals per hour, energy), got [{}]",
+                    r.iter()
+                        .map(|x| Exact(*x).to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
             );
         }
         let max_saturation = raw.max_saturation.unwrap_or(0.05);

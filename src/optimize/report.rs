@@ -5,7 +5,7 @@ use std::fmt;
 
 use super::objective::Status;
 use super::run::{OptimizeRun, Rule};
-use crate::fmt::fmt_num;
+use crate::fmt::{Exact, fmt_num};
 use crate::problem::SearchPhase;
 
 fn seeds_text(s: &[u64]) -> String {
@@ -46,17 +46,18 @@ impl fmt::Display for OptimizeRun {
         )?;
         writeln!(
             f,
-            "box: a in [{:.4}, {:.4}] %, tau in [{}, {}], hk in [{}, {}] samples (h = {h} {u}){}{}",
-            oc.a_min,
-            oc.a_max,
+            "box: a in [{}, {}] %, tau in [{}, {}], hk in [{}, {}] samples (h = {} {u}){}{}",
+            fmt_num(oc.a_min),
+            fmt_num(oc.a_max),
             oc.tau_min,
             oc.tau_max,
             oc.hk_min,
             oc.hk_max,
+            Exact(h),
             oc.max_energy
-                .map_or(String::new(), |e| format!(", a·tau <= {e}")),
+                .map_or(String::new(), |e| format!(", a·tau <= {}", Exact(e))),
             oc.max_reversals_per_hour
-                .map_or(String::new(), |e| format!(", reversals <= {e}/h"))
+                .map_or(String::new(), |e| format!(", reversals <= {}/h", Exact(e)))
         )?;
         if oc.phases.len() < SearchPhase::ALL.len() {
             let names = |on: bool| {
@@ -348,20 +349,38 @@ impl fmt::Display for OptimizeRun {
                 if c.max_reversals_per_hour.is_none() {
                     write!(
                         f,
-                        "; cost {:.4}/h{} (knocker off {:.4}/h)",
-                        self.hourly_cost(k),
+                        "; cost {}/h{} (knocker off {}/h)",
+                        fmt_num(self.hourly_cost(k)),
                         if c.worst_band && !self.reported(k).by_variant.is_empty() {
                             " at its costliest band scenario"
                         } else {
                             ""
                         },
-                        c.hourly(v.baseline_reversals_per_hour, 1.0)
+                        fmt_num(c.hourly(v.baseline_reversals_per_hour, 1.0))
                     )?;
                 }
                 writeln!(f)?;
                 by_band(f, k)?;
             }
             None => match self.rule {
+                Rule::CostWeightedPick if c.max_reversals_per_hour.is_some() => {
+                    let fewest = v
+                        .front
+                        .iter()
+                        .map(|&k| self.candidate(k).validation.reversals_per_hour.mean)
+                        .fold(f64::INFINITY, f64::min);
+                    writeln!(
+                        f,
+                        "cost-weighted pick: no knocker (no validated front setting stays within the reversal budget of {}/h; the fewest on the front: {}/h on validation; the knocker-off loop: {:.0}/h)",
+                        Exact(c.max_reversals_per_hour.unwrap_or(f64::NAN)),
+                        if fewest.is_finite() {
+                            format!("{fewest:.0}")
+                        } else {
+                            "none (an empty front)".into()
+                        },
+                        v.baseline_reversals_per_hour
+                    )?
+                }
                 Rule::CostWeightedPick => writeln!(
                     f,
                     "cost-weighted pick: no knocker (every validated front setting costs more than it saves under the given costs)"
