@@ -100,6 +100,12 @@ pub enum OutputError {
         /// Underlying error.
         source: std::io::Error,
     },
+    /// An output directory names an existing file that is not a directory.
+    #[error("{path}: exists and is not a directory: give a directory for the output")]
+    NotADirectory {
+        /// The path given.
+        path: PathBuf,
+    },
     /// Serialisation failure.
     #[error("{path}: cannot serialise: {message}")]
     Serialize {

@@ -352,6 +352,12 @@ fn unusable_output_directory_fails_before_any_work() {
     );
     let (ok, _, e) = batch(&d.path().join("nope"), &d.path().join("o"), &[]);
     assert!(!ok && e.contains("no such file"), "{e}");
+    // An output path that is a file is named as such (it said "File exists (os error 17)").
+    let (ok, _, e) = batch(&inp, &file, &[]);
+    assert!(
+        !ok && e.contains("a-file: exists and is not a directory"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -462,3 +462,38 @@ fn optimize_worst_band_says_whether_it_applies() {
         "{three}"
     );
 }
+
+/// An output path that exists as a file is refused by name by every command that writes
+/// a directory (it said "cannot write: File exists (os error 17)").
+#[test]
+fn an_output_path_that_is_a_file_is_named_as_such() {
+    let d = tempfile::tempdir().unwrap();
+    let file = d.path().join("afile");
+    std::fs::write(&file, "x").unwrap();
+    let f = file.to_str().unwrap();
+    let level = problem_path("level-d4.toml");
+    let level = level.to_str().unwrap();
+    let plant = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/problems/plant-data/level-pilot-plant.csv"
+    );
+    // optimize and tune refuse it before their work (they ran the search or the estimate
+    // first, then failed to write).
+    for args in [
+        &["demo", "--out", f][..],
+        &["optimize", level, "--budget", "20", "--out", f][..],
+        &[
+            "sweep", level, "--a", "1", "--tau", "1", "--hk", "2", "--out", f,
+        ][..],
+        &["reproduce", "--quick", "--out", f][..],
+        &["tune", plant, "--loop-type", "level", "--out", f][..],
+    ] {
+        let o = knockopt().args(args).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        assert!(
+            e.contains("afile: exists and is not a directory"),
+            "{args:?}: {e}"
+        );
+    }
+}

@@ -247,8 +247,7 @@ pub fn merge(a: &MergeSettings) -> Result<MergeSummary, BatchError> {
         )));
     }
     let rows: Vec<Row> = rows.into_iter().map(|m| m.row).collect();
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| BatchError::Input(format!("{}: {e}", a.out.display())))?;
+    crate::output::create_dir(&a.out).map_err(|e| BatchError::Input(e.to_string()))?;
     mark_output(&a.out)?;
     write_summary(&a.out, "summary", &rows, a.format)?;
     Ok(MergeSummary {

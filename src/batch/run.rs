@@ -904,12 +904,8 @@ pub fn run(a: &BatchSettings, obs: &dyn Observer) -> Result<BatchSummary, BatchE
         a.max_memory_mb,
     )?;
     // Fail fast: the output directory must be writable, and no other batch may use it.
-    std::fs::create_dir_all(&a.out).map_err(|e| {
-        BatchError::Input(format!(
-            "{}: cannot create the output directory: {e}",
-            a.out.display()
-        ))
-    })?;
+    crate::output::create_dir(&a.out)
+        .map_err(|e| BatchError::Input(format!("cannot create the output directory: {e}")))?;
     let lock = OutputLock::acquire(&a.out)?;
     if let Some(prev) = &lock.taken_over {
         obs.note(&format!(

@@ -190,6 +190,8 @@ pub fn run(a: Args) -> Result<(), String> {
         ..OptimizeSettings::default()
     };
     let budget = s.check(&cfg).map_err(|e| flag_error(&a.file, e))?.budget;
+    // Before the search, not after it.
+    knockopt::output::check_dir(&a.out).map_err(|e| e.to_string())?;
     let pb = progress_bar(budget as u64, "evaluations");
     let r = run_with_progress(&cfg, &s, &|n| pb.set_position(n as u64));
     pb.finish_and_clear();

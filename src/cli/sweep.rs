@@ -78,8 +78,7 @@ pub fn run_cli(a: Args) -> Result<(), String> {
     let n_points =
         knockopt::sweep::check_limits(&cfg, &g, &seeds, &s.limits).map_err(|e| e.to_string())?;
     let total = n_points.saturating_mul(seeds.len());
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| format!("{}: cannot create: {e}", a.out.display()))?;
+    knockopt::output::create_dir(&a.out).map_err(|e| e.to_string())?;
     let pb = progress_bar(total as u64, "rollouts");
     let t0 = std::time::Instant::now();
     let sw = run(&cfg, &g, &seeds, &|| pb.inc(1)).map_err(|e| format!("knocker-off loop: {e}"))?;

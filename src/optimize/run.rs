@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::error::{OptimizeError, OutputError};
+use crate::error::OptimizeError;
 use crate::optimize::OptimizeConfig;
 use crate::optimize::figure::front_figure;
 use crate::optimize::objective::{Evaluation, Evaluator, Status};
@@ -451,10 +451,7 @@ impl OptimizeRun {
     /// `result.json`, the front figure (`front.svg` or `.png`) and `report.html`
     /// (README "The interactive report") into `dir`; returns the names written.
     pub fn write_dir(&self, dir: &Path, fmt: Format) -> Result<Vec<String>, OptimizeError> {
-        std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
-            path: dir.to_path_buf(),
-            source: e,
-        })?;
+        crate::output::create_dir(dir)?;
         let w = |name: &str, text: String| write_atomic(&dir.join(name), text.as_bytes());
         w("front.csv", self.front_csv())?;
         let all: Vec<&Evaluation> = self.search.evaluations.iter().collect();

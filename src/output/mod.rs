@@ -8,6 +8,27 @@ use std::path::Path;
 
 use crate::error::OutputError;
 
+/// Refuse an output directory that exists as a file ([`OutputError::NotADirectory`]), before
+/// any work is done; a missing directory passes (it is created when written).
+pub fn check_dir(dir: &Path) -> Result<(), OutputError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(OutputError::NotADirectory {
+            path: dir.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+/// Create the output directory `dir` (and its parents); a path that exists as a file is
+/// refused by name ([`OutputError::NotADirectory`]), not with the OS's "File exists".
+pub fn create_dir(dir: &Path) -> Result<(), OutputError> {
+    check_dir(dir)?;
+    std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })
+}
+
 /// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
 /// synced, then renamed over the target and the directory synced, so an interrupted run
 /// (or a power cut) never leaves a half-written result or loses a finished one. The

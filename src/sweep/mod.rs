@@ -589,10 +589,7 @@ impl Sweep {
     ) -> Result<Vec<String>, OutputError> {
         use figures::{SweepMetric, sweep_amplitude_line, sweep_heatmaps};
         let unit = cfg.timing.time_unit.name();
-        std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
-            path: dir.to_path_buf(),
-            source: e,
-        })?;
+        crate::output::create_dir(dir)?;
         crate::output::write_atomic(&dir.join("sweep.csv"), self.to_csv().as_bytes())?;
         #[derive(serde::Serialize)]
         struct J<'a> {

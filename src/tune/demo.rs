@@ -128,10 +128,7 @@ pub struct Demo {
 /// Two hours of the sticky loop at h = 0.5 s, knocker off, as a historian would have it.
 pub fn plant_data(s: &DemoSettings) -> Result<PathBuf, DemoError> {
     s.check()?;
-    std::fs::create_dir_all(&s.out).map_err(|e| crate::error::OutputError::Io {
-        path: s.out.clone(),
-        source: e,
-    })?;
+    crate::output::create_dir(&s.out)?;
     let src = Path::new(PLANT_SOURCE);
     let mut raw = ProblemFile::from_toml(PLANT, src)?;
     raw.knocker = None;

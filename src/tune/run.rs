@@ -78,6 +78,7 @@ impl TuneSettings {
     /// the built problem).
     pub fn check(&self) -> Result<(), ValueError> {
         self.data.check()?;
+        crate::output::check_dir(&self.out).map_err(|e| ValueError::new("out", e.to_string()))?;
         crate::optimize::check_budget(self.budget)?;
         if let Some(k) = self.kc
             && !(k.is_finite() && k > 0.0)
@@ -212,10 +213,7 @@ pub fn run(s: &TuneSettings) -> Result<Tuned, TuneError> {
     let (data, est) = (&estimated.data, &estimated.estimate);
     let file = &s.data.file;
     let dir = &s.out;
-    std::fs::create_dir_all(dir).map_err(|e| crate::error::OutputError::Io {
-        path: dir.clone(),
-        source: e,
-    })?;
+    crate::output::create_dir(dir)?;
     let evidence = describe(file, data, est);
     let mut account = evidence.clone();
     let name = file
