@@ -329,3 +329,16 @@ fn toml_float(v: f64) -> String {
         format!("{v:?}")
     }
 }
+
+/// `check`'s description echoes huge and tiny values in scientific notation (a Kc of 1e300
+/// printed as 301 digits), others as given.
+#[test]
+fn the_description_prints_huge_and_tiny_values_readably() {
+    let text = edit("controller", "kc", "kc = 1e300").replace("std = 0.1", "std = 2.5e-9");
+    let d = parse_str(&text).unwrap().describe();
+    assert!(d.contains("Kc = 1e300,"), "{d}");
+    assert!(d.contains("std 2.5e-9 "), "{d}");
+    assert!(d.lines().all(|l| l.len() < 300), "{d}");
+    let d = parse_str(BASE).unwrap().describe();
+    assert!(d.contains("Kc = 0.88,"), "{d}");
+}

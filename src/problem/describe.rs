@@ -1,6 +1,7 @@
 //! A checked loop in words (what `knockopt check` prints).
 
 use super::{LoopConfig, ProcessConfig};
+use crate::fmt::Exact as E;
 
 impl LoopConfig {
     /// The loop in words: timing, process, controller, valve, knocker, set point,
@@ -17,13 +18,13 @@ impl LoopConfig {
         }
         s += &format!(
             "timing: h = {} {u}, {} samples ({} {u}); knocker on at sample {} ({} {u}); scored from sample {} ({} {u}), {:.4} h scored\n",
-            t.h,
+            E(t.h),
             t.n_steps,
-            t.n_steps as f64 * t.h,
+            E(t.n_steps as f64 * t.h),
             t.k_on,
-            t.k_on as f64 * t.h,
+            E(t.k_on as f64 * t.h),
             t.k_score,
-            t.k_score as f64 * t.h,
+            E(t.k_score as f64 * t.h),
             t.window_hours()
         );
         match &self.process {
@@ -31,29 +32,35 @@ impl LoopConfig {
                 s += &format!("process: {}\n", l.describe(u));
                 s += &format!(
                     "  operating point: stem {}% -> PV {} {}\n",
-                    self.u0, self.y0, self.pv_unit
+                    E(self.u0),
+                    E(self.y0),
+                    self.pv_unit
                 );
             }
             ProcessConfig::Cstr(p) => {
                 s += &format!(
                     "process: Luyben jacketed exothermic CSTR (Table 4), PV = reactor temperature (°R), level P controller Kv = {} 1/h, coolant valve linear 0-100% = 0-{} ft3/h, RK4 with {} sub-steps per sample\n",
-                    p.kv, p.coolant_span, p.substeps
+                    E(p.kv),
+                    E(p.coolant_span),
+                    p.substeps
                 );
                 s += &format!(
                     "  operating point: stem {:.2}% (Fj = {} ft3/h) -> T = {} °R\n",
-                    self.u0, p.fjs, p.ts
+                    self.u0,
+                    E(p.fjs),
+                    E(p.ts)
                 );
             }
         }
         let c = &self.controller;
         s += &format!(
             "controller: PI, Kc = {}, Ti = {}, {:?} action, bias {}%, output limits [{}, {}]%, anti-windup {:?}, {} integral\n",
-            c.kc,
-            c.ti.map_or("none (P only)".to_string(), |v| format!("{v} {u}")),
+            E(c.kc),
+            c.ti.map_or("none (P only)".to_string(), |v| format!("{} {u}", E(v))),
             c.action,
-            c.bias,
-            c.op_min,
-            c.op_max,
+            E(c.bias),
+            E(c.op_min),
+            E(c.op_max),
             c.anti_windup,
             c.integration.name()
         );
@@ -63,12 +70,12 @@ impl LoopConfig {
             Some(ks) => {
                 s += &format!(
                     "knocker: a = {}%, tau = {} samples ({} {u}), hk = {} samples ({} {u}), a*tau = {} %·{u}, slope window {} samples\n",
-                    ks.a,
+                    E(ks.a),
                     ks.tau,
-                    ks.tau as f64 * t.h,
+                    E(ks.tau as f64 * t.h),
                     ks.hk,
-                    ks.hk as f64 * t.h,
-                    ks.energy(t.h),
+                    E(ks.hk as f64 * t.h),
+                    E(ks.energy(t.h)),
                     k.slope_window
                 )
             }
@@ -76,17 +83,17 @@ impl LoopConfig {
         }
         s += &format!(
             "logic switch: stiction estimate d = {}% vs cutoff {}% -> {}\n",
-            k.d_estimate,
-            k.cutoff,
+            E(k.d_estimate),
+            E(k.cutoff),
             if k.switch_on() {
                 "compensate"
             } else {
                 "no compensation (pulses suppressed)"
             }
         );
-        s += &format!("set point: {} {}", self.sp0, self.pv_unit);
+        s += &format!("set point: {} {}", E(self.sp0), self.pv_unit);
         for (kk, v) in &self.sp_steps {
-            s += &format!(", {} at {} {u}", v, *kk as f64 * t.h);
+            s += &format!(", {} at {} {u}", E(*v), E(*kk as f64 * t.h));
         }
         s += "\n";
         for d in &self.disturbances {
@@ -94,7 +101,9 @@ impl LoopConfig {
         }
         s += &format!(
             "noise: white Gaussian, std {} {} on the measured PV, seed {}\n",
-            self.noise_std, self.pv_unit, self.seed
+            E(self.noise_std),
+            self.pv_unit,
+            self.seed
         );
         s
     }
