@@ -26,7 +26,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<(), String> {
     let seeds = knockopt::sweep::parse_seeds(&a.seeds).map_err(super::common::flag)?;
     let fig = a.out.join("reproduction");
-    knockopt::output::create_dir(&a.out).map_err(|e| e.to_string())?;
+    knockopt::output::check_dir(&a.out).map_err(|e| e.to_string())?;
     knockopt::output::create_dir(&fig).map_err(|e| e.to_string())?;
     let t0 = std::time::Instant::now();
     let r = reproduce(

@@ -314,16 +314,19 @@ where
         pv.push(p.unwrap_or(f64::NAN));
         op.push(u.unwrap_or(f64::NAN));
     }
-    if (o.from.is_some() || o.to.is_some()) && pv.len() < o.min_samples {
-        let window = match (o.from, o.to) {
-            (Some(f), Some(t)) => format!(
-                "between from (--from) {} and to (--to) {}",
-                Exact(f),
-                Exact(t)
-            ),
-            (Some(f), None) => format!("from (--from) {} on", Exact(f)),
-            (None, t) => format!("up to (--to) {}", Exact(t.unwrap_or(f64::NAN))),
-        };
+    let window = match (o.from, o.to) {
+        (Some(f), Some(t)) => Some(format!(
+            "between from (--from) {} and to (--to) {}",
+            Exact(f),
+            Exact(t)
+        )),
+        (Some(f), None) => Some(format!("from (--from) {} on", Exact(f))),
+        (None, Some(t)) => Some(format!("up to (--to) {}", Exact(t))),
+        (None, None) => None,
+    };
+    if let Some(window) = window
+        && pv.len() < o.min_samples
+    {
         return Err(err(
             path,
             None,

@@ -363,7 +363,7 @@ impl fmt::Display for OptimizeRun {
                 by_band(f, k)?;
             }
             None => match self.rule {
-                Rule::CostWeightedPick if c.max_reversals_per_hour.is_some() => {
+                Rule::CostWeightedPick if let Some(budget) = c.max_reversals_per_hour => {
                     let fewest = v
                         .front
                         .iter()
@@ -372,7 +372,7 @@ impl fmt::Display for OptimizeRun {
                     writeln!(
                         f,
                         "cost-weighted pick: no knocker (no validated front setting stays within the reversal budget of {}/h; the fewest on the front: {}/h on validation; the knocker-off loop: {:.0}/h)",
-                        Exact(c.max_reversals_per_hour.unwrap_or(f64::NAN)),
+                        Exact(budget),
                         if fewest.is_finite() {
                             format!("{fewest:.0}")
                         } else {
