@@ -257,13 +257,17 @@ fn stick_slip_study() {
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
     // seeds 6..12, first kept aside, since looked at for several rules (README);
     // `--held-out` runs seeds 12..18, run once per rule chosen on the other two;
-    // `--held-out-2` seeds 18..24, first run for the one-step lattice check (README).
+    // `--held-out-2` seeds 18..24, first run for the one-step lattice check (README);
+    // `--held-out-3` seeds 24..30, first run for the one-step fit on block means, chosen on
+    // the other four (README, "Eq 1 on block means").
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
     } else if std::env::args().any(|a| a == "--held-out") {
         12..18u64
     } else if std::env::args().any(|a| a == "--held-out-2") {
         18..24u64
+    } else if std::env::args().any(|a| a == "--held-out-3") {
+        24..30u64
     } else {
         0..6u64
     };

@@ -693,6 +693,67 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
 }
 
 #[test]
+fn the_one_step_fit_on_block_means_finds_bands_the_window_as_it_is_does_not_support() {
+    // Flow windows of the study at 1 and 2 % on which no other method finds a band and the
+    // one-step fit on the window as it is falls short of the margin (gains 16, -2.7 and
+    // -0.75 when written: the measurement noise enters the ARX's equation error twice);
+    // on block means of 2 or 3 samples it is supported (50, 37 and 58) within 20 % of the
+    // band, and the first supported decimation is the one kept and printed.
+    for (d, nx, seed) in [(1.0, 1.0, 6), (1.0, 3.0, 5), (2.0, 3.0, 6)] {
+        let data = study_window_noisy("first-order.toml", 2, 0.4, d, nx, seed);
+        let e = estimate(&data, LoopType::Flow, 0.5);
+        let undecimated = knockopt::estimate::one_step::fit(
+            &FitData::new(&data.op, &data.pv, None),
+            e.stick_slip.op_noise,
+        )
+        .expect("a fit on the window as it is");
+        assert!(!undecimated.supported, "{d} {nx} {seed}: {undecimated:?}");
+        let f = e.one_step.as_ref().expect("the one-step fit ran");
+        assert!(f.decimation > 1 && f.supported, "{d} {nx} {seed}: {f:?}");
+        // The first supported decimation is kept: none before it is supported.
+        for q in knockopt::estimate::one_step::DECIMATIONS
+            .into_iter()
+            .take_while(|&q| q < f.decimation)
+        {
+            let g = knockopt::estimate::one_step::fit(
+                &FitData::with_decimation(&data.op, &data.pv, None, q),
+                e.stick_slip.op_noise,
+            );
+            assert!(g.as_ref().is_none_or(|g| !g.supported), "{q}: {g:?}");
+        }
+        assert!(f.aic_gain > undecimated.aic_gain + 20.0, "{f:?}");
+        assert!(f.aic_gain >= knockopt::estimate::one_step::MARGIN);
+        assert!((f.d - d).abs() <= 0.2 * d, "{d} {nx} {seed}: {f:?}");
+        assert_eq!(
+            e.detected_by,
+            ["model (one-step eq 1 fit)"],
+            "{d} {nx} {seed}"
+        );
+        assert!(matches!(e.verdict, Verdict::Stiction { .. }));
+        let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
+        assert!(
+            text.contains(&format!("on block means of {} samples", f.decimation)),
+            "{text}"
+        );
+    }
+    // The good flow valve under the same load and noise stays below the margin at every
+    // decimation (no stiction finding).
+    for nx in [1.0, 3.0] {
+        for seed in 0..3 {
+            let data = study_window_noisy("first-order.toml", 2, 0.4, 0.0, nx, seed);
+            let e = estimate(&data, LoopType::Flow, 0.5);
+            assert!(
+                !matches!(e.verdict, Verdict::Stiction { .. }),
+                "{nx} {seed}"
+            );
+            if let Some(f) = &e.one_step {
+                assert!(!f.supported, "{nx} {seed}: {f:?}");
+            }
+        }
+    }
+}
+
+#[test]
 fn the_one_step_scan_is_refined_around_several_coarse_bands() {
     // The study's flow window at 1 %, noise x 1, noise seed 104: the AIC's valley at the
     // band is narrower than the coarse scan's step, and refined around its single best

@@ -101,6 +101,13 @@ fn a_good_valve_under_the_same_op_is_no_stiction() {
     let e = estimate(&ramps(0.0), LoopType::Flow, 0.5);
     assert_eq!(e.verdict, Verdict::NoStiction, "{:?}", e.stick_slip);
     assert!(e.stick_slip.episodes.is_empty());
+    // The PV follows the OP within the sample: as it is, the window prefers the linear
+    // model to every band by more than the margin, so the one-step fit does not go on to
+    // block means, where eq 1's holds stand in for the timing they blur (a band of 2.2 was
+    // supported on block means of 3 before that rule).
+    let f = e.one_step.as_ref().expect("the one-step fit ran");
+    assert!(!f.supported && f.decimation == 1, "{f:?}");
+    assert!(f.aic_gain <= -knockopt::estimate::one_step::MARGIN, "{f:?}");
 }
 
 #[test]

@@ -170,14 +170,27 @@ impl<'a> FitData<'a> {
     /// period in samples if known.
     pub fn new(op: &'a [f64], pv: &[f64], period_samples: Option<f64>) -> Self {
         let n = op.len();
-        let lo = op.iter().cloned().fold(f64::MAX, f64::min);
-        let hi = op.iter().cloned().fold(f64::MIN, f64::max);
         // The linear part is identified on block means over about 1/40 of the oscillation
         // period (the stem itself is computed at the full rate), so that low ARX orders
         // suffice and the grid stays fast.
         let q = period_samples
             .map_or(1, |p| (p / 40.0).floor() as usize)
             .clamp(1, (n / 400).max(1));
+        Self::with_decimation(op, pv, period_samples, q)
+    }
+
+    /// [`Self::new`] with the decimation factor `q` (at least 1) given: the PV and the
+    /// stems as block means of `q` samples.
+    pub fn with_decimation(
+        op: &'a [f64],
+        pv: &[f64],
+        period_samples: Option<f64>,
+        q: usize,
+    ) -> Self {
+        let n = op.len();
+        let q = q.max(1);
+        let lo = op.iter().cloned().fold(f64::MAX, f64::min);
+        let hi = op.iter().cloned().fold(f64::MIN, f64::max);
         let pv = decimate(pv, q);
         let nq = pv.len();
         let pv_mean = pv.iter().sum::<f64>() / nq.max(1) as f64;

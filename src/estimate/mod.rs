@@ -456,12 +456,7 @@ fn run(
         && (d.is_none() || lattice_check)
         && !frozen
         && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
-        .then(|| {
-            one_step::fit(
-                &hammerstein::FitData::new(&data.op, &data.pv, None),
-                stick_slip.op_noise,
-            )
-        })
+        .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
         .flatten();
     let mut slip_lattice = None;
     if let Some(f) = &one_step

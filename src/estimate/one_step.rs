@@ -22,6 +22,16 @@
 //! [`INTERVAL_AIC`] of the least (a likelihood-ratio interval for one parameter at 95 %),
 //! widened by the refined scan's step.
 //!
+//! The fit runs on the window as it is and, where that is not supported, on block means
+//! of 2 and then 3 samples ([`DECIMATIONS`], the stems computed at the full rate and
+//! averaged alike); the first supported fit is kept. Block means shrink the measurement noise
+//! that an ARX fitted by one-step prediction carries into its equation error twice (in
+//! the PV predicted and in the past PV it predicts from), while each predicted step
+//! carries more of the stem's moves: on the study's flow windows at `d` = 1-2 % the gain
+//! rose from a median of 26 to 52 (noise x 1) and of 1-9 to 26-70 (noise x 3) with 2
+//! samples per block. Where the process is fast against the sampling (historian
+//! windows at 10 s) the gain falls with decimation, and the undecimated fit stands.
+//!
 //! The AIC's valley at the true band is narrower than the coarse scan's step: on the
 //! study's flow windows at `d` = 1 % (noise x 1, OP ranges of 6-9 %, steps of 0.07-0.10)
 //! the gain falls from 54 at 1.004 to 10 at 0.926 and to -4 at 1.081. Refined around the
@@ -59,6 +69,18 @@ pub const MARGIN: f64 = 30.0;
 /// ([`super::stickslip`]).
 pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
 
+/// Decimations (samples per block mean) the fit runs at, in order, until one is supported
+/// ([`fit_window`]). Chosen on the simulated study (`cargo run --release --example
+/// estimate_accuracy -- stick-slip`, all four seed sets, README "Eq 1 on block means")
+/// among `[1]`, `[2]`, `[3]`, and the largest gain of `[1, 2]`, `[2, 3]` and `[1, 2, 3]`:
+/// the last two did best; starting with the window as it is keeps every fit it
+/// supported, historian windows (sampled at 10 s, where a block mean blurs the slips)
+/// among them.
+pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
+
+/// Fewest block means a decimation must leave (the loader's least window).
+pub const MIN_BLOCKS: usize = 200;
+
 /// AIC above the least within which a band belongs to the reported spread (the 95 %
 /// point of chi-squared with one degree of freedom).
 pub const INTERVAL_AIC: f64 = 3.84;
@@ -79,6 +101,45 @@ pub struct OneStepFit {
     /// Whether the band beats the linear model by [`MARGIN`] and is at least
     /// [`BAND_NOISE_SIGMAS`] OP noise sigmas.
     pub supported: bool,
+    /// Samples per block mean of the fit kept ([`DECIMATIONS`]; 1: the window as it is).
+    pub decimation: usize,
+}
+
+/// The one-step eq 1 fit of the window `op`, `pv` (same length) at the [`DECIMATIONS`]
+/// that leave at least [`MIN_BLOCKS`] block means, in order: the first supported fit, or,
+/// where none is, the fit of largest AIC gain (the least decimation of equal gains).
+/// Block means are not tried where the window as it is prefers the linear model to every
+/// band by [`MARGIN`] or more: a PV that follows the OP within a sample (a flow loop
+/// sampled slower than it responds) loses that timing in a block mean, and eq 1's holds
+/// can then stand in for it (a hand-made good flow valve of `tests/estimate_verdicts.rs`:
+/// gain -328 as it is, +46 at a band of 2.2 on block means of 3). None when no
+/// decimation gives a fit.
+pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
+    let mut best: Option<OneStepFit> = None;
+    for q in DECIMATIONS {
+        if q > 1 && op.len() / q < MIN_BLOCKS {
+            continue;
+        }
+        // Where the window as it is prefers the linear model to every band by the margin,
+        // its timing speaks against eq 1, and block means (which blur it) are not asked.
+        if q > 1
+            && best
+                .as_ref()
+                .is_some_and(|b| b.decimation == 1 && b.aic_gain <= -MARGIN)
+        {
+            break;
+        }
+        let Some(f) = fit(&FitData::with_decimation(op, pv, None, q), op_noise) else {
+            continue;
+        };
+        if f.supported {
+            return Some(f);
+        }
+        if best.as_ref().is_none_or(|b| f.aic_gain > b.aic_gain) {
+            best = Some(f);
+        }
+    }
+    best
 }
 
 /// `(d, x0, AIC)` at the best of `n` initial stem positions across the band (the first of
@@ -98,8 +159,7 @@ fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
     best
 }
 
-/// The one-step eq 1 fit of the prepared window `fd` (prepared without a period: no
-/// decimation) whose OP has noise sigma `op_noise`. None when the OP does not move or no
+/// The one-step eq 1 fit of the prepared window `fd` (prepared without a period) whose OP has noise sigma `op_noise`. None when the OP does not move or no
 /// linear model can be fitted.
 /// Deterministic: the bands are scored in parallel and collected in order.
 pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
@@ -152,6 +212,7 @@ pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
         aic_gain,
         interval: (lo, hi),
         supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
+        decimation: fd.q,
     })
 }
 
@@ -195,6 +256,42 @@ mod tests {
         let f = fit(&FitData::new(&op, &pv, None), 0.01).expect("a fit");
         assert!(!f.supported, "{f:?}");
         assert!(f.aic_gain < MARGIN);
+    }
+
+    #[test]
+    fn the_window_fit_keeps_the_first_supported_decimation_or_the_largest_gain() {
+        let fits = |op: &[f64], pv: &[f64]| -> Vec<OneStepFit> {
+            DECIMATIONS
+                .iter()
+                .map(|&q| fit(&FitData::with_decimation(op, pv, None, q), 0.01).expect("a fit"))
+                .collect()
+        };
+        // A sticky valve: supported as it is, so the undecimated fit is kept.
+        let (op, pv) = window(2.0);
+        let all = fits(&op, &pv);
+        assert!(all[0].supported);
+        let f = fit_window(&op, &pv, 0.01).expect("a fit");
+        assert_eq!((f.decimation, f.aic_gain), (1, all[0].aic_gain));
+        // A linear valve: supported at no decimation, so the largest gain is reported.
+        let (op, pv) = window(0.0);
+        let all = fits(&op, &pv);
+        assert!(all.iter().all(|f| !f.supported), "{all:?}");
+        let best = all
+            .iter()
+            .map(|f| f.aic_gain)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let f = fit_window(&op, &pv, 0.01).expect("a fit");
+        assert!(!f.supported);
+        assert_eq!(f.aic_gain, best, "{all:?}");
+        let at = all.iter().position(|g| g.aic_gain == best).unwrap();
+        assert_eq!(f.decimation, DECIMATIONS[at]);
+        // A window too short for block means of 2 (fewer than MIN_BLOCKS of them) is
+        // fitted as it is.
+        let n = 2 * MIN_BLOCKS - 1;
+        let f = fit_window(&op[..n], &pv[..n], 0.01).expect("a fit");
+        assert_eq!(f.decimation, 1);
+        let direct = fit(&FitData::new(&op[..n], &pv[..n], None), 0.01).expect("a fit");
+        assert_eq!(f.aic_gain, direct.aic_gain);
     }
 
     #[test]

@@ -444,11 +444,16 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         let check = e.detected_by.contains(&"stick-slip");
         let _ = writeln!(
             s,
-            "one-step eq 1 fit ({}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
+            "one-step eq 1 fit ({}{}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
             if check {
                 "a check of the stick-slip band: a spurious slip within a stuck phase halves a reading"
             } else {
                 "no other method found a band"
+            },
+            if f.decimation > 1 {
+                format!("; on block means of {} samples", f.decimation)
+            } else {
+                String::new()
             },
             fmt_num(f.d),
             fmt_num(f.interval.0),
