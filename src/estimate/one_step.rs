@@ -24,9 +24,9 @@
 //!
 //! The fit runs on the window as it is and, where that is not supported, on block means
 //! of 2 and then 3 samples ([`DECIMATIONS`], the stems computed at the full rate and
-//! averaged alike); the first supported fit is kept. Block means shrink the measurement noise
-//! that an ARX fitted by one-step prediction carries into its equation error twice (in
-//! the PV predicted and in the past PV it predicts from), while each predicted step
+//! averaged alike); the first supported fit is kept. Block means shrink the measurement
+//! noise that an ARX fitted by one-step prediction carries into its equation error twice
+//! (in the PV predicted and in the past PV it predicts from), while each predicted step
 //! carries more of the stem's moves: on the study's flow windows at `d` = 1-2 % the gain
 //! rose from a median of 26 to 52 (noise x 1) and of 1-9 to 26-70 (noise x 3) with 2
 //! samples per block. Where the process is fast against the sampling (historian
@@ -75,7 +75,9 @@ pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
 /// among `[1]`, `[2]`, `[3]`, and the largest gain of `[1, 2]`, `[2, 3]` and `[1, 2, 3]`:
 /// the last two did best; starting with the window as it is keeps every fit it
 /// supported, historian windows (sampled at 10 s, where a block mean blurs the slips)
-/// among them.
+/// among them. Judged on a fifth seed set, run once before and once after
+/// (`-- stick-slip --held-out-3`): 60 -> 64 of 96 within 20 %, good valves flagged 2 -> 2
+/// of 24.
 pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
 
 /// Fewest block means a decimation must leave (the loader's least window).
@@ -159,7 +161,8 @@ fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
     best
 }
 
-/// The one-step eq 1 fit of the prepared window `fd` (prepared without a period) whose OP has noise sigma `op_noise`. None when the OP does not move or no
+/// The one-step eq 1 fit of the prepared window `fd` (prepared without a period, at any
+/// decimation) whose OP has noise sigma `op_noise`. None when the OP does not move or no
 /// linear model can be fitted.
 /// Deterministic: the bands are scored in parallel and collected in order.
 pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
