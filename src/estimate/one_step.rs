@@ -117,19 +117,20 @@ pub struct OneStepFit {
 /// gain -328 as it is, +46 at a band of 2.2 on block means of 3). None when no
 /// decimation gives a fit.
 pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
-    let mut best: Option<OneStepFit> = None;
-    for q in DECIMATIONS {
-        if q > 1 && op.len() / q < MIN_BLOCKS {
+    let [first, coarser @ ..] = DECIMATIONS;
+    let mut best = fit(&FitData::with_decimation(op, pv, None, first), op_noise);
+    // The window as it is decides where it supports a band, and where it prefers the
+    // linear model to every band by the margin: its timing speaks against eq 1 then, and
+    // block means (which blur it) are not asked.
+    if best
+        .as_ref()
+        .is_some_and(|b| b.supported || b.aic_gain <= -MARGIN)
+    {
+        return best;
+    }
+    for q in coarser {
+        if op.len() / q < MIN_BLOCKS {
             continue;
-        }
-        // Where the window as it is prefers the linear model to every band by the margin,
-        // its timing speaks against eq 1, and block means (which blur it) are not asked.
-        if q > 1
-            && best
-                .as_ref()
-                .is_some_and(|b| b.decimation == 1 && b.aic_gain <= -MARGIN)
-        {
-            break;
         }
         let Some(f) = fit(&FitData::with_decimation(op, pv, None, q), op_noise) else {
             continue;
