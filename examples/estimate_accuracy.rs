@@ -259,7 +259,9 @@ fn stick_slip_study() {
     // `--held-out` runs seeds 12..18, run once per rule chosen on the other two;
     // `--held-out-2` seeds 18..24, first run for the one-step lattice check (README);
     // `--held-out-3` seeds 24..30, first run for the one-step fit on block means, chosen on
-    // the other four (README, "Eq 1 on block means").
+    // the other four (README, "Eq 1 on block means"); `--held-out-4` seeds 30..36, first
+    // run for eq 1 through a sampled OP, chosen on the other five (README, "Eq 1 through a
+    // sampled OP").
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
     } else if std::env::args().any(|a| a == "--held-out") {
@@ -268,6 +270,8 @@ fn stick_slip_study() {
         18..24u64
     } else if std::env::args().any(|a| a == "--held-out-3") {
         24..30u64
+    } else if std::env::args().any(|a| a == "--held-out-4") {
+        30..36u64
     } else {
         0..6u64
     };

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::moments::{self, PvMoments, XMoments};
-use crate::sim::valve::{Asymmetric, Holds, Kano, Valve};
+use crate::sim::valve::{Asymmetric, Holds, Kano, SampledEq1, Valve};
 
 /// Eq 1 applied to a signal: the stem holds while `|u - x| <= d`, starting at `op[0]`.
 pub fn stem(op: &[f64], d: f64) -> Vec<f64> {
@@ -102,6 +102,15 @@ pub enum StemModel {
         /// Direction of the move before it stopped (+1 or -1).
         dir: f64,
     },
+    /// Eq 1 through a sampled OP ([`SampledEq1`]): band `d`, shortfall `delta`.
+    Sampled {
+        /// Band (% of span).
+        d: f64,
+        /// Kept-OP shortfall at a slip (% of span, below `d`).
+        delta: f64,
+        /// Initial stem position.
+        x0: f64,
+    },
 }
 
 impl StemModel {
@@ -122,6 +131,7 @@ impl StemModel {
                 Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY),
                 op,
             ),
+            StemModel::Sampled { d, delta, x0 } => run(SampledEq1::new(d, delta, x0), op),
         }
     }
 }
@@ -257,6 +267,7 @@ impl<'a> FitData<'a> {
                 Kano::stopped_after(s, j, us, dir, f64::NEG_INFINITY, f64::INFINITY),
                 out,
             ),
+            StemModel::Sampled { d, delta, x0 } => self.stem_of(SampledEq1::new(d, delta, x0), out),
         }
     }
 

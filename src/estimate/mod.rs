@@ -189,8 +189,9 @@ pub struct Estimate {
     /// [`Estimate::quick`], only on a window without a regular oscillation), where no
     /// other method found a band, or where the stick-slip episodes gave it outside a
     /// limit cycle (a check against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window
-    /// whose OP travelled beyond [`MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when supported, its
-    /// band is the finding where there was none or where the episodes' band is half of it.
+    /// whose OP travelled beyond [`one_step::MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when
+    /// supported, its band is the finding where there was none or where the episodes'
+    /// band is half of it.
     pub one_step: Option<one_step::OneStepFit>,
     /// The stick-slip band that the one-step fit's replaced: half of the fit's band
     /// ([`LATTICE_TOLERANCE`]).
@@ -455,7 +456,7 @@ fn run(
     let one_step = ((!quick || !oscillating)
         && (d.is_none() || lattice_check)
         && !frozen
-        && op_travel >= MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
+        && op_travel >= one_step::MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
         .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
         .flatten();
     let mut slip_lattice = None;

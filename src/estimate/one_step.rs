@@ -32,6 +32,13 @@
 //! samples per block. Where the process is fast against the sampling (historian
 //! windows at 10 s) the gain falls with decimation, and the undecimated fit stands.
 //!
+//! Beside eq 1 itself, each band is scored as eq 1 through a sampled OP
+//! ([`crate::sim::valve::SampledEq1`], shortfalls of [`SHORTFALLS`] OP noise sigmas,
+//! refined around the same coarse bands moved up by the shortfall): a historian keeps
+//! every few samples of a noisy controller output, and the stem slips on an excursion
+//! between them, short of the band on the kept OP, landing a band from where it stuck.
+//! Eq 1 on the kept OP reads such a band short; the sampled form reads the band itself.
+//!
 //! The AIC's valley at the true band is narrower than the coarse scan's step: on the
 //! study's flow windows at `d` = 1 % (noise x 1, OP ranges of 6-9 %, steps of 0.07-0.10)
 //! the gain falls from 54 at 1.004 to 10 at 0.926 and to -4 at 1.081. Refined around the
@@ -80,6 +87,32 @@ pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
 /// of 24.
 pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
 
+/// Shortfalls of eq 1 through a sampled OP ([`crate::sim::valve::SampledEq1`]) scanned
+/// beside eq 1 itself, in OP noise sigmas. A historian keeps every few samples of a
+/// controller output that carries the PV's noise, and the stem slips on an excursion
+/// between the kept samples: at a kept OP short of the band, landing a band from where it
+/// stuck. Eq 1 on the kept OP then reads the band short (on the study's level windows,
+/// every 4th sample kept, 0.79-0.95 of it at `d` = 4 %, noise x 1); the sampled form
+/// reads 0.91-1.13. Chosen on the simulated study (`cargo run --release --example
+/// estimate_accuracy -- stick-slip`, five seed sets) and the StictionGPT development
+/// windows among `[1, 1.5, 2]`, `[0.5, 1, 1.5, 2]`, `[1, 2, 3, 4]` and `[1, 1.5, 2, 2.5,
+/// 3]`: shortfalls of 2.5 and 3 sigmas add 1-2 study windows per seed set but give the
+/// stiction-free 2111FIC10201_1018 a supported band (gain 23 -> 38-41). README "Eq 1
+/// through a sampled OP".
+pub const SHORTFALLS: [f64; 3] = [1.0, 1.5, 2.0];
+
+/// A shortfall must be under the band divided by this (a slip moves the stem by the band;
+/// a shortfall of half the band or more is not a stuck valve's).
+pub const SHORTFALL_BAND: f64 = 2.0;
+
+/// OP travel (2-98 % range, in OP noise sigmas) a window needs for the fit to run. The
+/// insufficient-evidence verdict's [`super::MIN_OP_TRAVEL_SIGMAS`] (20) is for a band
+/// worth compensating; the fit's own support test guards its findings. Chosen with
+/// [`SHORTFALLS`]: 20, 15 and 10 on the simulated study gave 66 / 65 / 67 / 63 / 66, 68 /
+/// 66 / 69 / 65 / 68 and the same of 96 within 20 % (five seed sets), good valves flagged
+/// unchanged; at 5 the development windows lost 6 of 16 stiction-free verdicts.
+pub const MIN_OP_TRAVEL_SIGMAS: f64 = 15.0;
+
 /// Fewest block means a decimation must leave (the loader's least window).
 pub const MIN_BLOCKS: usize = 200;
 
@@ -105,6 +138,8 @@ pub struct OneStepFit {
     pub supported: bool,
     /// Samples per block mean of the fit kept ([`DECIMATIONS`]; 1: the window as it is).
     pub decimation: usize,
+    /// Kept-OP shortfall at a slip of the best fit (% of span; 0: eq 1 itself).
+    pub delta: f64,
 }
 
 /// The one-step eq 1 fit of the window `op`, `pv` (same length) at the [`DECIMATIONS`]
@@ -117,8 +152,19 @@ pub struct OneStepFit {
 /// gain -328 as it is, +46 at a band of 2.2 on block means of 3). None when no
 /// decimation gives a fit.
 pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
+    fit_window_with_shortfalls(op, pv, op_noise, &SHORTFALLS)
+}
+
+/// [`fit_window`] with the shortfalls of [`fit_with_shortfalls`] (`&[]`: eq 1 alone).
+pub fn fit_window_with_shortfalls(
+    op: &[f64],
+    pv: &[f64],
+    op_noise: f64,
+    shortfalls: &[f64],
+) -> Option<OneStepFit> {
+    let fit = |fd: &FitData| fit_with_shortfalls(fd, op_noise, shortfalls);
     let [first, coarser @ ..] = DECIMATIONS;
-    let mut best = fit(&FitData::with_decimation(op, pv, None, first), op_noise);
+    let mut best = fit(&FitData::with_decimation(op, pv, None, first));
     // The window as it is decides where it supports a band, and where it prefers the
     // linear model to every band by the margin: its timing speaks against eq 1 then, and
     // block means (which blur it) are not asked.
@@ -132,7 +178,7 @@ pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
         if op.len() / q < MIN_BLOCKS {
             continue;
         }
-        let Some(f) = fit(&FitData::with_decimation(op, pv, None, q), op_noise) else {
+        let Some(f) = fit(&FitData::with_decimation(op, pv, None, q)) else {
             continue;
         };
         if f.supported {
@@ -148,13 +194,21 @@ pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
 /// `(d, x0, AIC)` at the best of `n` initial stem positions across the band (the first of
 /// equal minima; infinite AIC when no order can be fitted).
 fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
+    best_sampled(fd, d, 0.0, n)
+}
+
+/// [`best_at`] for eq 1 through a sampled OP with shortfall `delta`.
+fn best_sampled(fd: &FitData, d: f64, delta: f64, n: usize) -> (f64, f64, f64) {
     let u0 = fd.op[0];
     let mut buf = fd.scratch();
     let mut best = (d, u0, f64::INFINITY);
     for x0 in starts(u0, d, n) {
-        let aic = fd
-            .one_step_aic(StemModel::eq1(d, x0), &mut buf)
-            .unwrap_or(f64::INFINITY);
+        let m = if delta > 0.0 {
+            StemModel::Sampled { d, delta, x0 }
+        } else {
+            StemModel::eq1(d, x0)
+        };
+        let aic = fd.one_step_aic(m, &mut buf).unwrap_or(f64::INFINITY);
         if aic < best.2 {
             best = (d, x0, aic);
         }
@@ -167,6 +221,13 @@ fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
 /// linear model can be fitted.
 /// Deterministic: the bands are scored in parallel and collected in order.
 pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
+    fit_with_shortfalls(fd, op_noise, &SHORTFALLS)
+}
+
+/// [`fit`] with the shortfalls (in OP noise sigmas) of eq 1 through a sampled OP given in
+/// place of [`SHORTFALLS`]; `&[]` scans eq 1 alone (the fit before the sampled form, for
+/// ablations).
+pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> Option<OneStepFit> {
     let span = fd.span;
     if span.is_nan() || span <= 0.0 || fd.op.is_empty() {
         return None;
@@ -202,8 +263,39 @@ pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
         .into_par_iter()
         .map(|d| best_at(fd, d, 33))
         .collect();
+    // Eq 1 through a sampled OP: at each shortfall, refined around the same coarse bands
+    // moved up by it (the band that eq 1 itself reads on a sampled OP is short by about
+    // the shortfall).
+    let mut jobs = Vec::new();
+    for delta in shortfalls.iter().map(|m| m * op_noise).filter(|&x| x > 0.0) {
+        for &i in order.iter().take(REFINED) {
+            let c0 = coarse[i].0 + delta;
+            jobs.extend(
+                (-10..=10)
+                    .map(|k| (c0 + step * k as f64 / 10.0, delta))
+                    .filter(|&(d, delta)| d > SHORTFALL_BAND * delta),
+            );
+        }
+    }
+    let sampled: Vec<(f64, f64, f64, f64)> = jobs
+        .into_par_iter()
+        .map(|(d, delta)| {
+            let r = best_sampled(fd, d, delta, 17);
+            (r.0, r.1, r.2, delta)
+        })
+        .collect();
     let all: Vec<(f64, f64, f64)> = coarse.into_iter().chain(refined).collect();
     let (d, x0, aic) = least(&all);
+    // The least AIC over eq 1 and its sampled form (eq 1 on equal AIC); the spread is
+    // over every band scanned, at any shortfall (the profile over the shortfall).
+    let (d, x0, aic, delta) = sampled
+        .iter()
+        .copied()
+        .fold((d, x0, aic, 0.0), |b, r| if r.2 < b.2 { r } else { b });
+    let all: Vec<(f64, f64, f64)> = all
+        .into_iter()
+        .chain(sampled.iter().map(|r| (r.0, r.1, r.2)))
+        .collect();
     // Widened by the refined scan's step: bands closer than that are not told apart.
     let near = all.iter().filter(|r| r.2 <= aic + INTERVAL_AIC);
     let lo = near.clone().map(|r| r.0).fold(f64::INFINITY, f64::min);
@@ -217,6 +309,7 @@ pub fn fit(fd: &FitData, op_noise: f64) -> Option<OneStepFit> {
         interval: (lo, hi),
         supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
         decimation: fd.q,
+        delta,
     })
 }
 
@@ -296,6 +389,30 @@ mod tests {
         assert_eq!(f.decimation, 1);
         let direct = fit(&FitData::new(&op[..n], &pv[..n], None), 0.01).expect("a fit");
         assert_eq!(f.aic_gain, direct.aic_gain);
+    }
+
+    #[test]
+    fn eq_1_through_a_sampled_op_is_eq_1_without_a_shortfall_and_lands_a_band_away() {
+        use crate::sim::valve::{Holds, SampledEq1, Valve, eq1};
+        let mut r = ChaCha8Rng::seed_from_u64(9);
+        let ops: Vec<f64> = (0..2000)
+            .map(|_| 50.0 + 10.0 * (r.random::<f64>() - 0.5))
+            .collect();
+        let (mut v, mut x) = (SampledEq1::new(2.0, 0.0, 50.0), 50.0);
+        for &u in &ops {
+            x = eq1(x, u, 2.0);
+            assert_eq!(v.step(u), x);
+        }
+        // Shortfall 0.5: slips once the OP is 1.5 away, by at least the band.
+        let mut v = SampledEq1::new(2.0, 0.5, 50.0);
+        assert!(v.holds_within(48.5, 51.5) && !v.holds_within(48.5, 51.6));
+        assert_eq!(v.step(51.5), 50.0);
+        assert_eq!(v.step(51.6), 52.0);
+        // An OP far beyond the band carries the stem to it less the shortfall.
+        assert_eq!(v.step(47.0), 47.5);
+        assert_eq!(v.step(60.0), 59.5);
+        v.hold_through(60.0);
+        assert_eq!(v.position(), 59.5);
     }
 
     #[test]

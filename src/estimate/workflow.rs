@@ -450,10 +450,18 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             } else {
                 "no other method found a band"
             },
-            if f.decimation > 1 {
-                format!("; on block means of {} samples", f.decimation)
-            } else {
-                String::new()
+            match (f.decimation > 1, f.delta > 0.0) {
+                (false, false) => String::new(),
+                (true, false) => format!("; on block means of {} samples", f.decimation),
+                (false, true) => format!(
+                    "; through a sampled OP, slipping {} short of the band",
+                    fmt_num(f.delta)
+                ),
+                (true, true) => format!(
+                    "; on block means of {} samples, through a sampled OP slipping {} short of the band",
+                    f.decimation,
+                    fmt_num(f.delta)
+                ),
             },
             fmt_num(f.d),
             fmt_num(f.interval.0),

@@ -190,6 +190,53 @@ impl Valve for Asymmetric {
     }
 }
 
+/// Eq 1 as a sampled OP shows it: the stem holds while `|u - x| <= d - delta`, and a slip
+/// moves it by at least `d`, to `max(x + d, u - delta)` upward (`min(x - d, u + delta)`
+/// downward). A historian keeps every few samples of a controller output that carries
+/// the PV's noise; the stem slips on an excursion between the kept samples, at a kept OP
+/// about `delta` short of the band, and lands `d` from where it stuck, not at the kept OP.
+/// `delta = 0` is eq 1 exactly. An estimation model (`estimate::one_step`), not a
+/// simulated valve.
+#[derive(Debug, Clone)]
+pub struct SampledEq1 {
+    d: f64,
+    delta: f64,
+    x: f64,
+}
+
+impl SampledEq1 {
+    /// Band `d`, shortfall `delta` (`0 <= delta < d`) and initial position.
+    pub fn new(d: f64, delta: f64, x0: f64) -> Self {
+        SampledEq1 { d, delta, x: x0 }
+    }
+}
+
+impl Valve for SampledEq1 {
+    #[inline(always)]
+    fn step(&mut self, u: f64) -> f64 {
+        let reach = self.d - self.delta;
+        if u - self.x > reach {
+            self.x = (self.x + self.d).max(u - self.delta);
+        } else if self.x - u > reach {
+            self.x = (self.x - self.d).min(u + self.delta);
+        }
+        self.x
+    }
+    fn position(&self) -> f64 {
+        self.x
+    }
+}
+
+impl Holds for SampledEq1 {
+    #[inline(always)]
+    fn holds_within(&self, lo: f64, hi: f64) -> bool {
+        let reach = self.d - self.delta;
+        hi - self.x <= reach && self.x - lo <= reach
+    }
+    #[inline(always)]
+    fn hold_through(&mut self, _u_last: f64) {}
+}
+
 fn interp(points: &[[f64; 2]], t: f64) -> f64 {
     if t <= points[0][0] {
         return points[0][1];
