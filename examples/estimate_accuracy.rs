@@ -261,7 +261,8 @@ fn stick_slip_study() {
     // `--held-out-3` seeds 24..30, first run for the one-step fit on block means, chosen on
     // the other four (README, "Eq 1 on block means"); `--held-out-4` seeds 30..36, first
     // run for eq 1 through a sampled OP, chosen on the other five (README, "Eq 1 through a
-    // sampled OP").
+    // sampled OP"); `--held-out-5` seeds 36..42, first run for the missed-slip rule (README,
+    // "Missed slips").
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
     } else if std::env::args().any(|a| a == "--held-out") {
@@ -272,6 +273,8 @@ fn stick_slip_study() {
         24..30u64
     } else if std::env::args().any(|a| a == "--held-out-4") {
         30..36u64
+    } else if std::env::args().any(|a| a == "--held-out-5") {
+        36..42u64
     } else {
         0..6u64
     };

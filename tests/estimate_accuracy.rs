@@ -779,6 +779,27 @@ fn the_one_step_scan_is_refined_around_several_coarse_bands() {
     assert!(f.interval.0 <= 1.0 && 1.0 <= f.interval.1, "{f:?}");
 }
 
+/// The study's flow window (band `d`, noise `nx`, noise seed `100 + seed`) whose
+/// stick-slip band the one-step fit, run as a check, replaced: the window, the estimate,
+/// the fit and the replaced band.
+fn replaced_by_the_fit(
+    d: f64,
+    nx: f64,
+    seed: u64,
+) -> (
+    LoopData,
+    knockopt::estimate::Estimate,
+    knockopt::estimate::one_step::OneStepFit,
+    f64,
+) {
+    let data = study_window_noisy("first-order.toml", 2, 0.4, d, nx, seed);
+    let e = estimate(&data, LoopType::Flow, 0.5);
+    let f = e.one_step.clone().expect("the one-step fit ran as a check");
+    let replaced = e.slip_lattice.expect("the episodes' band replaced");
+    assert_eq!(e.stick_slip.band, Some(replaced));
+    (data, e, f, replaced)
+}
+
 #[test]
 fn a_stick_slip_band_half_the_one_step_fit_gives_way_to_it() {
     // Study flow windows whose episodes read half the band (a spurious slip in the middle
@@ -786,14 +807,7 @@ fn a_stick_slip_band_half_the_one_step_fit_gives_way_to_it() {
     // d = 4 at noise x 3 (noise seed 117: 0.51). The one-step fit, run as a check of the
     // episodes' band, is supported at 0.92 and 1.00 of it, and its band is reported.
     for (d, seed) in [(8.0, 7), (4.0, 17)] {
-        let data = study_window_noisy("first-order.toml", 2, 0.4, d, 3.0, seed);
-        let e = estimate(&data, LoopType::Flow, 0.5);
-        let f = e
-            .one_step
-            .as_ref()
-            .expect("the one-step fit ran as a check");
-        let replaced = e.slip_lattice.expect("the episodes' band replaced");
-        assert_eq!(e.stick_slip.band, Some(replaced));
+        let (data, e, f, replaced) = replaced_by_the_fit(d, 3.0, seed);
         assert!((replaced / d - 0.5).abs() <= 0.1, "{d} {seed}: {replaced}");
         assert_eq!(
             e.detected_by,
@@ -996,4 +1010,48 @@ fn eq_1_through_a_sampled_op_reads_the_band_that_eq_1_on_the_kept_op_reads_short
             }
         }
     }
+}
+
+#[test]
+fn a_stick_slip_band_a_whole_multiple_of_the_one_step_fit_gives_way_to_it_where_the_window_rejects_it()
+ {
+    use knockopt::estimate::one_step::{MARGIN, gain_at};
+    // Study flow windows at 1 % whose episodes missed slips (noise seed 105 at noise x 1:
+    // 2.07 of the band when written; seed 103 at noise x 3: 4.93): the one-step fit, run
+    // as a check, is supported near the band, and the window rejects the episodes' band
+    // against the fit's by the margin, so the fit's band is reported.
+    for (nx, seed) in [(1.0, 5), (3.0, 3)] {
+        let (data, e, f, replaced) = replaced_by_the_fit(1.0, nx, seed);
+        let k = (replaced / f.d).round();
+        assert!(
+            k >= 2.0 && (replaced / (k * f.d) - 1.0).abs() <= 0.2,
+            "{replaced} {f:?}"
+        );
+        let g = gain_at(
+            &data.op,
+            &data.pv,
+            e.stick_slip.op_noise,
+            f.decimation,
+            replaced,
+        )
+        .expect("a gain at the episodes' band");
+        assert!(f.aic_gain - g >= MARGIN, "{} against {g}", f.aic_gain);
+        assert_eq!(
+            e.detected_by,
+            ["stick-slip", "model (one-step eq 1 fit)"],
+            "{nx} {seed}"
+        );
+        assert_eq!(e.d, Some(f.d));
+        assert!((f.d - 1.0).abs() <= 0.2, "{nx} {seed}: {f:?}");
+        let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
+        assert!(text.contains("eq 1's lattice"), "{text}");
+    }
+    // Episodes that are not at a whole multiple of the fit's band stand: a flow window at
+    // 8 % (noise seed 101, noise x 3) whose fit reads 0.71 of the band and the episodes
+    // 0.97 (a ratio of 1.37).
+    let data = study_window_noisy("first-order.toml", 2, 0.4, 8.0, 3.0, 1);
+    let e = estimate(&data, LoopType::Flow, 0.5);
+    assert_eq!(e.slip_lattice, None);
+    assert_eq!(e.d, e.stick_slip.band);
+    assert!((e.d.unwrap() - 8.0).abs() <= 0.2 * 8.0);
 }

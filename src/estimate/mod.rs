@@ -115,14 +115,19 @@ pub const LIMIT_CYCLE_PERIODS: f64 = 2.0;
 /// band from slip to slip, so a spurious slip within a stuck phase halves a reading,
 /// while a one-step fit scores every stem move of the window. Where the episodes give the
 /// band outside a limit cycle ([`LIMIT_CYCLE_PERIODS`]) the fit runs as a check; a
-/// supported fit at another ratio leaves the episodes' band. The other direction (the
-/// episodes at twice the fit's band, a missed slip) is not used: the fit itself reads
-/// half the band on some windows of large bands (0.50 and 0.58 of `d` = 8 on two
-/// held-out flow windows whose episodes read 0.98 and 1.00), and with it the rule lost
-/// those two for one gain. Measured on the simulated study (`cargo run --release
-/// --example estimate_accuracy -- stick-slip`, README): the episodes read 0.45-0.55 of
-/// the band on four flow windows of the fresh and held-out seeds, where the fit reads
-/// 0.92-1.00; no other window changes.
+/// supported fit at another ratio leaves the episodes' band. Measured on the simulated
+/// study (`cargo run --release --example estimate_accuracy -- stick-slip`, README): the
+/// episodes read 0.45-0.55 of the band on four flow windows of the fresh and held-out
+/// seeds, where the fit reads 0.92-1.00; no other window changes.
+///
+/// The other direction, missed slips: the episodes within the same tolerance of a whole
+/// multiple `k >= 2` of the fit's band. There the fit's band replaces them only where the
+/// window rejects the episodes' band against the fit's by [`one_step::MARGIN`]
+/// ([`one_step::gain_at`]). Tried first without that test (before the block means and
+/// the sampled form), the rule lost two held-out flow windows at 8 % whose fit read
+/// 0.50 and 0.58 of the band, for one gain. With it, on the study's seven seed sets
+/// (README "Missed slips"), 19 windows read 1.4-4.9 of the band by their episodes and
+/// 0.86-1.05 now, and none that was right changed.
 pub const LATTICE_TOLERANCE: f64 = 0.2;
 
 /// Least half-width of a finding's range ([`Estimate::interval`]), as a share of its band.
@@ -193,8 +198,9 @@ pub struct Estimate {
     /// supported, its band is the finding where there was none or where the episodes'
     /// band is half of it.
     pub one_step: Option<one_step::OneStepFit>,
-    /// The stick-slip band that the one-step fit's replaced: half of the fit's band
-    /// ([`LATTICE_TOLERANCE`]).
+    /// The stick-slip band that the one-step fit's replaced: half of the fit's band, or a
+    /// whole multiple of it that the window rejects by [`one_step::MARGIN`] (missed
+    /// slips; [`LATTICE_TOLERANCE`]).
     pub slip_lattice: Option<f64>,
     /// Stick-slip episodes ([`stickslip`]), searched on every window.
     pub stick_slip: stickslip::StickSlip,
@@ -464,10 +470,20 @@ fn run(
         && f.supported
     {
         let on_lattice = d.is_some_and(|b| (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE);
-        if on_lattice {
+        // Missed slips: the episodes at a whole multiple (2 or more) of the fit's band,
+        // a band the window itself rejects against the fit's by the margin.
+        let missed = from_slips
+            && d.is_some_and(|b| {
+                let k = (b / f.d).round();
+                k >= 2.0
+                    && (b / (k * f.d) - 1.0).abs() <= LATTICE_TOLERANCE
+                    && one_step::gain_at(&data.op, &data.pv, stick_slip.op_noise, f.decimation, b)
+                        .is_none_or(|g| f.aic_gain - g >= one_step::MARGIN)
+            });
+        if on_lattice || missed {
             slip_lattice = d;
         }
-        if d.is_none() || on_lattice {
+        if d.is_none() || on_lattice || missed {
             d = Some(f.d);
             interval = Some(f.interval);
             detected_by.push("model (one-step eq 1 fit)");

@@ -191,6 +191,24 @@ pub fn fit_window_with_shortfalls(
     best
 }
 
+/// AIC gain over the linear model of the band `d` alone, at the decimation `q` (eq 1 and
+/// its sampled form at [`SHORTFALLS`], the best of 33 initial stem positions): how well
+/// the window supports that one band, to set beside a fit's best ([`OneStepFit::aic_gain`]).
+/// None when the OP does not move or no model can be fitted.
+pub fn gain_at(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Option<f64> {
+    let fd = FitData::with_decimation(op, pv, None, q);
+    if fd.op.is_empty() || fd.span.is_nan() || fd.span <= 0.0 || d.is_nan() || d <= 0.0 {
+        return None;
+    }
+    let linear = fd.one_step_aic(StemModel::eq1(0.0, fd.op[0]), &mut fd.scratch())?;
+    let best = std::iter::once(0.0)
+        .chain(SHORTFALLS.iter().map(|m| m * op_noise))
+        .filter(|&delta| delta == 0.0 || d > SHORTFALL_BAND * delta)
+        .map(|delta| best_sampled(&fd, d, delta, 33).2)
+        .fold(f64::INFINITY, f64::min);
+    best.is_finite().then_some(linear - best)
+}
+
 /// `(d, x0, AIC)` at the best of `n` initial stem positions across the band (the first of
 /// equal minima; infinite AIC when no order can be fitted).
 fn best_at(fd: &FitData, d: f64, n: usize) -> (f64, f64, f64) {
