@@ -471,15 +471,15 @@ fn run(
     {
         let on_lattice = d.is_some_and(|b| (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE);
         // Missed slips: the episodes at a whole multiple (2 or more) of the fit's band,
-        // a band the window itself rejects against the fit's by the margin.
-        let missed = from_slips
-            && d.is_some_and(|b| {
-                let k = (b / f.d).round();
-                k >= 2.0
-                    && (b / (k * f.d) - 1.0).abs() <= LATTICE_TOLERANCE
-                    && one_step::gain_at(&data.op, &data.pv, stick_slip.op_noise, f.decimation, b)
-                        .is_none_or(|g| f.aic_gain - g >= one_step::MARGIN)
-            });
+        // a band the window itself rejects against the fit's by the margin. (With a band
+        // found, the fit runs only as the check of the episodes' band.)
+        let missed = d.is_some_and(|b| {
+            let k = (b / f.d).round();
+            k >= 2.0
+                && (b / (k * f.d) - 1.0).abs() <= LATTICE_TOLERANCE
+                && one_step::gain_at(&data.op, &data.pv, stick_slip.op_noise, f.decimation, b)
+                    .is_none_or(|g| f.aic_gain - g >= one_step::MARGIN)
+        });
         if on_lattice || missed {
             slip_lattice = d;
         }

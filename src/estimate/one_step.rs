@@ -92,8 +92,9 @@ pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
 /// controller output that carries the PV's noise, and the stem slips on an excursion
 /// between the kept samples: at a kept OP short of the band, landing a band from where it
 /// stuck. Eq 1 on the kept OP then reads the band short (on the study's level windows,
-/// every 4th sample kept, 0.79-0.95 of it at `d` = 4 %, noise x 1); the sampled form
-/// reads 0.91-1.13. Chosen on the simulated study (`cargo run --release --example
+/// every 4th sample kept, at `d` = 4 %, noise x 1, 30 seeds: a median of 0.88 of it,
+/// 0.76-0.94 from the 10th to the 90th percentile); with these shortfalls the fit reads
+/// 0.93 (0.76-1.00). Chosen on the simulated study (`cargo run --release --example
 /// estimate_accuracy -- stick-slip`, five seed sets) and the StictionGPT development
 /// windows among `[1, 1.5, 2]`, `[0.5, 1, 1.5, 2]`, `[1, 2, 3, 4]` and `[1, 1.5, 2, 2.5,
 /// 3]`: shortfalls of 2.5 and 3 sigmas add 1-2 study windows per seed set but give the
