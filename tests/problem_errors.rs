@@ -134,6 +134,13 @@ fn each_bad_value_names_its_field() {
             "finite",
         ),
         ("controller", "kc", "kc = 0.0", "controller.kc", "> 0"),
+        (
+            "controller",
+            "kc",
+            "kc = 1e300",
+            "controller.kc",
+            "at most 1e6 % per PV unit",
+        ),
         ("controller", "ti", "ti = -3.0", "controller.ti", "> 0"),
         ("valve", "d", "d = -1.0", "valve.d", "[0, 100]"),
         ("valve", "d", "d = nan", "valve.d", "finite"),
@@ -331,12 +338,12 @@ fn toml_float(v: f64) -> String {
 }
 
 /// `check`'s description echoes huge and tiny values in scientific notation (a Kc of 1e300
-/// printed as 301 digits), others as given.
+/// printed as 301 digits, before such a gain was refused: `MAX_KC`), others as given.
 #[test]
 fn the_description_prints_huge_and_tiny_values_readably() {
-    let text = edit("controller", "kc", "kc = 1e300").replace("std = 0.1", "std = 2.5e-9");
+    let text = edit("controller", "kc", "kc = 1e-300").replace("std = 0.1", "std = 2.5e-9");
     let d = parse_str(&text).unwrap().describe();
-    assert!(d.contains("Kc = 1e300,"), "{d}");
+    assert!(d.contains("Kc = 1e-300,"), "{d}");
     assert!(d.contains("std 2.5e-9 "), "{d}");
     assert!(d.lines().all(|l| l.len() < 300), "{d}");
     let d = parse_str(BASE).unwrap().describe();

@@ -366,3 +366,31 @@ fn the_worst_band_pick_is_cheapest_at_its_costliest_band_and_does_better_on_the_
         p.reversals_per_hour
     );
 }
+
+/// A given PI gain must lie in (0, `MAX_KC`]: 1e300 was accepted and simulated as a loop
+/// whose OP slams between its limits at every sample.
+#[test]
+fn a_gain_beyond_the_largest_accepted_is_refused_by_name() {
+    let s = TuneSettings {
+        kc: Some(1e300),
+        ti: Some(10.0),
+        ..TuneSettings::new(Path::new("plant.csv"))
+    };
+    let e = s.check().unwrap_err().to_string();
+    assert!(
+        e.contains("kc") && e.contains("at most 1e6") && e.contains("got 1e300"),
+        "{e}"
+    );
+    let s = TuneSettings {
+        kc: Some(knockopt::problem::MAX_KC),
+        ti: Some(10.0),
+        ..TuneSettings::new(Path::new("plant.csv"))
+    };
+    // The largest gain passes this check (the data file is checked first and is missing).
+    let e = s
+        .check()
+        .map_err(|e| e.to_string())
+        .err()
+        .unwrap_or_default();
+    assert!(!e.contains("kc"), "{e}");
+}

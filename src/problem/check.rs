@@ -341,11 +341,20 @@ impl ProblemFile {
     /// `[controller]`: the PI law, its limits, bias (default `u0`) and anti-windup.
     fn check_controller(&self, c: &mut Checker, u0: f64, h: f64) -> PiConfig {
         let k = &self.controller;
-        c.positive(
+        if c.positive(
             "controller.kc",
             k.kc,
             "% per PV unit; the sign comes from `action`",
-        );
+        ) && k.kc > MAX_KC
+        {
+            c.push(
+                "controller.kc",
+                format!(
+                    "must be at most {MAX_KC:e} % per PV unit (a larger gain only slams the OP between its limits at every sample; rescale the PV's units if the gain is real), got {}",
+                    Exact(k.kc)
+                ),
+            );
+        }
         if let Some(ti) = k.ti {
             c.positive("controller.ti", ti, "integral time, time units");
         }

@@ -27,6 +27,13 @@ use crate::linear::Lti;
 /// Default stiction cutoff (% of span) below which the paper's logic switch applies no pulses.
 pub const DEFAULT_CUTOFF: f64 = 0.5;
 
+/// Largest controller gain `[controller] kc` accepted (% of span per PV unit). The
+/// gains of the bundled loops are 0.1-10; a PV scaled in small units can need more, but
+/// beyond 1e6 % per unit any error above 1e-4 units already slams the OP from one limit to
+/// the other at every sample, which no real loop runs on (a gain of 1e300 was accepted
+/// before, and simulated as such).
+pub const MAX_KC: f64 = 1e6;
+
 /// Unit of time used throughout one problem.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]

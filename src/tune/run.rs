@@ -81,11 +81,15 @@ impl TuneSettings {
         crate::output::check_dir(&self.out).map_err(|e| ValueError::new("out", e.to_string()))?;
         crate::optimize::check_budget(self.budget)?;
         if let Some(k) = self.kc
-            && !(k.is_finite() && k > 0.0)
+            && !(k.is_finite() && k > 0.0 && k <= crate::problem::MAX_KC)
         {
             return Err(ValueError::new(
                 "kc",
-                format!("must be a finite gain > 0, got {}", crate::fmt::Exact(k)),
+                format!(
+                    "must be a finite gain > 0 and at most {:e} % per PV unit, got {}",
+                    crate::problem::MAX_KC,
+                    crate::fmt::Exact(k)
+                ),
             ));
         }
         if let Some(t) = self.ti
