@@ -774,6 +774,18 @@ fn a_sticky_flow_window_without_enough_episodes_is_found_by_the_one_step_fit() {
     );
 }
 
+/// A stiction verdict found by the one-step eq 1 fit alone, whose text says `phrase`.
+fn assert_found_by_the_one_step_fit(
+    e: &knockopt::estimate::Estimate,
+    data: &LoopData,
+    phrase: &str,
+    ctx: &str,
+) {
+    assert_eq!(e.detected_by, ["model (one-step eq 1 fit)"], "{ctx}");
+    assert!(matches!(e.verdict, Verdict::Stiction { .. }), "{ctx}");
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), data, e);
+    assert!(text.contains(phrase), "{ctx}: {text}");
+}
 #[test]
 fn the_one_step_fit_on_block_means_finds_bands_the_window_as_it_is_does_not_support() {
     // Flow windows of the study at 1 and 2 % on which no other method finds a band and the
@@ -806,17 +818,9 @@ fn the_one_step_fit_on_block_means_finds_bands_the_window_as_it_is_does_not_supp
         assert!(f.aic_gain > undecimated.aic_gain + 20.0, "{f:?}");
         assert!(f.aic_gain >= knockopt::estimate::one_step::MARGIN);
         assert!((f.d - d).abs() <= 0.2 * d, "{d} {nx} {seed}: {f:?}");
-        assert_eq!(
-            e.detected_by,
-            ["model (one-step eq 1 fit)"],
-            "{d} {nx} {seed}"
-        );
-        assert!(matches!(e.verdict, Verdict::Stiction { .. }));
-        let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
-        assert!(
-            text.contains(&format!("on block means of {} samples", f.decimation)),
-            "{text}"
-        );
+        let ctx = format!("{d} {nx} {seed}");
+        let block_means = format!("on block means of {} samples", f.decimation);
+        assert_found_by_the_one_step_fit(&e, &data, &block_means, &ctx);
     }
     // The good flow valve under the same load and noise stays below the margin at every
     // decimation (no stiction finding).
@@ -1060,14 +1064,8 @@ fn eq_1_through_a_sampled_op_reads_the_band_that_eq_1_on_the_kept_op_reads_short
         assert!(f.supported && f.delta > 0.0, "{file} {seed}: {f:?}");
         assert!((f.d - d).abs() <= 0.2 * d, "{file} {seed}: {f:?}");
         assert!(f.interval.0 <= f.d && f.d <= f.interval.1, "{f:?}");
-        assert_eq!(
-            e.detected_by,
-            ["model (one-step eq 1 fit)"],
-            "{file} {seed}"
-        );
-        assert!(matches!(e.verdict, Verdict::Stiction { .. }));
-        let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &data, &e);
-        assert!(text.contains("through a sampled OP"), "{text}");
+        let ctx = format!("{file} {seed}");
+        assert_found_by_the_one_step_fit(&e, &data, "through a sampled OP", &ctx);
     }
     // Good valves of both loops at both noise levels: the sampled form is not supported.
     for (file, lt, q, sp) in [

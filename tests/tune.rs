@@ -386,11 +386,6 @@ fn a_gain_beyond_the_largest_accepted_is_refused_by_name() {
         ti: Some(10.0),
         ..TuneSettings::new(Path::new("plant.csv"))
     };
-    // The largest gain passes this check (the data file is checked first and is missing).
-    let e = s
-        .check()
-        .map_err(|e| e.to_string())
-        .err()
-        .unwrap_or_default();
-    assert!(!e.contains("kc"), "{e}");
+    // The largest gain passes (the check reads no data, so the file need not exist).
+    s.check().unwrap();
 }

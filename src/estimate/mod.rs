@@ -590,8 +590,7 @@ fn unmirrored_travel(op: &[f64], err: &[f64]) -> f64 {
         return 0.0;
     }
     let (op, err) = (&op[..n], &err[..n]);
-    let mo = op.iter().sum::<f64>() / n as f64;
-    let me = err.iter().sum::<f64>() / n as f64;
+    let (mo, me) = (oscillation::mean(op), oscillation::mean(err));
     let sxy: f64 = op.iter().zip(err).map(|(o, e)| (o - mo) * (e - me)).sum();
     let sxx: f64 = err.iter().map(|e| (e - me) * (e - me)).sum();
     let beta = if sxx > 0.0 { sxy / sxx } else { 0.0 };
