@@ -442,3 +442,115 @@ fn a_manifest_refuses_a_zero_gain_or_scale_and_accepts_a_zero_cost() {
         assert!(e.contains("is not a finite number >= 0"), "{e}");
     }
 }
+
+/// A sampling time below `MIN_SAMPLING_TIME` (1e-100) is refused, given or read from the
+/// time column: squared periods underflowed to 0, and `--ts 1e-300` made the irregular
+/// oscillation of a plant window read as perfectly regular (regularity 1e6) and changed
+/// its evidence. Within the accepted range the sampling time only scales the periods:
+/// the bundled level window gives the same verdict and band at ts = 1e-100, 0.5 (its own)
+/// and 1e100.
+#[test]
+fn a_sampling_time_too_small_to_square_is_refused_and_the_accepted_range_is_scale_free() {
+    let text = record(300, ",");
+    let e = refusal_under(
+        &text,
+        &LoadOptions {
+            ts: Some(1e-300),
+            ..LoadOptions::default()
+        },
+    );
+    assert!(
+        e.contains("ts, --ts") && e.contains("at least 1e-100") && e.contains("got 1e-300"),
+        "{e}"
+    );
+    let mut text = String::from("t,sp,pv,op\n");
+    for k in 0..300 {
+        let x = (k as f64 * 0.1).sin();
+        text += &format!("{:e},50,{},{}\n", k as f64 * 1e-300, 50.0 + x, 40.0 + x);
+    }
+    let e = refusal(&text);
+    assert!(
+        e.contains("step 1.0") && e.contains("e-300 is below 1e-100") && e.contains("underflow"),
+        "{e}"
+    );
+
+    use knockopt::estimate::shape::LoopType;
+    let plant =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/plant-data/level-pilot-plant.csv");
+    let at = |ts: f64| {
+        let o = LoadOptions {
+            ts: Some(ts),
+            ..LoadOptions::default()
+        };
+        let d = knockopt::estimate::data::load(&plant, &o).unwrap();
+        knockopt::estimate::estimate(&d, LoopType::Level, 0.5)
+    };
+    let own = at(0.5);
+    let band = own.d.expect("the bundled level window has a finding");
+    for ts in [1e-100, 1e100] {
+        let e = at(ts);
+        assert_eq!(e.verdict, own.verdict, "ts = {ts:e}");
+        assert_eq!(e.detected_by, own.detected_by, "ts = {ts:e}");
+        let b = e.d.unwrap();
+        assert!(
+            (b - band).abs() <= 1e-9 * band,
+            "ts = {ts:e}: band {b} against {band}"
+        );
+    }
+}
+
+/// `--from nan` and `--to nan` kept every sample without a word (a comparison with NaN is
+/// false); they are refused by name. Infinite bounds still mean "no bound".
+#[test]
+fn a_nan_time_bound_is_refused_by_name() {
+    let text = record(300, ",");
+    for (o, flag) in [
+        (
+            LoadOptions {
+                from: Some(f64::NAN),
+                ..LoadOptions::default()
+            },
+            "from (--from) is NaN",
+        ),
+        (
+            LoadOptions {
+                to: Some(f64::NAN),
+                ..LoadOptions::default()
+            },
+            "to (--to) is NaN",
+        ),
+    ] {
+        let e = refusal_under(&text, &o);
+        assert!(e.contains(flag), "{e}");
+    }
+    let o = LoadOptions {
+        from: Some(f64::NEG_INFINITY),
+        to: Some(f64::INFINITY),
+        ..LoadOptions::default()
+    };
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &o).unwrap();
+    assert_eq!(d.pv.len(), 300);
+}
+
+/// An OP factor that takes the OP beyond `MAX_MAGNITUDE` is refused as the cell would be
+/// (`--op-scale 1e300` printed an OP travel of 4.2e300 and a verdict).
+#[test]
+fn an_op_scale_taking_the_op_beyond_the_magnitude_limit_is_refused() {
+    let text = record(300, ",");
+    let o = LoadOptions {
+        op_scale: 1e99,
+        ..LoadOptions::default()
+    };
+    let e = refusal_under(&text, &o);
+    assert!(
+        e.contains("op_scale (--op-scale) 1e99") && e.contains("beyond 1e100"),
+        "{e}"
+    );
+    // 1e58 keeps the OP (about 40) within the limit.
+    let o = LoadOptions {
+        op_scale: 1e58,
+        ..LoadOptions::default()
+    };
+    let d = parse_lines(lines(&text), Path::new("x.csv"), &o).unwrap();
+    assert_eq!(d.op[0], 40.0 * 1e58);
+}

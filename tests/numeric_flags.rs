@@ -261,3 +261,81 @@ fn huge_and_tiny_values_are_echoed_readably() {
         "{out}"
     );
 }
+
+/// NaN and infinite limits and costs that some commands accepted without a word: a NaN
+/// memory limit is no limit (`simulate`, `sweep`), and `tune` took a NaN or negative cost
+/// when its window had no finding (the optimiser, which checks costs, never ran).
+#[test]
+fn nan_limits_and_costs_are_refused_by_every_command_that_takes_them() {
+    let d = tempfile::tempdir().unwrap();
+    let temp = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/problems/plant-data/temperature-loop.csv"
+    );
+    let cases: [(&[&str], &str); 7] = [
+        (
+            &["simulate", LEVEL, "--off", "--max-memory", "nan"],
+            "--max-memory: must be a finite number of MB > 0, got NaN",
+        ),
+        (
+            &["simulate", LEVEL, "--off", "--max-memory", "inf"],
+            "--max-memory: must be a finite number of MB > 0, got inf",
+        ),
+        (
+            &["sweep", LEVEL, "--max-memory", "nan", "--out", "o"],
+            "--max-memory: must be a finite number of MB > 0, got NaN",
+        ),
+        (
+            &[
+                "tune",
+                temp,
+                "--loop-type",
+                "temperature",
+                "--cost-per-1000-reversals",
+                "nan",
+            ],
+            "--cost-per-1000-reversals: must be a finite number >= 0, got NaN",
+        ),
+        (
+            &[
+                "tune",
+                temp,
+                "--loop-type",
+                "temperature",
+                "--variability-cost",
+                "-1",
+            ],
+            "--variability-cost: must be a finite number >= 0, got -1",
+        ),
+        (
+            &[
+                "tune",
+                temp,
+                "--loop-type",
+                "temperature",
+                "--reversal-budget",
+                "inf",
+            ],
+            "--reversal-budget: must be a finite number >= 0, got inf",
+        ),
+        (
+            &[
+                "estimate",
+                temp,
+                "--loop-type",
+                "temperature",
+                "--from",
+                "nan",
+            ],
+            "from (--from) is NaN",
+        ),
+    ];
+    for (args, needle) in cases {
+        let (code, e, took) = knockopt_in(d.path(), args);
+        assert_eq!(code, Some(1), "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: '{needle}' not in: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+        assert!(took < Duration::from_secs(10), "{args:?} took {took:?}");
+    }
+    assert!(!d.path().join("o").exists() && !d.path().join("tune-out").exists());
+}

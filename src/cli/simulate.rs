@@ -175,6 +175,7 @@ pub fn run(a: Args) -> Result<(), String> {
             } else {
                 0.0
             });
+    knockopt::output::check_memory_limit(a.max_memory).map_err(super::common::flag)?;
     knockopt::output::memory_guard(
         &format!(
             "a run of {} samples (timing.duration / timing.h){}",

@@ -76,7 +76,10 @@ pub fn run_cli(a: Args) -> Result<(), String> {
     let seeds = s.seeds(&cfg);
     // Counted, not built: a grid over the limit is refused before its settings take memory.
     let n_points =
-        knockopt::sweep::check_limits(&cfg, &g, &seeds, &s.limits).map_err(|e| e.to_string())?;
+        knockopt::sweep::check_limits(&cfg, &g, &seeds, &s.limits).map_err(|e| match e {
+            knockopt::error::SweepError::Value(v) => flag(v),
+            e => e.to_string(),
+        })?;
     let total = n_points.saturating_mul(seeds.len());
     knockopt::output::create_dir(&a.out).map_err(|e| e.to_string())?;
     let pb = progress_bar(total as u64, "rollouts");

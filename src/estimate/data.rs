@@ -10,6 +10,12 @@ use std::path::{Path, PathBuf};
 /// engineering units comes near it.
 pub const MAX_MAGNITUDE: f64 = 1e100;
 
+/// Smallest sampling time accepted (`ts`, or the time column's step): the methods square
+/// periods and lags in time units, and below about 1e-154 a square underflows to 0 (a
+/// step of 1e-300 made an irregular oscillation read as perfectly regular). The reciprocal
+/// of [`MAX_MAGNITUDE`]; no clock comes near it.
+pub const MIN_SAMPLING_TIME: f64 = 1e-100;
+
 /// What to do with empty or non-numeric cells in `pv`/`op`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub enum Missing {
@@ -212,6 +218,17 @@ where
             }
         }
     }
+    for (name, flag, v) in [("from", "--from", o.from), ("to", "--to", o.to)] {
+        if v.is_some_and(f64::is_nan) {
+            return Err(err(
+                path,
+                None,
+                format!(
+                    "{name} ({flag}) is NaN: it must be a time in the time column's units (or left out)"
+                ),
+            ));
+        }
+    }
     if let (Some(f), Some(t)) = (o.from, o.to)
         && f > t
     {
@@ -372,12 +389,12 @@ where
     // Sampling time and time checks.
     let ts = match o.ts {
         Some(ts) => {
-            if !ts.is_finite() || ts <= 0.0 || ts > MAX_MAGNITUDE {
+            if !ts.is_finite() || !(MIN_SAMPLING_TIME..=MAX_MAGNITUDE).contains(&ts) {
                 return Err(err(
                     path,
                     None,
                     format!(
-                        "the sampling time (ts, --ts) must be > 0 and at most {MAX_MAGNITUDE:e}, got {}",
+                        "the sampling time (ts, --ts) must be at least {MIN_SAMPLING_TIME:e} and at most {MAX_MAGNITUDE:e}, got {}",
                         Exact(ts)
                     ),
                 ));
@@ -431,6 +448,15 @@ where
                     None,
                     format!(
                         "the time column's step {med:e} is beyond {MAX_MAGNITUDE:e}: periods in its units would overflow (rescale the time column, or give the sampling time: ts, --ts)"
+                    ),
+                ));
+            }
+            if med < MIN_SAMPLING_TIME {
+                return Err(err(
+                    path,
+                    None,
+                    format!(
+                        "the time column's step {med:e} is below {MIN_SAMPLING_TIME:e}: squared periods in its units would underflow to 0 (rescale the time column, or give the sampling time: ts, --ts)"
                     ),
                 ));
             }
@@ -514,6 +540,16 @@ where
     }
     if o.op_scale != 1.0 {
         opv.iter_mut().for_each(|u| *u *= o.op_scale);
+        if let Some(x) = opv.iter().copied().find(|x| x.abs() > MAX_MAGNITUDE) {
+            return Err(err(
+                path,
+                None,
+                format!(
+                    "op_scale (--op-scale) {} takes an op value to {x:.4e}, beyond {MAX_MAGNITUDE:e} in magnitude (the methods square and sum the signals); 100 converts a 0-1 export to % of span",
+                    Exact(o.op_scale)
+                ),
+            ));
+        }
     }
     let n = pvv.len();
     if n < o.min_samples {

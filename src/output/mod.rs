@@ -94,7 +94,7 @@ pub fn finite(x: f64) -> Option<f64> {
 }
 
 /// Check a memory limit setting (`max_memory`, MB): finite and > 0.
-pub(crate) fn check_memory_limit(limit_mb: f64) -> Result<(), crate::error::ValueError> {
+pub fn check_memory_limit(limit_mb: f64) -> Result<(), crate::error::ValueError> {
     if limit_mb.is_finite() && limit_mb > 0.0 {
         Ok(())
     } else {

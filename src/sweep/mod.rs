@@ -551,6 +551,7 @@ pub fn check_limits(
     seeds: &[u64],
     limits: &Limits,
 ) -> Result<usize, SweepError> {
+    crate::output::check_memory_limit(limits.max_memory_mb)?;
     let n_points = usize::try_from(grid.count_valid()).unwrap_or(usize::MAX);
     let total = n_points.saturating_mul(seeds.len());
     if total > limits.max_rollouts {

@@ -39,7 +39,7 @@ pub struct TuneSettings {
     pub budget: usize,
     /// Noise seeds of the scenarios. Default `0, 1, 2`.
     pub seeds: Vec<u64>,
-    /// Costs of the cost-weighted pick (checked by the optimiser).
+    /// Costs of the cost-weighted pick (finite and `>= 0`; checked by [`TuneSettings::check`]).
     pub costs: Costs,
     /// Output directory. Default `tune-out`.
     pub out: PathBuf,
@@ -103,6 +103,14 @@ impl TuneSettings {
         if self.seeds.is_empty() {
             return Err(ValueError::new("seeds", "at least one seed is needed"));
         }
+        // Checked here, not only by the optimiser: a window without a finding runs no
+        // optimisation, and a bad cost must not pass there unnoticed.
+        crate::optimize::run::check_costs(&self.costs).map_err(|e| match e {
+            crate::error::OptimizeError::Option { field, message } => {
+                ValueError::new(field, message)
+            }
+            e => ValueError::new("costs", e.to_string()),
+        })?;
         Ok(())
     }
 }
