@@ -489,11 +489,6 @@ fn real(folder: &str) {
                 "methods overruled (no episode)".to_string()
             } else if e.sinusoidal {
                 "methods overruled (sinusoidal)".to_string()
-            } else if let Some(b) = e.overruled_band {
-                format!(
-                    "{b:.2} overruled ({:.2} x the OP travel the PV does not mirror)",
-                    b / e.unmirrored_op_travel
-                )
             } else {
                 e.detected_by.join(" + ")
             },

@@ -143,19 +143,6 @@ pub const LATTICE_TOLERANCE: f64 = 0.2;
 /// valve the error can be larger.
 pub const BAND_ERROR_FLOOR: f64 = 0.1;
 
-/// Largest band, in multiples of the OP's travel that the same-sample error does not
-/// mirror ([`Estimate::unmirrored_op_travel`]), that a finding may have on a loop that is
-/// not declared integrating (any but `level`); beyond it the finding is overruled
-/// ([`Estimate::overruled_band`]). Under eq 1 the ratio is about 1 or below: on the
-/// simulated studies (`cargo run --release --example estimate_accuracy` and `--
-/// stick-slip`) the flow, pressure and temperature findings read 0.09-1.02, and the
-/// findings on the real flow, pressure and `other` windows of ISDB and the dev set
-/// 0.29-1.40 (ISDB PAP5, sticky) but for PAP4's 3.54 (a dead zone under tight tuning,
-/// labelled stiction-free: its OP is the same-sample image of its PV, R² 0.97). Simulated
-/// sticky level loops read up to 4.4, which is why level loops are exempt. The rule was
-/// written after seeing PAP4; 2 lies between 1.40 and 3.54, with room above the former.
-pub const UNMIRRORED_BANDS: f64 = 2.0;
-
 /// Share of repeated samples above which a signal counts as frozen.
 pub const FROZEN_SHARE: f64 = 0.5;
 /// The OP's travel (2-98 % range) needed for a verdict without an oscillation, in
@@ -249,17 +236,6 @@ pub struct Estimate {
     /// stick-slip` (README): on simulated flow windows the methods' band read 0.14-0.88 of
     /// the true band where the slip-to-slip reading was within 3 %.
     pub band_from_slips: bool,
-    /// The OP's travel that the same-sample error does not mirror (% of span): the 2-98 %
-    /// range of the OP after its least-squares fit on the error (an offset and a gain).
-    /// On a self-regulating loop a stuck stem holds the PV and with it the controller's
-    /// proportional action, so the OP crosses the band between slips by this part alone
-    /// (the integral action's, chiefly): eq 1 needs it to span about the band.
-    pub unmirrored_op_travel: f64,
-    /// The band found and overruled because it exceeds [`UNMIRRORED_BANDS`] times
-    /// [`Estimate::unmirrored_op_travel`], on any loop but a level loop (an integrating
-    /// process moves its PV while the stem is stuck, and the proportional action carries
-    /// the OP across the band): None where nothing was overruled.
-    pub overruled_band: Option<f64>,
     /// The range of the band: the methods' smallest and largest band, the stick-slip
     /// episodes', or the one-step fit's likelihood interval, widened to at least
     /// [`BAND_ERROR_FLOOR`] of the band either side (None without a finding).
@@ -513,19 +489,6 @@ fn run(
             detected_by.push("model (one-step eq 1 fit)");
         }
     }
-    // A band the OP could not have crossed with the stem held: on a self-regulating loop
-    // a stuck stem holds the PV, so the controller's proportional action holds too, and
-    // only the OP's travel that the same-sample error does not mirror carries it across
-    // the band between slips.
-    let unmirrored_op_travel = unmirrored_travel(&data.op, &err);
-    let band_beyond_op = loop_type != LoopType::Level
-        && d.is_some_and(|b| b > UNMIRRORED_BANDS * unmirrored_op_travel);
-    let overruled_band = if band_beyond_op { d.take() } else { None };
-    if band_beyond_op {
-        interval = None;
-        detected_by.clear();
-        slip_lattice = None;
-    }
     // The range is at least BAND_ERROR_FLOOR of the band either side: the readings'
     // spread alone covered the true band in 54-68 % of the study's findings.
     if let Some(b) = d {
@@ -573,33 +536,10 @@ fn run(
         quick,
         unseen_slips,
         band_from_slips,
-        unmirrored_op_travel,
-        overruled_band,
         interval,
         repeated,
         op_travel,
     }
-}
-
-/// The 2-98 % range of what is left of `op` after its least-squares fit on `err` in the
-/// same sample (an offset and a gain): the OP's travel that the controller's proportional
-/// action on the error does not mirror ([`Estimate::unmirrored_op_travel`]).
-fn unmirrored_travel(op: &[f64], err: &[f64]) -> f64 {
-    let n = op.len().min(err.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let (op, err) = (&op[..n], &err[..n]);
-    let (mo, me) = (oscillation::mean(op), oscillation::mean(err));
-    let sxy: f64 = op.iter().zip(err).map(|(o, e)| (o - mo) * (e - me)).sum();
-    let sxx: f64 = err.iter().map(|e| (e - me) * (e - me)).sum();
-    let beta = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    let r: Vec<f64> = op
-        .iter()
-        .zip(err)
-        .map(|(o, e)| o - mo - beta * (e - me))
-        .collect();
-    stickslip::robust_range(&r)
 }
 
 impl Estimate {
@@ -663,33 +603,6 @@ mod tests {
         LoopData::from_trace(&tr, cfg.timing.h, true)
             .slice(n / 4, n)
             .every_nth(2)
-    }
-
-    /// The unmirrored travel is what the same-sample error leaves of the OP: nothing of an
-    /// OP that is an offset and a gain on the error, and a triangle wave added to it (a
-    /// period unrelated to the error's) for about its own 2-98 % range, 2 x 0.96.
-    #[test]
-    fn the_unmirrored_op_travel_is_the_op_less_its_fit_on_the_same_sample_error() {
-        let err: Vec<f64> = (0..2000).map(|k| 4.0 * (0.1 * k as f64).sin()).collect();
-        let image: Vec<f64> = err.iter().map(|e| 3.0 - 2.5 * e).collect();
-        assert!(unmirrored_travel(&image, &err) < 1e-9);
-        let triangle = |k: usize| {
-            let x = (k % 100) as f64 / 100.0;
-            if x < 0.5 {
-                4.0 * x - 1.0
-            } else {
-                3.0 - 4.0 * x
-            }
-        };
-        let op: Vec<f64> = image
-            .iter()
-            .enumerate()
-            .map(|(k, o)| o + triangle(k))
-            .collect();
-        let got = unmirrored_travel(&op, &err);
-        assert!((got - 1.92).abs() < 0.1, "{got}");
-        // Too short to fit: no travel.
-        assert_eq!(unmirrored_travel(&[1.0], &[2.0]), 0.0);
     }
 
     /// The skipped extended stage is moot: on long good-valve windows (seed 214 is one on

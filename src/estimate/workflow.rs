@@ -490,15 +490,6 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         100.0 * e.repeated.0,
         100.0 * e.repeated.1
     );
-    if let Some(b) = e.overruled_band {
-        let _ = writeln!(
-            s,
-            "the band {} is overruled: it exceeds {} times the OP's travel that the same-sample error does not mirror ({}); on a self-regulating loop a stuck stem holds the PV, and the controller's proportional action with it, so eq 1 needs that travel to span about the band (an integrating loop is exempt: declare it `level`)",
-            fmt_num(b),
-            super::UNMIRRORED_BANDS,
-            fmt_num(e.unmirrored_op_travel)
-        );
-    }
     if e.no_slip_overrule {
         let _ = writeln!(
             s,
