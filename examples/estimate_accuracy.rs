@@ -242,6 +242,19 @@ const STUDY_CASES: [(&str, LoopType, usize, f64); 2] = [
     ("level-d4.toml", LoopType::Level, 4, 2.0),
 ];
 
+/// The flow loop's PI tunings of `-- stick-slip --tunings` (`kc`, `ti` in s): the study's
+/// own (0.1, 0.01: loop gain 0.04, the integral action carries the OP), then ever more
+/// proportional ones up to P-only (`ti` 1e6 s), under which a load moves the PV while the
+/// stem is stuck and the proportional action carries the OP across the band.
+const TUNINGS: [(f64, f64); 6] = [
+    (0.1, 0.01),
+    (1.0, 0.05),
+    (5.0, 0.5),
+    (5.0, 5.0),
+    (5.0, 50.0),
+    (5.0, 1e6),
+];
+
 /// Issue 17's simulated study: windows of 750 samples (every `q`-th sample of the
 /// simulation, as a historian keeps them) of a flow-like loop (`first-order.toml`, q = 2)
 /// and the level pilot plant (`level-d4.toml`, q = 4) with a drifting load (AR(1) at the
@@ -279,12 +292,50 @@ fn stick_slip_study() {
         0..6u64
     };
     println!("noise seeds 100 + {seeds:?}");
+    // `--tunings`: the flow loop alone under the PI tunings of TUNINGS (written to a
+    // scratch directory), so that a rule chosen on the study's loops is seen under others.
+    let dir = tempfile::tempdir().expect("a scratch directory");
+    let cases: Vec<(String, String, LoopType, usize, f64)> =
+        if std::env::args().any(|a| a == "--tunings") {
+            let base = std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/first-order.toml"),
+            )
+            .expect("the bundled flow loop");
+            TUNINGS
+                .iter()
+                .map(|&(kc, ti)| {
+                    let text = base
+                        .replace("kc = 0.1\n", &format!("kc = {kc:?}\n"))
+                        .replace("ti = 0.01\n", &format!("ti = {ti:?}\n"));
+                    assert!(
+                        text.contains(&format!("kc = {kc:?}\n"))
+                            && text.contains(&format!("ti = {ti:?}\n")),
+                        "first-order.toml's controller lines changed"
+                    );
+                    let f = dir.path().join(format!("first-order-kc{kc}-ti{ti}.toml"));
+                    std::fs::write(&f, text).expect("a scratch problem file");
+                    (
+                        f.to_string_lossy().into_owned(),
+                        format!("first-order.toml, kc {kc}, ti {ti}"),
+                        LoopType::Flow,
+                        2,
+                        0.4,
+                    )
+                })
+                .collect()
+        } else {
+            STUDY_CASES
+                .iter()
+                .map(|&(f, lt, q, sp)| (f.to_string(), f.to_string(), lt, q, sp))
+                .collect()
+        };
     println!(
         "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
-    for (file, lt, q, sp_step) in STUDY_CASES {
+    for (file, label, lt, q, sp_step) in &cases {
+        let (file, lt, q, sp_step) = (file.as_str(), *lt, *q, *sp_step);
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
             for nx in [1.0, 3.0] {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
@@ -348,7 +399,7 @@ fn stick_slip_study() {
                     )
                 };
                 println!(
-                    "| {file} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} | {rebuilt} |",
+                    "| {label} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} | {rebuilt} |",
                     if d > 0.0 { ok.to_string() } else { "-".into() },
                     ratios.join(" ")
                 );
