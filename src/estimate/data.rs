@@ -49,18 +49,20 @@ pub enum DuplicateTimes {
 pub struct LoadOptions {
     /// Column names of time, set point, PV and OP.
     pub columns: [String; 4],
-    /// Sampling time (overrides the time column, which is then not needed).
+    /// Sampling time (overrides the time column, which is then not needed); within
+    /// [`MIN_SAMPLING_TIME`]..=[`MAX_MAGNITUDE`], as the time column's step must be.
     pub ts: Option<f64>,
-    /// Keep samples with `t >= from`.
+    /// Keep samples with `t >= from` (not NaN; `-inf` keeps all).
     pub from: Option<f64>,
-    /// Keep samples with `t <= to`.
+    /// Keep samples with `t <= to` (not NaN; `inf` keeps all).
     pub to: Option<f64>,
     /// Missing-cell policy.
     pub missing: Missing,
     /// Fewest samples accepted.
     pub min_samples: usize,
     /// Factor applied to the OP column after reading (1 for OP in % of span, 100 for an
-    /// export in 0-1). Must be finite and > 0.
+    /// export in 0-1). Must be finite and > 0, and keep every OP value within
+    /// [`MAX_MAGNITUDE`].
     pub op_scale: f64,
     /// Rows repeating the previous row's time stamp.
     pub duplicate_times: DuplicateTimes,
