@@ -292,50 +292,37 @@ fn stick_slip_study() {
         0..6u64
     };
     println!("noise seeds 100 + {seeds:?}");
-    // `--tunings`: the flow loop alone under the PI tunings of TUNINGS (written to a
-    // scratch directory), so that a rule chosen on the study's loops is seen under others.
-    let dir = tempfile::tempdir().expect("a scratch directory");
-    let cases: Vec<(String, String, LoopType, usize, f64)> =
-        if std::env::args().any(|a| a == "--tunings") {
-            let base = std::fs::read_to_string(
-                Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/first-order.toml"),
-            )
-            .expect("the bundled flow loop");
-            TUNINGS
-                .iter()
-                .map(|&(kc, ti)| {
-                    let text = base
-                        .replace("kc = 0.1\n", &format!("kc = {kc:?}\n"))
-                        .replace("ti = 0.01\n", &format!("ti = {ti:?}\n"));
-                    assert!(
-                        text.contains(&format!("kc = {kc:?}\n"))
-                            && text.contains(&format!("ti = {ti:?}\n")),
-                        "first-order.toml's controller lines changed"
-                    );
-                    let f = dir.path().join(format!("first-order-kc{kc}-ti{ti}.toml"));
-                    std::fs::write(&f, text).expect("a scratch problem file");
-                    (
-                        f.to_string_lossy().into_owned(),
-                        format!("first-order.toml, kc {kc}, ti {ti}"),
-                        LoopType::Flow,
-                        2,
-                        0.4,
-                    )
-                })
-                .collect()
-        } else {
-            STUDY_CASES
-                .iter()
-                .map(|&(f, lt, q, sp)| (f.to_string(), f.to_string(), lt, q, sp))
-                .collect()
-        };
+    // `--tunings`: the flow loop alone under the PI tunings of TUNINGS, so that a rule
+    // chosen on the study's loops is seen under others.
+    let tunings = std::env::args().any(|a| a == "--tunings");
+    let cases: Vec<_> = if tunings {
+        TUNINGS
+            .iter()
+            .map(|&(kc, ti)| {
+                let label = format!("first-order.toml, kc {kc}, ti {ti}");
+                (
+                    "first-order.toml",
+                    label,
+                    LoopType::Flow,
+                    2,
+                    0.4,
+                    Some((kc, ti)),
+                )
+            })
+            .collect()
+    } else {
+        STUDY_CASES
+            .iter()
+            .map(|&(f, lt, q, sp)| (f, f.to_string(), lt, q, sp, None))
+            .collect()
+    };
     println!(
         "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
-    for (file, label, lt, q, sp_step) in &cases {
-        let (file, lt, q, sp_step) = (file.as_str(), *lt, *q, *sp_step);
+    for (file, label, lt, q, sp_step, pi) in &cases {
+        let (file, lt, q, sp_step, pi) = (*file, *lt, *q, *sp_step, *pi);
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
             for nx in [1.0, 3.0] {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
@@ -343,7 +330,13 @@ fn stick_slip_study() {
                 let mut rebuilt = Vec::new();
                 for seed in seeds.clone() {
                     let study_window::StudyWindow { data, stem: kept } =
-                        study_window::study_window(file, q, sp_step, d, seed, 750, nx);
+                        study_window::study_window_edited(file, q, sp_step, seed, 750, nx, |p| {
+                            p.valve = RawValve::OneParameter { d };
+                            if let Some((kc, ti)) = pi {
+                                p.controller.kc = kc;
+                                p.controller.ti = Some(ti);
+                            }
+                        });
                     if d > 0.0 {
                         // eq 1 on the kept OP from the simulated stem's first kept value.
                         let mut x = kept[0];

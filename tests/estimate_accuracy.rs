@@ -89,24 +89,25 @@ fn known_bands_are_recovered_within_15_percent_on_first_order_foptd_and_level() 
 /// control").
 #[test]
 fn proportional_dominated_sticky_loops_under_a_drifting_load_keep_their_finding() {
-    let dir = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("problems/first-order.toml"),
-    )
-    .unwrap();
-    for ti in ["5.0", "1e6"] {
-        let text = base
-            .replace("kc = 0.1\n", "kc = 5.0\n")
-            .replace("ti = 0.01\n", &format!("ti = {ti}\n"));
-        assert!(text.contains("kc = 5.0") && text.contains(&format!("ti = {ti}")));
-        let file = dir.path().join(format!("ti-{ti}.toml"));
-        std::fs::write(&file, text).unwrap();
-        let file = file.to_str().unwrap();
+    for ti in [5.0, 1e6] {
         for d in [0.0, 2.0, 4.0] {
             let mut right = 0;
             let mut found = Vec::new();
             for seed in 0..6 {
-                let w = study_window::study_window(file, 2, 0.4, d, seed, 750, 1.0).data;
+                let w = study_window::study_window_edited(
+                    "first-order.toml",
+                    2,
+                    0.4,
+                    seed,
+                    750,
+                    1.0,
+                    |p| {
+                        p.valve = RawValve::OneParameter { d };
+                        p.controller.kc = 5.0;
+                        p.controller.ti = Some(ti);
+                    },
+                )
+                .data;
                 let e = estimate(&w, LoopType::Flow, 0.5);
                 if d == 0.0 {
                     assert!(

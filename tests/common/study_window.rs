@@ -57,6 +57,21 @@ pub fn study_window_valve(
     samples: usize,
     nx: f64,
 ) -> StudyWindow {
+    study_window_edited(file, q, sp_step, seed, samples, nx, |raw| raw.valve = valve)
+}
+
+/// [`study_window`] with the bundled problem edited by `edit` (its valve, its controller)
+/// before the study's load, noise and set-point step are set; the valve is the file's
+/// unless `edit` sets it.
+pub fn study_window_edited(
+    file: &str,
+    q: usize,
+    sp_step: f64,
+    seed: u64,
+    samples: usize,
+    nx: f64,
+    edit: impl FnOnce(&mut ProblemFile),
+) -> StudyWindow {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("problems")
         .join(file);
@@ -66,7 +81,7 @@ pub fn study_window_valve(
     raw.timing.duration = (samples * q * 4 / 3) as f64 * h;
     raw.timing.knocker_on = raw.timing.duration - 10.0 * h;
     raw.timing.settle = 0.0;
-    raw.valve = valve;
+    edit(&mut raw);
     let noise = raw.noise.clone().unwrap_or_default();
     raw.noise = Some(RawNoise {
         std: noise.std * nx,
