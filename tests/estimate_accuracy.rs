@@ -131,6 +131,91 @@ fn proportional_dominated_sticky_loops_under_a_drifting_load_keep_their_finding(
     }
 }
 
+/// The flow study window retuned to `kc` 5 with integral time `ti`: band `d`, noise x
+/// `nx`, seed `seed` (as `estimate_accuracy -- stick-slip --tunings`).
+fn retuned_window(kc: f64, ti: f64, d: f64, nx: f64, seed: u64) -> study_window::StudyWindow {
+    study_window::study_window_edited("first-order.toml", 2, 0.4, seed, 750, nx, |p| {
+        p.valve = RawValve::OneParameter { d };
+        p.controller.kc = kc;
+        p.controller.ti = Some(ti);
+    })
+}
+
+/// Good valves of the flow loop under proportional-dominated tunings at noise x 3 whose
+/// eq 1 fit found a band with a stem that slips once in the window (a held stem and one
+/// step fit the noisy PV better than a linear valve): flagged as stiction before
+/// `MIN_MODEL_SLIPS`, now insufficient evidence with the reason.
+#[test]
+fn a_valve_model_whose_own_stem_barely_slips_is_no_stiction_finding() {
+    for ti in [50.0, 1e6] {
+        let w = retuned_window(5.0, ti, 0.0, 3.0, 11);
+        let e = estimate(&w.data, LoopType::Flow, 0.5);
+        assert!(
+            !e.stiction(),
+            "ti = {ti}: {:?} by {:?}",
+            e.verdict,
+            e.detected_by
+        );
+        let held = e.held_stem.expect("the eq 1 finding set aside");
+        assert_eq!(held.model, "eq 1");
+        assert!(held.slips < knockopt::estimate::MIN_MODEL_SLIPS, "{held:?}");
+        assert_eq!(
+            e.verdict,
+            Verdict::InsufficientEvidence {
+                reason: knockopt::estimate::Insufficient::HeldStem
+            }
+        );
+        // The eq 1 fit itself still says stiction: the rule, not the fit, decides.
+        assert!(e.model.as_ref().is_some_and(|m| m.stiction));
+    }
+}
+
+/// A no-stiction verdict states its reach, half the OP's travel: every eq 1 stem of a band
+/// below it moves in the window, from any start within the band around the first OP (so a
+/// sticky valve of such a band shows itself), while a valve of the study's 8 % band whose
+/// stem never moves in the window (the flow loop at `kc` 2, `ti` 50 s) gets a reach below
+/// its band, so its "no stiction" does not claim to rule that band out.
+#[test]
+fn a_no_stiction_verdict_rules_out_only_bands_below_half_the_op_travel() {
+    let mut held_throughout = 0;
+    for seed in 0..6 {
+        for (d, nx) in [(0.0, 1.0), (8.0, 1.0)] {
+            let w = retuned_window(2.0, 50.0, d, nx, seed);
+            let e = estimate(&w.data, LoopType::Flow, 0.5);
+            if e.verdict != Verdict::NoStiction {
+                assert!(e.ruled_out_below.is_none());
+                continue;
+            }
+            let reach = e
+                .ruled_out_below
+                .expect("a no-stiction verdict has a reach");
+            assert!(
+                (reach - 0.5 * e.op_travel).abs() <= 1e-12,
+                "{reach} {}",
+                e.op_travel
+            );
+            let b = 0.99 * reach;
+            let u0 = w.data.op[0];
+            for k in 0..=20 {
+                let x0 = u0 - b + 2.0 * b * k as f64 / 20.0;
+                let stem = hammerstein::StemModel::eq1(b, x0).stem(&w.data.op);
+                assert!(
+                    stem.windows(2).any(|p| p[0] != p[1]),
+                    "seed {seed}, d = {d}: a band of {b} from {x0} holds the stem throughout"
+                );
+            }
+            if d > 0.0 && w.stem.windows(2).all(|p| p[0] == p[1]) {
+                held_throughout += 1;
+                assert!(reach < d, "seed {seed}: reach {reach} against the band {d}");
+            }
+        }
+    }
+    assert!(
+        held_throughout >= 4,
+        "{held_throughout} windows held throughout"
+    );
+}
+
 /// The asymmetric (eq 4) and Kano fits on simulated data, at the library level: with
 /// asymmetric bands the limit cycle is irregular (up-jumps of `d_up`, one or two down-jumps
 /// of `d_down`), so `estimate` itself stops at the oscillation gate for these records.

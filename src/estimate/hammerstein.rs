@@ -26,6 +26,14 @@ pub(crate) fn stem_from(op: &[f64], d: f64, x0: f64) -> Vec<f64> {
         .collect()
 }
 
+/// Slips of a stem: the moves that follow a hold (a stem that slides from its first sample
+/// before it first holds has made no slip yet).
+pub fn slips(stem: &[f64]) -> usize {
+    stem.windows(3)
+        .filter(|w| w[1] == w[0] && w[2] != w[1])
+        .count()
+}
+
 pub use super::ident::arx::*;
 
 /// Result of the model-based grid search.
@@ -574,4 +582,32 @@ pub fn sharp_scan(fd: &FitData, m: &ModelResult) -> Option<SharpBand> {
         median,
         sharp: scan_mse <= SHARP_RATIO * median,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slips_count_the_moves_that_follow_a_hold() {
+        // Slides from the start, holds, moves twice (one slip), holds, moves: two slips.
+        assert_eq!(slips(&[0.0, 1.0, 1.0, 1.0, 2.0, 3.0, 3.0, 4.0]), 2);
+        // Sliding from the first sample without ever holding is no slip.
+        assert_eq!(slips(&[0.0, 1.0, 2.0, 3.0]), 0);
+        // Held throughout.
+        assert_eq!(slips(&[5.0; 10]), 0);
+        assert_eq!(slips(&[]), 0);
+        assert_eq!(slips(&[1.0, 1.0]), 0);
+        // Eq 1 on a ramp of unit steps up to 20 and back down, band 3, from 0: the stem
+        // jumps to the OP once it is more than 3 away and sticks again, so it slips at the
+        // OP values 4, 8, 12, 16, 20 on the way up and 16, 12, 8, 4 on the way down.
+        let op: Vec<f64> = (0..40)
+            .map(|i| if i < 20 { i as f64 } else { 40.0 - i as f64 })
+            .collect();
+        assert_eq!(slips(&stem_from(&op, 3.0, 0.0)), 9);
+        // A band of 15: one slip up (at 16), none on the way down to 1 (within 15 of 16).
+        assert_eq!(slips(&stem_from(&op, 15.0, 0.0)), 1);
+        // A band wider than the whole travel holds the stem throughout.
+        assert_eq!(slips(&stem_from(&op, 30.0, 0.0)), 0);
+    }
 }

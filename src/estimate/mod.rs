@@ -73,6 +73,11 @@ pub enum Insufficient {
     /// oscillation alone does not tell a sticky valve from a PI controller on an integrating
     /// process ([`Estimate::unseen_slips`]).
     UnseenSlips,
+    /// A valve model found stiction, but its own stem slips fewer than
+    /// [`MIN_MODEL_SLIPS`] times in the window ([`Estimate::held_stem`]): a stem held
+    /// through the window explains a noisy PV as well with a good valve, and nothing else
+    /// finds a band.
+    HeldStem,
 }
 
 impl Insufficient {
@@ -93,6 +98,9 @@ impl Insufficient {
             }
             Insufficient::NoOscillation => {
                 "no regular oscillation, and on a slow loop the absence of stick-slip episodes proves nothing"
+            }
+            Insufficient::HeldStem => {
+                "a valve model finds stiction, but its stem holds through nearly the whole window (fewer than two slips), which a good valve under a noisy PV fits as well"
             }
             Insufficient::UnseenSlips => {
                 "the oscillation looks sticky but is irregular, and on a level loop whose PV slope is too noisy to show a slip that shape alone does not tell stiction from PI control of an integrating process"
@@ -230,6 +238,18 @@ pub struct Estimate {
     /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
     /// removes most false findings on stiction-free simulated level windows.
     pub unseen_slips: bool,
+    /// A valve model's stiction finding (eq 1's, a supported eq 4 or Kano fit's, or the
+    /// supported one-step eq 1 fit's) was
+    /// set aside because the model's own stem, simulated from the OP at the fitted band
+    /// and initial state, slips fewer than [`MIN_MODEL_SLIPS`] times in the window (the
+    /// first such model, with its slips); where nothing else finds a band the verdict is
+    /// [`Insufficient::HeldStem`].
+    pub held_stem: Option<HeldStem>,
+    /// For a no-stiction verdict, the reach of the evidence: half the OP's travel
+    /// ([`Estimate::op_travel`], % of span). A band narrower than that makes the stem move
+    /// somewhere in the window; a wider one could have held it still throughout, so the
+    /// verdict does not rule such a band out (None for other verdicts).
+    pub ruled_out_below: Option<f64>,
     /// The methods found stiction and the stick-slip episodes read the band from slip to
     /// slip ([`stickslip::StickSlip::reads_band`]): the band and its range are the
     /// episodes'. Measured with `cargo run --release --example estimate_accuracy --
@@ -244,6 +264,24 @@ pub struct Estimate {
     pub repeated: (f64, f64),
     /// The OP's 2-98 % range (% of span).
     pub op_travel: f64,
+}
+
+/// Fewest slips of a valve model's own stem ([`hammerstein::slips`], simulated from the
+/// OP at the fitted band and initial state) for its stiction finding to stand. A stem
+/// that holds through the window but for one step fits a noisy PV better than a linear
+/// valve whether or not the valve sticks: on the stick-slip study's flow loop under six PI
+/// tunings (`cargo run --release --example estimate_accuracy -- stick-slip --tunings
+/// --fresh`, README) such fits were behind every good valve flagged.
+pub const MIN_MODEL_SLIPS: usize = 2;
+
+/// A valve model's finding set aside for a stem that barely slips
+/// ([`Estimate::held_stem`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct HeldStem {
+    /// The model: `"eq 1"`, `"eq 4"`, `"Kano"` or `"one-step eq 1"`.
+    pub model: &'static str,
+    /// Slips of its stem in the window.
+    pub slips: usize,
 }
 
 /// Share of the PV variance a sharp eq 1 fit must explain to stand against the sinusoidal
@@ -375,14 +413,31 @@ fn run(
         (Some(m), Some(fd)) if extended => valve_fit::fit(fd, m),
         _ => None,
     };
+    // A model finding needs its own stem to stick and slip: a fitted stem that slips fewer
+    // than MIN_MODEL_SLIPS times holds through nearly the whole window, and a held stem
+    // with one step simulates a noisy PV better than a linear valve does, sticky or not.
+    let slips = |sm: hammerstein::StemModel| hammerstein::slips(&sm.stem(&data.op));
+    let mut held_stem = None;
+    let eq1_finding = model.as_ref().filter(|m| m.stiction).map(|m| {
+        let n = slips(hammerstein::StemModel::eq1(m.d, m.x0));
+        if n < MIN_MODEL_SLIPS {
+            held_stem = Some(("eq 1", n));
+        }
+        (m.d, n >= MIN_MODEL_SLIPS)
+    });
     let supported_fit = valve_fits
         .as_ref()
-        .and_then(|f| f.iter().find(|x| x.supported));
-    if let Some(m) = &model
-        && m.stiction
-    {
+        .and_then(|f| f.iter().find(|x| x.supported))
+        .filter(|f| {
+            let n = slips(f.stem_model());
+            if n < MIN_MODEL_SLIPS && held_stem.is_none() {
+                held_stem = Some((f.family.label(), n));
+            }
+            n >= MIN_MODEL_SLIPS
+        });
+    if let Some((d, true)) = eq1_finding {
         detected_by.push("model");
-        ds.push(m.d);
+        ds.push(d);
     } else if let Some(f) = supported_fit {
         detected_by.push(match f.family {
             valve_fit::ValveFamily::Asymmetric => "model (eq 4 fit)",
@@ -466,8 +521,18 @@ fn run(
         .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
         .flatten();
     let mut slip_lattice = None;
+    let one_step_held = one_step.as_ref().filter(|f| f.supported).map(|f| {
+        let n = slips(f.stem_model());
+        (n < MIN_MODEL_SLIPS).then_some(("one-step eq 1", n))
+    });
+    if let Some(Some(h)) = one_step_held
+        && held_stem.is_none()
+    {
+        held_stem = Some(h);
+    }
     if let Some(f) = &one_step
         && f.supported
+        && one_step_held == Some(None)
     {
         let on_lattice = d.is_some_and(|b| (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE);
         // Missed slips: the episodes at a whole multiple (2 or more) of the fit's band,
@@ -502,6 +567,7 @@ fn run(
     let verdict = match d {
         _ if frozen => insufficient(Insufficient::Frozen),
         None if unseen_slips => insufficient(Insufficient::UnseenSlips),
+        None if held_stem.is_some() && !slips_rule_out => insufficient(Insufficient::HeldStem),
         Some(d) if d < cutoff => Verdict::StictionBelowCutoff { d },
         Some(d) => Verdict::Stiction { d },
         None if oscillating && op_moved => Verdict::NoStiction,
@@ -511,6 +577,7 @@ fn run(
         None if shows_stem => insufficient(Insufficient::Noisy),
         None => insufficient(Insufficient::NoOscillation),
     };
+    let ruled_out_below = (verdict == Verdict::NoStiction).then_some(0.5 * op_travel);
     Estimate {
         verdict,
         d,
@@ -535,6 +602,8 @@ fn run(
         extended_skipped,
         quick,
         unseen_slips,
+        held_stem: held_stem.map(|(model, slips)| HeldStem { model, slips }),
+        ruled_out_below,
         band_from_slips,
         interval,
         repeated,

@@ -143,6 +143,22 @@ pub struct OneStepFit {
     pub delta: f64,
 }
 
+impl OneStepFit {
+    /// The fitted valve as a stem model: eq 1 from `x0`, or eq 1 through a sampled OP
+    /// where the fit's shortfall `delta` is positive.
+    pub fn stem_model(&self) -> StemModel {
+        if self.delta > 0.0 {
+            StemModel::Sampled {
+                d: self.d,
+                delta: self.delta,
+                x0: self.x0,
+            }
+        } else {
+            StemModel::eq1(self.d, self.x0)
+        }
+    }
+}
+
 /// The one-step eq 1 fit of the window `op`, `pv` (same length) at the [`DECIMATIONS`]
 /// that leave at least [`MIN_BLOCKS`] block means, in order: the first supported fit, or,
 /// where none is, the fit of largest AIC gain (the least decimation of equal gains).

@@ -52,6 +52,16 @@ pub enum ValveFamily {
     Kano,
 }
 
+impl ValveFamily {
+    /// The model's name in reports: `"eq 4"` or `"Kano"`.
+    pub fn label(self) -> &'static str {
+        match self {
+            ValveFamily::Asymmetric => "eq 4",
+            ValveFamily::Kano => "Kano",
+        }
+    }
+}
+
 /// One fitted two-parameter valve model.
 #[derive(Debug, Clone, Serialize)]
 pub struct ValveFit {
@@ -80,6 +90,23 @@ impl ValveFit {
         match self.family {
             ValveFamily::Asymmetric => 0.5 * (self.params.0 + self.params.1),
             ValveFamily::Kano => self.params.0,
+        }
+    }
+
+    /// The fitted valve as a stem model, from its fitted initial state.
+    pub fn stem_model(&self) -> StemModel {
+        match (self.family, self.kano_start) {
+            (ValveFamily::Kano, Some((us, dir))) => StemModel::Kano {
+                s: self.params.0,
+                j: self.params.1,
+                us,
+                dir,
+            },
+            _ => StemModel::Bands {
+                up: self.params.0,
+                down: self.params.1,
+                x0: self.x0,
+            },
         }
     }
 

@@ -507,6 +507,16 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             super::stickslip::RESOLVE_SIGMAS
         );
     }
+    if let Some(h) = &e.held_stem {
+        let _ = writeln!(
+            s,
+            "the {} fit's stiction finding is set aside: its stem slips {} time{} in the window, and a finding needs {} (a stem held through the window fits a noisy PV with a good valve too)",
+            h.model,
+            h.slips,
+            if h.slips == 1 { "" } else { "s" },
+            super::MIN_MODEL_SLIPS
+        );
+    }
     if e.band_from_slips {
         let _ = writeln!(
             s,
@@ -524,7 +534,10 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             "insufficient evidence: {}; no compensation",
             reason.describe()
         ),
-        Verdict::NoStiction => "no stiction detected: no compensation".to_string(),
+        Verdict::NoStiction => format!(
+            "no stiction detected: no compensation; a band above {} % of span (half the OP's travel) could have held the stem through the whole window and is not ruled out",
+            fmt_num(e.ruled_out_below.unwrap_or(f64::NAN))
+        ),
         Verdict::StictionBelowCutoff { d } => format!(
             "stiction, d = {}{interval} below the cutoff {}: no compensation",
             fmt_num(*d),

@@ -199,9 +199,10 @@ fn band_to_compensate(est: &Estimate) -> Result<f64, NoTune> {
             "stiction band {d:.3}% is below the cutoff {}%: no compensation (the paper's logic switch)",
             est.cutoff
         ))),
-        Verdict::NoStiction => Err(NoTune::NoCompensation(
-            "no stiction detected: no compensation recommended".into(),
-        )),
+        Verdict::NoStiction => Err(NoTune::NoCompensation(format!(
+            "no stiction detected: no compensation recommended (a band above {:.3}% of span, half the OP's travel, could have held the stem through the whole window and is not ruled out)",
+            est.ruled_out_below.unwrap_or(f64::NAN)
+        ))),
         Verdict::InsufficientEvidence { reason } => Err(NoTune::NoCompensation(format!(
             "insufficient evidence in the data ({}): no stiction verdict, no compensation",
             reason.describe()
