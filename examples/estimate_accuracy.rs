@@ -329,14 +329,10 @@ fn stick_slip_study() {
                 let mut ratios = Vec::new();
                 let mut rebuilt = Vec::new();
                 for seed in seeds.clone() {
-                    let study_window::StudyWindow { data, stem: kept } =
-                        study_window::study_window_edited(file, q, sp_step, seed, 750, nx, |p| {
-                            p.valve = RawValve::OneParameter { d };
-                            if let Some((kc, ti)) = pi {
-                                p.controller.kc = kc;
-                                p.controller.ti = Some(ti);
-                            }
-                        });
+                    let study_window::StudyWindow { data, stem: kept } = match pi {
+                        Some((kc, ti)) => study_window::flow_window_retuned(kc, ti, d, seed, nx),
+                        None => study_window::study_window(file, q, sp_step, d, seed, 750, nx),
+                    };
                     if d > 0.0 {
                         // eq 1 on the kept OP from the simulated stem's first kept value.
                         let mut x = kept[0];

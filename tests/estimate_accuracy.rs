@@ -94,20 +94,7 @@ fn proportional_dominated_sticky_loops_under_a_drifting_load_keep_their_finding(
             let mut right = 0;
             let mut found = Vec::new();
             for seed in 0..6 {
-                let w = study_window::study_window_edited(
-                    "first-order.toml",
-                    2,
-                    0.4,
-                    seed,
-                    750,
-                    1.0,
-                    |p| {
-                        p.valve = RawValve::OneParameter { d };
-                        p.controller.kc = 5.0;
-                        p.controller.ti = Some(ti);
-                    },
-                )
-                .data;
+                let w = study_window::flow_window_retuned(5.0, ti, d, seed, 1.0).data;
                 let e = estimate(&w, LoopType::Flow, 0.5);
                 if d == 0.0 {
                     assert!(
@@ -131,16 +118,6 @@ fn proportional_dominated_sticky_loops_under_a_drifting_load_keep_their_finding(
     }
 }
 
-/// The flow study window retuned to `kc` 5 with integral time `ti`: band `d`, noise x
-/// `nx`, seed `seed` (as `estimate_accuracy -- stick-slip --tunings`).
-fn retuned_window(kc: f64, ti: f64, d: f64, nx: f64, seed: u64) -> study_window::StudyWindow {
-    study_window::study_window_edited("first-order.toml", 2, 0.4, seed, 750, nx, |p| {
-        p.valve = RawValve::OneParameter { d };
-        p.controller.kc = kc;
-        p.controller.ti = Some(ti);
-    })
-}
-
 /// Good valves of the flow loop under proportional-dominated tunings at noise x 3 whose
 /// eq 1 fit found a band with a stem that slips once in the window (a held stem and one
 /// step fit the noisy PV better than a linear valve): flagged as stiction before
@@ -148,7 +125,7 @@ fn retuned_window(kc: f64, ti: f64, d: f64, nx: f64, seed: u64) -> study_window:
 #[test]
 fn a_valve_model_whose_own_stem_barely_slips_is_no_stiction_finding() {
     for ti in [50.0, 1e6] {
-        let w = retuned_window(5.0, ti, 0.0, 3.0, 11);
+        let w = study_window::flow_window_retuned(5.0, ti, 0.0, 11, 3.0);
         let e = estimate(&w.data, LoopType::Flow, 0.5);
         assert!(
             !e.stiction(),
@@ -180,7 +157,7 @@ fn a_no_stiction_verdict_rules_out_only_bands_below_half_the_op_travel() {
     let mut held_throughout = 0;
     for seed in 0..6 {
         for (d, nx) in [(0.0, 1.0), (8.0, 1.0)] {
-            let w = retuned_window(2.0, 50.0, d, nx, seed);
+            let w = study_window::flow_window_retuned(2.0, 50.0, d, seed, nx);
             let e = estimate(&w.data, LoopType::Flow, 0.5);
             if e.verdict != Verdict::NoStiction {
                 assert!(e.ruled_out_below.is_none());

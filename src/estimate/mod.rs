@@ -416,28 +416,25 @@ fn run(
     // A model finding needs its own stem to stick and slip: a fitted stem that slips fewer
     // than MIN_MODEL_SLIPS times holds through nearly the whole window, and a held stem
     // with one step simulates a noisy PV better than a linear valve does, sticky or not.
-    let slips = |sm: hammerstein::StemModel| hammerstein::slips(&sm.stem(&data.op));
+    // `stands` says whether a model's finding stands, and records the first set aside.
     let mut held_stem = None;
-    let eq1_finding = model.as_ref().filter(|m| m.stiction).map(|m| {
-        let n = slips(hammerstein::StemModel::eq1(m.d, m.x0));
-        if n < MIN_MODEL_SLIPS {
-            held_stem = Some(("eq 1", n));
+    let mut stands = |name: &'static str, sm: hammerstein::StemModel| {
+        let n = hammerstein::slips(&sm.stem(&data.op));
+        if n < MIN_MODEL_SLIPS && held_stem.is_none() {
+            held_stem = Some((name, n));
         }
-        (m.d, n >= MIN_MODEL_SLIPS)
-    });
+        n >= MIN_MODEL_SLIPS
+    };
+    let eq1_finding = model
+        .as_ref()
+        .filter(|m| m.stiction && stands("eq 1", hammerstein::StemModel::eq1(m.d, m.x0)));
     let supported_fit = valve_fits
         .as_ref()
         .and_then(|f| f.iter().find(|x| x.supported))
-        .filter(|f| {
-            let n = slips(f.stem_model());
-            if n < MIN_MODEL_SLIPS && held_stem.is_none() {
-                held_stem = Some((f.family.label(), n));
-            }
-            n >= MIN_MODEL_SLIPS
-        });
-    if let Some((d, true)) = eq1_finding {
+        .filter(|f| stands(f.family.label(), f.stem_model()));
+    if let Some(m) = eq1_finding {
         detected_by.push("model");
-        ds.push(d);
+        ds.push(m.d);
     } else if let Some(f) = supported_fit {
         detected_by.push(match f.family {
             valve_fit::ValveFamily::Asymmetric => "model (eq 4 fit)",
@@ -521,18 +518,9 @@ fn run(
         .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
         .flatten();
     let mut slip_lattice = None;
-    let one_step_held = one_step.as_ref().filter(|f| f.supported).map(|f| {
-        let n = slips(f.stem_model());
-        (n < MIN_MODEL_SLIPS).then_some(("one-step eq 1", n))
-    });
-    if let Some(Some(h)) = one_step_held
-        && held_stem.is_none()
-    {
-        held_stem = Some(h);
-    }
-    if let Some(f) = &one_step
-        && f.supported
-        && one_step_held == Some(None)
+    if let Some(f) = one_step
+        .as_ref()
+        .filter(|f| f.supported && stands("one-step eq 1", f.stem_model()))
     {
         let on_lattice = d.is_some_and(|b| (2.0 * b / f.d - 1.0).abs() <= LATTICE_TOLERANCE);
         // Missed slips: the episodes at a whole multiple (2 or more) of the fit's band,

@@ -60,6 +60,17 @@ pub fn study_window_valve(
     study_window_edited(file, q, sp_step, seed, samples, nx, |raw| raw.valve = valve)
 }
 
+/// The study's flow window (`first-order.toml`, `q` = 2, a set-point step of 0.4, 750
+/// samples) with eq 1 band `d` under the PI tuning `kc`, `ti` (the tunings of
+/// `estimate_accuracy -- stick-slip --tunings`).
+pub fn flow_window_retuned(kc: f64, ti: f64, d: f64, seed: u64, nx: f64) -> StudyWindow {
+    study_window_edited("first-order.toml", 2, 0.4, seed, 750, nx, |p| {
+        p.valve = RawValve::OneParameter { d };
+        p.controller.kc = kc;
+        p.controller.ti = Some(ti);
+    })
+}
+
 /// [`study_window`] with the bundled problem edited by `edit` (its valve, its controller)
 /// before the study's load, noise and set-point step are set; the valve is the file's
 /// unless `edit` sets it.
