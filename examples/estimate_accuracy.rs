@@ -4,8 +4,10 @@
 //! only, `-- real` for the shared real windows only: ISDB and the StictionGPT dev windows,
 //! per window and per loop tag beside the published figures; `-- quick` for the paper's
 //! two methods only, as `knockopt estimate --quick`; `-- stick-slip` for issue 17's study
-//! of windows that do not oscillate, `-- stick-slip-valves` for the same windows with eq 4
-//! and Kano valves).
+//! of windows that do not oscillate, with `--ramps` under set-point ramps in place of the
+//! step, `--tunings` on the flow loop under other PI tunings, and `--fresh`, `--held-out`,
+//! `--held-out-2` .. `-6` for other noise seeds; `-- stick-slip-valves` for the same
+//! windows with eq 4 and Kano valves).
 
 use std::path::Path;
 
@@ -275,7 +277,8 @@ fn stick_slip_study() {
     // the other four (README, "Eq 1 on block means"); `--held-out-4` seeds 30..36, first
     // run for eq 1 through a sampled OP, chosen on the other five (README, "Eq 1 through a
     // sampled OP"); `--held-out-5` seeds 36..42, first run for the missed-slip rule (README,
-    // "Missed slips").
+    // "Missed slips"); `--held-out-6` seeds 42..48, first run for the level rule's lasting
+    // limit cycle (README, "Set-point ramps").
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
     } else if std::env::args().any(|a| a == "--held-out") {
@@ -288,6 +291,8 @@ fn stick_slip_study() {
         30..36u64
     } else if std::env::args().any(|a| a == "--held-out-5") {
         36..42u64
+    } else if std::env::args().any(|a| a == "--held-out-6") {
+        42..48u64
     } else {
         0..6u64
     };
@@ -295,6 +300,9 @@ fn stick_slip_study() {
     // `--tunings`: the flow loop alone under the PI tunings of TUNINGS, so that a rule
     // chosen on the study's loops is seen under others.
     let tunings = std::env::args().any(|a| a == "--tunings");
+    // `--ramps`: the set-point step replaced by a ramp of the same size
+    // (`study_window_ramp`).
+    let ramps = std::env::args().any(|a| a == "--ramps");
     let cases: Vec<_> = if tunings {
         TUNINGS
             .iter()
@@ -331,6 +339,9 @@ fn stick_slip_study() {
                 for seed in seeds.clone() {
                     let study_window::StudyWindow { data, stem: kept } = match pi {
                         Some((kc, ti)) => study_window::flow_window_retuned(kc, ti, d, seed, nx),
+                        None if ramps => {
+                            study_window::study_window_ramp(file, q, sp_step, d, seed, nx)
+                        }
                         None => study_window::study_window(file, q, sp_step, d, seed, 750, nx),
                     };
                     if d > 0.0 {

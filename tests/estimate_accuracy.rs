@@ -18,7 +18,9 @@ use knockopt::estimate::hammerstein::{self, FitData};
 use knockopt::estimate::oscillation;
 use knockopt::estimate::shape::LoopType;
 use knockopt::estimate::valve_fit::{self, ValveFit};
-use knockopt::estimate::{Verdict, estimate};
+use knockopt::estimate::{
+    Insufficient, LIMIT_CYCLE_CYCLES, LIMIT_CYCLE_PERIODS, Verdict, estimate,
+};
 use knockopt::problem::{RawDisturbance, RawNoise, RawValve};
 use knockopt::sim::{Exogenous, Trace, rollout};
 
@@ -437,6 +439,65 @@ fn a_good_flow_valve_under_a_drifting_load_is_not_flagged_for_the_loads_moves() 
             e.stick_slip.episodes
         );
     }
+}
+
+#[test]
+fn under_a_set_point_ramp_flow_bands_are_read_and_good_flow_valves_are_not_flagged() {
+    // Issue 17's "set-point ramps": the study's flow windows with the set-point step
+    // replaced by a ramp of the same size over 30 % of the run
+    // (`estimate_accuracy -- stick-slip --ramps`, development seeds 100-105). The
+    // controller ramps the OP through the band, the textbook stick-slip picture; with
+    // bands of 2 and 4 % every window reads its band within 20 %, and no good valve (noise
+    // x 1 and x 3) gets a stiction verdict.
+    for seed in 0..6 {
+        for d in [2.0, 4.0] {
+            let w = study_window::study_window_ramp("first-order.toml", 2, 0.4, d, seed, 1.0);
+            let e = estimate(&w.data, LoopType::Flow, 0.5);
+            let b = e.d.unwrap_or(f64::NAN);
+            assert!(
+                e.stiction() && (b - d).abs() <= 0.2 * d,
+                "d {d} seed {seed}: {:?}, band {b}",
+                e.verdict
+            );
+        }
+        for nx in [1.0, 3.0] {
+            let w = study_window::study_window_ramp("first-order.toml", 2, 0.4, 0.0, seed, nx);
+            let e = estimate(&w.data, LoopType::Flow, 0.5);
+            assert!(
+                !e.stiction(),
+                "noise x {nx} seed {seed}: {:?} by {:?}",
+                e.verdict,
+                e.detected_by
+            );
+        }
+    }
+}
+
+#[test]
+fn a_good_level_valve_s_damped_answer_to_a_ramp_is_not_a_limit_cycle() {
+    // The study's level window under a set-point ramp (`-- stick-slip --ramps`, noise
+    // seed 104) with a good valve: error and OP each oscillate regularly at one period
+    // for 3 cycles, the damped answer of PI control of an integrating process to the ramp,
+    // and the oscillation methods find a band. A limit cycle of the level rule needs
+    // LIMIT_CYCLE_CYCLES (4) cycles, so that finding, with a PV slope too noisy to show a
+    // slip and no episode, is insufficient evidence (it was a 3.6 % band before).
+    let w = study_window::study_window_ramp("level-d4.toml", 4, 2.0, 0.0, 4, 1.0);
+    let e = estimate(&w.data, LoopType::Level, 0.5);
+    let (eo, oo) = (&e.error_oscillation, &e.op_oscillation);
+    assert!(eo.regular && oo.regular, "{eo:?} {oo:?}");
+    assert!(eo.period.max(oo.period) <= LIMIT_CYCLE_PERIODS * eo.period.min(oo.period));
+    assert!(eo.cycles.min(oo.cycles) < LIMIT_CYCLE_CYCLES);
+    assert!(
+        e.model.as_ref().is_some_and(|m| m.stiction),
+        "the oscillation methods find no band here: nothing to set aside"
+    );
+    assert!(e.unseen_slips);
+    assert_eq!(
+        e.verdict,
+        Verdict::InsufficientEvidence {
+            reason: Insufficient::UnseenSlips
+        }
+    );
 }
 
 #[test]

@@ -68,7 +68,7 @@ pub enum Insufficient {
     /// nothing.
     NoOscillation,
     /// The oscillation methods find stiction on a level loop that is not in a regular limit
-    /// cycle, but its PV slope is too noisy for a slip to show
+    /// cycle ([`LIMIT_CYCLE_PERIODS`], [`LIMIT_CYCLE_CYCLES`]), but its PV slope is too noisy for a slip to show
     /// ([`stickslip::RESOLVE_SIGMAS`]) and none is seen: the shape of an irregular
     /// oscillation alone does not tell a sticky valve from a PI controller on an integrating
     /// process ([`Estimate::unseen_slips`]).
@@ -103,7 +103,7 @@ impl Insufficient {
                 "a valve model finds stiction, but its stem holds through nearly the whole window (fewer than two slips), which a good valve under a noisy PV fits as well"
             }
             Insufficient::UnseenSlips => {
-                "the oscillation looks sticky but is irregular, and on a level loop whose PV slope is too noisy to show a slip that shape alone does not tell stiction from PI control of an integrating process"
+                "the oscillation looks sticky but is irregular or too short for a limit cycle, and on a level loop whose PV slope is too noisy to show a slip that shape alone does not tell stiction from PI control of an integrating process"
             }
         }
     }
@@ -117,6 +117,19 @@ impl Insufficient {
 /// and OP each pass as regular they differ by 3.0 to 4.3 times (289 and 881 s, 275 and
 /// 1146 s, 304 and 1313 s). A factor 2 lies between.
 pub const LIMIT_CYCLE_PERIODS: f64 = 2.0;
+
+/// Fewest cycles of both the error and the OP for a level loop's oscillation to count as
+/// a limit cycle in the level rule ([`Estimate::unseen_slips`]). PI control of a good level
+/// valve answers a set-point ramp or step with an oscillation that is regular for a few
+/// cycles: on the simulated study under ramps (`cargo run --release --example
+/// estimate_accuracy -- stick-slip --ramps`, seven seed sets) four good level valves
+/// were flagged through such a "limit cycle" of 3 cycles (periods of 250-390 samples in
+/// 750), while a sticky level loop of the known-band table (`level-d4.toml`, `d` = 6,
+/// noise x 2, `--quick`) is in a limit cycle of 4. Chosen among 4, 5, 6, 8, 10 and 12 on
+/// the development and fresh seeds of the study (steps and ramps) and the known-band
+/// tables: 5 and more each lose that known-band window in `--quick`, up to 12 remove no
+/// right finding of the study; judged once on a new seed set (`--held-out-6`, README).
+pub const LIMIT_CYCLE_CYCLES: usize = 4;
 
 /// How near half the one-step fit's band ([`one_step`]) a stick-slip band must be (as a
 /// share of 1/2) for the fit's band to replace it. Eq 1's lattice: the episodes read the
@@ -232,7 +245,8 @@ pub struct Estimate {
     pub quick: bool,
     /// The oscillation methods' stiction finding was set aside as insufficient evidence
     /// ([`Insufficient::UnseenSlips`]): a level loop whose OP and error do not both oscillate
-    /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) and whose PV slope is too noisy
+    /// regularly at one period ([`LIMIT_CYCLE_PERIODS`]) for [`LIMIT_CYCLE_CYCLES`] cycles
+    /// or more, and whose PV slope is too noisy
     /// for a slip to show ([`stickslip::StickSlip::resolves`]), without a stick-slip
     /// episode. Measured
     /// with `cargo run --release --example estimate_accuracy -- stick-slip` (README): it
@@ -469,16 +483,19 @@ fn run(
     let no_slip_overrule = !ds.is_empty() && slips_rule_out;
     // On a level loop a slip shows as a change of the PV's slope. Where that slope is too
     // noisy to show one and none is seen, and the loop is not in a regular limit cycle (OP
-    // and error both regular at one period, the paper's picture of a sticky level loop),
-    // the methods' finding rests on the shape of an irregular oscillation, which a PI
-    // controller on an integrating process under a drifting load makes without stiction
-    // too.
+    // and error both regular at one period for LIMIT_CYCLE_CYCLES cycles, the paper's
+    // picture of a sticky level loop), the methods' finding rests on the shape of an
+    // irregular or passing oscillation, which a PI controller on an integrating process
+    // under a drifting load or a set-point ramp makes without stiction too.
     let limit_cycle = eo.regular
         && oo.regular
         && eo.period.max(oo.period) <= LIMIT_CYCLE_PERIODS * eo.period.min(oo.period);
+    // The level rule's limit cycle also lasts: a damped answer to a set-point ramp or step
+    // is regular for a few cycles.
+    let level_limit_cycle = limit_cycle && eo.cycles.min(oo.cycles) >= LIMIT_CYCLE_CYCLES;
     let unseen_slips = !ds.is_empty()
         && loop_type == LoopType::Level
-        && !limit_cycle
+        && !level_limit_cycle
         && stick_slip.episodes.is_empty()
         && !stick_slip.resolves();
     // (The two exclude each other: the overrule needs a signal that resolves slips.)

@@ -71,6 +71,24 @@ pub fn flow_window_retuned(kc: f64, ti: f64, d: f64, seed: u64, nx: f64) -> Stud
     })
 }
 
+/// [`study_window`] with the set-point step replaced by a ramp of the same size: the set
+/// point moves by `sp_step` over 30 % of the run, from 50 % to 80 % of it, one step per
+/// sample at the full rate (a digital controller's set point is sampled), so that the
+/// controller ramps the OP through the stem's band as an operator's ramp does (issue 17's
+/// "set-point ramps"; `estimate_accuracy -- stick-slip --ramps`); 750 samples.
+pub fn study_window_ramp(
+    file: &str,
+    q: usize,
+    sp_step: f64,
+    d: f64,
+    seed: u64,
+    nx: f64,
+) -> StudyWindow {
+    build(file, q, sp_step, true, seed, 750, nx, |raw| {
+        raw.valve = RawValve::OneParameter { d }
+    })
+}
+
 /// [`study_window`] with the bundled problem edited by `edit` (its valve, its controller)
 /// before the study's load, noise and set-point step are set; the valve is the file's
 /// unless `edit` sets it.
@@ -78,6 +96,20 @@ pub fn study_window_edited(
     file: &str,
     q: usize,
     sp_step: f64,
+    seed: u64,
+    samples: usize,
+    nx: f64,
+    edit: impl FnOnce(&mut ProblemFile),
+) -> StudyWindow {
+    build(file, q, sp_step, false, seed, samples, nx, edit)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build(
+    file: &str,
+    q: usize,
+    sp_step: f64,
+    ramp: bool,
     seed: u64,
     samples: usize,
     nx: f64,
@@ -104,13 +136,26 @@ pub fn study_window_edited(
         tc: 150.0 * q as f64 * h,
     }];
     let sp0 = raw.setpoint.as_ref().and_then(|s| s.value).unwrap_or(0.0);
-    raw.setpoint = Some(RawSetpoint {
-        value: Some(sp0),
-        steps: vec![RawSetpointStep {
+    let steps = if ramp {
+        // On whole samples (the problem check requires it).
+        let k0 = (0.5 * raw.timing.duration / h).round() as usize;
+        let k1 = (0.8 * raw.timing.duration / h).round() as usize;
+        (k0 + 1..=k1)
+            .map(|k| RawSetpointStep {
+                t: k as f64 * h,
+                value: sp0 + sp_step * (k - k0) as f64 / (k1 - k0) as f64,
+            })
+            .collect()
+    } else {
+        vec![RawSetpointStep {
             // On a whole sample (the problem check requires it).
             t: (0.7 * raw.timing.duration / h).round() * h,
             value: sp0 + sp_step,
-        }],
+        }]
+    };
+    raw.setpoint = Some(RawSetpoint {
+        value: Some(sp0),
+        steps,
     });
     let cfg = raw.check(&p).expect("valid study problem");
     let mut tr = Trace::for_config(&cfg);
