@@ -159,22 +159,32 @@ impl OptimizeSettings {
 
 /// Check the costs: finite and `>= 0`.
 pub fn check_costs(c: &Costs) -> Result<(), OptimizeError> {
-    let bad = |field, x: f64| OptimizeError::Option {
-        field,
-        message: format!("must be a finite number >= 0, got {}", crate::fmt::Exact(x)),
+    match costs_issue(c) {
+        Some((field, message)) => Err(OptimizeError::Option { field, message }),
+        None => Ok(()),
+    }
+}
+
+/// The first cost that is not a finite number `>= 0`: its field and what is wrong.
+pub(crate) fn costs_issue(c: &Costs) -> Option<(&'static str, String)> {
+    let bad = |field, x: f64| {
+        Some((
+            field,
+            format!("must be a finite number >= 0, got {}", crate::fmt::Exact(x)),
+        ))
     };
     if !c.per_1000_reversals.is_finite() || c.per_1000_reversals < 0.0 {
-        return Err(bad("cost_per_1000_reversals", c.per_1000_reversals));
+        return bad("cost_per_1000_reversals", c.per_1000_reversals);
     }
     if let Some(v) = c.variability_per_hour
         && (!v.is_finite() || v < 0.0)
     {
-        return Err(bad("variability_cost", v));
+        return bad("variability_cost", v);
     }
     if let Some(v) = c.max_reversals_per_hour
         && (!v.is_finite() || v < 0.0)
     {
-        return Err(bad("reversal_budget", v));
+        return bad("reversal_budget", v);
     }
-    Ok(())
+    None
 }

@@ -105,13 +105,10 @@ impl TuneSettings {
         }
         // Checked here, not only by the optimiser: a window without a finding runs no
         // optimisation, and a bad cost must not pass there unnoticed.
-        crate::optimize::run::check_costs(&self.costs).map_err(|e| match e {
-            crate::error::OptimizeError::Option { field, message } => {
-                ValueError::new(field, message)
-            }
-            e => ValueError::new("costs", e.to_string()),
-        })?;
-        Ok(())
+        match crate::optimize::settings::costs_issue(&self.costs) {
+            Some((field, message)) => Err(ValueError::new(field, message)),
+            None => Ok(()),
+        }
     }
 }
 
