@@ -68,9 +68,9 @@ pub enum Insufficient {
     /// nothing.
     NoOscillation,
     /// The oscillation methods find stiction on a level loop that is not in a regular limit
-    /// cycle ([`LIMIT_CYCLE_PERIODS`], [`LIMIT_CYCLE_CYCLES`]), but its PV slope is too noisy for a slip to show
-    /// ([`stickslip::RESOLVE_SIGMAS`]) and none is seen: the shape of an irregular
-    /// oscillation alone does not tell a sticky valve from a PI controller on an integrating
+    /// cycle ([`LIMIT_CYCLE_PERIODS`], [`LIMIT_CYCLE_CYCLES`]), but its PV slope is too
+    /// noisy for a slip to show ([`stickslip::RESOLVE_SIGMAS`]) and none is seen: the
+    /// shape of an irregular oscillation alone does not tell a sticky valve from a PI controller on an integrating
     /// process ([`Estimate::unseen_slips`]).
     UnseenSlips,
     /// A valve model found stiction, but its own stem slips fewer than
