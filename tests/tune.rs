@@ -198,6 +198,20 @@ fn tune_on_a_stiction_free_loop_recommends_no_compensation() {
         "{s}"
     );
     assert!(s.contains("recommendation: no stiction detected"), "{s}");
+    // The recommendation states the verdict's reach in the estimate's own words and figure.
+    let reach = |prefix: &str| {
+        let line = s.lines().find(|l| l.starts_with(prefix)).unwrap_or("");
+        line.split_once("a band above")
+            .map(|(_, r)| r.to_string())
+            .unwrap_or_default()
+    };
+    let (verdict, recommendation) = (reach("verdict:"), reach("recommendation:"));
+    assert!(
+        verdict.contains("% of span (half the OP's travel)")
+            && verdict.contains("is not ruled out")
+            && verdict == recommendation,
+        "{s}"
+    );
     let t = json(&out_dir.join("tune.json"));
     assert_eq!(t["outcome"], "no_compensation");
     assert!(

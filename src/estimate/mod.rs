@@ -624,6 +624,20 @@ impl Estimate {
             Verdict::Stiction { .. } | Verdict::StictionBelowCutoff { .. }
         )
     }
+
+    /// For a no-stiction verdict, what it does not rule out, in words
+    /// ([`Estimate::ruled_out_below`]): "a band above ... % of span (half the OP's travel)
+    /// could have held the stem through the whole window and is not ruled out". The one
+    /// wording of `estimate`'s report and of `tune`'s reason for no compensation. None for
+    /// other verdicts.
+    pub fn reach(&self) -> Option<String> {
+        (self.verdict == Verdict::NoStiction).then(|| {
+            format!(
+                "a band above {} % of span (half the OP's travel) could have held the stem through the whole window and is not ruled out",
+                crate::fmt::fmt_num(self.ruled_out_below.unwrap_or(f64::NAN))
+            )
+        })
+    }
 }
 
 #[cfg(test)]

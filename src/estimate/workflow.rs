@@ -535,8 +535,8 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             reason.describe()
         ),
         Verdict::NoStiction => format!(
-            "no stiction detected: no compensation; a band above {} % of span (half the OP's travel) could have held the stem through the whole window and is not ruled out",
-            fmt_num(e.ruled_out_below.unwrap_or(f64::NAN))
+            "no stiction detected: no compensation; {}",
+            e.reach().unwrap_or_default()
         ),
         Verdict::StictionBelowCutoff { d } => format!(
             "stiction, d = {}{interval} below the cutoff {}: no compensation",

@@ -200,8 +200,8 @@ fn band_to_compensate(est: &Estimate) -> Result<f64, NoTune> {
             est.cutoff
         ))),
         Verdict::NoStiction => Err(NoTune::NoCompensation(format!(
-            "no stiction detected: no compensation recommended (a band above {:.3}% of span, half the OP's travel, could have held the stem through the whole window and is not ruled out)",
-            est.ruled_out_below.unwrap_or(f64::NAN)
+            "no stiction detected: no compensation recommended; {}",
+            est.reach().unwrap_or_default()
         ))),
         Verdict::InsufficientEvidence { reason } => Err(NoTune::NoCompensation(format!(
             "insufficient evidence in the data ({}): no stiction verdict, no compensation",
