@@ -1230,3 +1230,62 @@ fn a_stick_slip_band_a_whole_multiple_of_the_one_step_fit_gives_way_to_it_where_
     assert_eq!(e.d, e.stick_slip.band);
     assert!((e.d.unwrap() - 8.0).abs() <= 0.2 * 8.0);
 }
+
+/// A one-step fit short of the margin stands where the window, cut in two, reads the band
+/// again in each half and each half's band predicts the other half
+/// (`one_step::SplitCheck`): the study's flow window at 1 %, noise x 3, fresh seed 106
+/// (gain 22.5; halves 0.99 and 0.99, held-out gains 10.8 and 15.3 when written). Two good
+/// flow valves whose fits gain 15-30 fail it, one on each condition: seed 129 at noise x 3
+/// (halves of 1.75 and 0.80 against 2.06, though each gains 8-11 on the other half) and
+/// seed 140 at noise x 1 (halves that agree, 0.12-0.14, but gain only 4.9 on the other).
+/// A good valve under P-only control (`kc` 5, seed 108, noise x 1), whose halves agree and
+/// gain 15-20 on each other, has the check withheld: its OP is the image of the error.
+#[test]
+fn a_fit_short_of_the_margin_stands_where_each_half_s_band_predicts_the_other_half() {
+    use knockopt::estimate::one_step::{
+        MARGIN, SPLIT_MARGIN, SPLIT_MAX_OP_ERROR_R2, SPLIT_MIN_GAIN, SPLIT_TOLERANCE,
+    };
+    let data = study_window_noisy("first-order.toml", 2, 0.4, 1.0, 3.0, 6);
+    let e = estimate(&data, LoopType::Flow, 0.5);
+    let f = e.one_step.as_ref().expect("the one-step fit ran");
+    assert!(f.aic_gain >= SPLIT_MIN_GAIN && f.aic_gain < MARGIN, "{f:?}");
+    let c = f.split.expect("the split check ran");
+    assert!(c.passed && f.supported, "{c:?}");
+    assert!(c.gain_first_on_second.min(c.gain_second_on_first) >= SPLIT_MARGIN);
+    for b in [c.d_first, c.d_second] {
+        assert!((b / f.d - 1.0).abs() <= SPLIT_TOLERANCE, "{c:?}");
+    }
+    assert!(e.op_error_r2 < SPLIT_MAX_OP_ERROR_R2, "{}", e.op_error_r2);
+    let got = e.d.unwrap_or(f64::NAN);
+    assert!((got - 1.0).abs() <= 0.2, "{got}");
+    assert_found_by_the_one_step_fit(&e, &data, "-> passed: the fit is supported", "seed 6");
+    // The good valves: each fails one condition, and is not flagged.
+    for (nx, seed, agree) in [(3.0, 29, false), (1.0, 40, true)] {
+        let data = study_window_noisy("first-order.toml", 2, 0.4, 0.0, nx, seed);
+        let e = estimate(&data, LoopType::Flow, 0.5);
+        let f = e.one_step.as_ref().expect("the one-step fit ran");
+        let c = f.split.expect("the split check ran");
+        let near = |b: f64| (b / f.d - 1.0).abs() <= SPLIT_TOLERANCE;
+        assert_eq!(near(c.d_first) && near(c.d_second), agree, "{seed}: {c:?}");
+        let held_out = c.gain_first_on_second.min(c.gain_second_on_first);
+        assert_eq!(held_out >= SPLIT_MARGIN, !agree, "{seed}: {c:?}");
+        assert!(!c.passed && !f.supported && !e.stiction(), "{seed}: {c:?}");
+    }
+    // P-only: withheld, and not flagged.
+    let w = study_window::flow_window_retuned(5.0, 1e6, 0.0, 8, 1.0);
+    let e = estimate(&w.data, LoopType::Flow, 0.5);
+    let f = e.one_step.as_ref().expect("the one-step fit ran");
+    assert!(e.op_error_r2 >= SPLIT_MAX_OP_ERROR_R2, "{}", e.op_error_r2);
+    assert!(
+        f.split_eligible(e.stick_slip.op_noise) && f.split.is_none(),
+        "{f:?}"
+    );
+    assert!(!e.stiction(), "{:?}", e.verdict);
+    let text = knockopt::estimate::workflow::describe(Path::new("w.csv"), &w.data, &e);
+    assert!(text.contains("split check withheld"), "{text}");
+    // Run there, the check would pass: the withholding is what keeps the valve unflagged.
+    let run = f
+        .clone()
+        .with_split(&w.data.op, &w.data.pv, e.stick_slip.op_noise);
+    assert!(run.split.is_some_and(|c| c.passed), "{:?}", run.split);
+}

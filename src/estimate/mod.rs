@@ -278,6 +278,10 @@ pub struct Estimate {
     pub repeated: (f64, f64),
     /// The OP's 2-98 % range (% of span).
     pub op_travel: f64,
+    /// R² of the OP on the same-sample control error ([`one_step::op_error_r2`]); the
+    /// one-step fit's split check is withheld from
+    /// [`one_step::SPLIT_MAX_OP_ERROR_R2`] up.
+    pub op_error_r2: f64,
 }
 
 /// Fewest slips of a valve model's own stem ([`hammerstein::slips`], simulated from the
@@ -348,6 +352,7 @@ fn run(
     skip_moot: bool,
 ) -> Estimate {
     let err = data.error();
+    let op_error_r2 = one_step::op_error_r2(&data.op, &err);
     let eo = oscillation::detect(&err, data.ts);
     let oo = oscillation::detect(&data.op, data.ts);
     let oscillating = eo.regular || oo.regular;
@@ -533,7 +538,16 @@ fn run(
         && !frozen
         && op_travel >= one_step::MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
         .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
-        .flatten();
+        .flatten()
+        // A fit short of the margin is checked on a split of the window, except where the
+        // OP is the image of the error (`one_step::SPLIT_MAX_OP_ERROR_R2`).
+        .map(|f| {
+            if op_error_r2 < one_step::SPLIT_MAX_OP_ERROR_R2 {
+                f.with_split(&data.op, &data.pv, stick_slip.op_noise)
+            } else {
+                f
+            }
+        });
     let mut slip_lattice = None;
     if let Some(f) = one_step
         .as_ref()
@@ -613,6 +627,7 @@ fn run(
         interval,
         repeated,
         op_travel,
+        op_error_r2,
     }
 }
 

@@ -121,6 +121,74 @@ pub const MIN_BLOCKS: usize = 200;
 /// point of chi-squared with one degree of freedom).
 pub const INTERVAL_AIC: f64 = 3.84;
 
+/// Least AIC gain at which a fit short of [`MARGIN`] is checked on a split of the window
+/// ([`SplitCheck`]): half the margin.
+pub const SPLIT_MIN_GAIN: f64 = MARGIN / 2.0;
+
+/// AIC by which each half's band must beat the linear model on the other half
+/// ([`SplitCheck`]).
+pub const SPLIT_MARGIN: f64 = 5.0;
+
+/// How near the whole window's band each half's band must be, as a share of it
+/// ([`SplitCheck`]; the study's 20 % for a band read right).
+pub const SPLIT_TOLERANCE: f64 = 0.2;
+
+/// Share of the OP's variance that a straight line on the same-sample control error
+/// explains ([`op_error_r2`]) from which the split check is withheld: where the
+/// proportional action makes the OP the image of the error, the error's measurement noise
+/// is in the OP, and on the study's flow loop retuned to `kc` = 5 (`ti` 5 s, 50 s and
+/// P-only; `-- stick-slip --tunings --fresh` and `--held-out`) five good valves, with R² of
+/// 0.978-1.000, passed the check. The study's own loops (integral-dominated flow, PI on the
+/// level) show R² up to 0.43 where the check passed.
+pub const SPLIT_MAX_OP_ERROR_R2: f64 = 0.9;
+
+/// R² of the least-squares line of `op` on `error` (same samples); NaN where either is
+/// constant.
+pub fn op_error_r2(op: &[f64], error: &[f64]) -> f64 {
+    let n = op.len().min(error.len()) as f64;
+    let (ma, mb) = (op.iter().sum::<f64>() / n, error.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in op.iter().zip(error) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    sab * sab / (saa * sbb)
+}
+
+/// A fit short of [`MARGIN`] judged out of sample: the window cut in two halves, eq 1
+/// fitted to each alone (the same scan, decimation and shortfalls), and each half's band
+/// scored on the other half ([`gain_at`]: only the initial stem position and the
+/// shortfall are fitted there). The margin pays for the search over about 2,000 bands on
+/// the data that chose the band; a band chosen on one half and scored on the other pays no
+/// such price, so [`SPLIT_MARGIN`] can be small. Run where the whole window's gain is at
+/// least [`SPLIT_MIN_GAIN`] and each half keeps at least half of [`MIN_BLOCKS`] block means
+/// ([`OneStepFit::with_split`]); withheld where the OP is the image of the error
+/// ([`SPLIT_MAX_OP_ERROR_R2`]).
+///
+/// Chosen on the simulated study's first five seed sets (noise seeds 100-129, `cargo run
+/// --release --example estimate_accuracy -- stick-slip`, README "A split of the window"):
+/// of the 37 stiction-free fits gaining 15-30 there, the halves gained up to 8.2 on each
+/// other, but only one had both halves' bands near the whole window's. With that agreement
+/// a held-out margin of 2 or 5 passed the same six sticky windows, each within 20 % of its
+/// band (8 passed two). On all eight seed sets it gains 9 windows under set-point steps and
+/// 5 under ramps, flags no good valve of the study's loops, and on the PI tunings of
+/// `--tunings` gains 6 and flags one good valve (of 360).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SplitCheck {
+    /// Band fitted to the first half alone (% of span).
+    pub d_first: f64,
+    /// Band fitted to the second half alone (% of span).
+    pub d_second: f64,
+    /// AIC gain of the first half's band over the linear model on the second half.
+    pub gain_first_on_second: f64,
+    /// AIC gain of the second half's band over the linear model on the first half.
+    pub gain_second_on_first: f64,
+    /// Whether both gains reach [`SPLIT_MARGIN`] and both halves' bands are within
+    /// [`SPLIT_TOLERANCE`] of the whole window's: the fit is then supported.
+    pub passed: bool,
+}
+
 /// The best eq 1 band by one-step prediction.
 #[derive(Debug, Clone, Serialize)]
 pub struct OneStepFit {
@@ -134,9 +202,14 @@ pub struct OneStepFit {
     /// Smallest and largest scanned band with an AIC within [`INTERVAL_AIC`] of the
     /// least, widened by the refined scan's step (a tenth of `0.95 span / POINTS`).
     pub interval: (f64, f64),
-    /// Whether the band beats the linear model by [`MARGIN`] and is at least
-    /// [`BAND_NOISE_SIGMAS`] OP noise sigmas.
+    /// Whether the band is at least [`BAND_NOISE_SIGMAS`] OP noise sigmas and beats the
+    /// linear model by [`MARGIN`], or short of that passes the split check ([`split`]).
+    ///
+    /// [`split`]: OneStepFit::split
     pub supported: bool,
+    /// The check on a split of the window ([`SplitCheck`]), where the band gained at least
+    /// [`SPLIT_MIN_GAIN`] but less than [`MARGIN`] (None where it did not run).
+    pub split: Option<SplitCheck>,
     /// Samples per block mean of the fit kept ([`DECIMATIONS`]; 1: the window as it is).
     pub decimation: usize,
     /// Kept-OP shortfall at a slip of the best fit (% of span; 0: eq 1 itself).
@@ -144,6 +217,24 @@ pub struct OneStepFit {
 }
 
 impl OneStepFit {
+    /// Whether the split check ([`SplitCheck`]) applies: a band beyond
+    /// [`BAND_NOISE_SIGMAS`] OP noise sigmas, not supported, gaining at least
+    /// [`SPLIT_MIN_GAIN`].
+    pub fn split_eligible(&self, op_noise: f64) -> bool {
+        !self.supported && self.aic_gain >= SPLIT_MIN_GAIN && self.d >= BAND_NOISE_SIGMAS * op_noise
+    }
+
+    /// The fit after the split check of the window `op`, `pv` it was fitted to (OP noise
+    /// sigma `op_noise`), where it applies ([`OneStepFit::split_eligible`]): `split` set, and
+    /// `supported` where the check passed.
+    pub fn with_split(mut self, op: &[f64], pv: &[f64], op_noise: f64) -> Self {
+        if self.split_eligible(op_noise) {
+            self.split = split_check(op, pv, op_noise, self.decimation, self.d);
+            self.supported = self.split.is_some_and(|c| c.passed);
+        }
+        self
+    }
+
     /// The fitted valve as a stem model: eq 1 from `x0`, or eq 1 through a sampled OP
     /// where the fit's shortfall `delta` is positive.
     pub fn stem_model(&self) -> StemModel {
@@ -206,6 +297,35 @@ pub fn fit_window_with_shortfalls(
         }
     }
     best
+}
+
+/// [`SplitCheck`] of the band `d` fitted to `op`, `pv` at the decimation `q`. None where a
+/// half would keep fewer than half of [`MIN_BLOCKS`] block means or a half gives no fit.
+fn split_check(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Option<SplitCheck> {
+    let h = op.len() / 2;
+    if h / q < MIN_BLOCKS / 2 {
+        return None;
+    }
+    let (first, second) = ((&op[..h], &pv[..h]), (&op[h..], &pv[h..]));
+    let band = |(o, p): (&[f64], &[f64])| {
+        fit(&FitData::with_decimation(o, p, None, q), op_noise).map(|f| f.d)
+    };
+    let (d_first, d_second) = (band(first)?, band(second)?);
+    let score = |(o, p): (&[f64], &[f64]), b: f64| {
+        gain_at(o, p, op_noise, q, b).unwrap_or(f64::NEG_INFINITY)
+    };
+    let gain_first_on_second = score(second, d_first);
+    let gain_second_on_first = score(first, d_second);
+    let near = |x: f64| (x / d - 1.0).abs() <= SPLIT_TOLERANCE;
+    Some(SplitCheck {
+        d_first,
+        d_second,
+        gain_first_on_second,
+        gain_second_on_first,
+        passed: gain_first_on_second.min(gain_second_on_first) >= SPLIT_MARGIN
+            && near(d_first)
+            && near(d_second),
+    })
 }
 
 /// AIC gain over the linear model of the band `d` alone, at the decimation `q` (eq 1 and
@@ -343,6 +463,7 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         aic_gain,
         interval: (lo, hi),
         supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
+        split: None,
         decimation: fd.q,
         delta,
     })

@@ -444,7 +444,7 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         let check = e.detected_by.contains(&"stick-slip");
         let _ = writeln!(
             s,
-            "one-step eq 1 fit ({}{}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}) -> {}",
+            "one-step eq 1 fit ({}{}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}{}) -> {}",
             if check {
                 "a check of the stick-slip band: a spurious slip within a stuck phase halves a reading"
             } else {
@@ -468,6 +468,11 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             fmt_num(f.interval.1),
             fmt_num(f.aic_gain),
             super::one_step::MARGIN,
+            if f.split.is_some() {
+                ", or the split check below"
+            } else {
+                ""
+            },
             match (f.supported, e.slip_lattice) {
                 (true, Some(b)) => format!(
                     "supported, and the stick-slip band {} is {:.2} times it (eq 1's lattice): the band above",
@@ -482,6 +487,36 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                 (false, _) => "not supported".to_string(),
             }
         );
+        if f.split.is_none()
+            && f.split_eligible(e.stick_slip.op_noise)
+            && e.op_error_r2 >= super::one_step::SPLIT_MAX_OP_ERROR_R2
+        {
+            let _ = writeln!(
+                s,
+                "  split check withheld: the OP is the image of the same-sample error (R² {:.3}, from {}), which carries the error's noise into it",
+                e.op_error_r2,
+                super::one_step::SPLIT_MAX_OP_ERROR_R2
+            );
+        }
+        if let Some(c) = &f.split {
+            let _ = writeln!(
+                s,
+                "  split check (a gain of {} or more, short of {}): the first half's band {} beats the linear model on the second half by {}, the second half's band {} on the first by {} (each needs {}, both bands within {:.0} % of d) -> {}",
+                super::one_step::SPLIT_MIN_GAIN,
+                super::one_step::MARGIN,
+                fmt_num(c.d_first),
+                fmt_num(c.gain_first_on_second),
+                fmt_num(c.d_second),
+                fmt_num(c.gain_second_on_first),
+                super::one_step::SPLIT_MARGIN,
+                100.0 * super::one_step::SPLIT_TOLERANCE,
+                if c.passed {
+                    "passed: the fit is supported"
+                } else {
+                    "not passed"
+                }
+            );
+        }
     }
     let _ = writeln!(
         s,
