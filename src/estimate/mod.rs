@@ -542,10 +542,10 @@ fn run(
         // A fit short of the margin is checked on a split of the window, except where the
         // OP is the image of the error (`one_step::SPLIT_MAX_OP_ERROR_R2`).
         .map(|f| {
-            if op_error_r2 < one_step::SPLIT_MAX_OP_ERROR_R2 {
-                f.with_split(&data.op, &data.pv, stick_slip.op_noise)
-            } else {
+            if one_step::split_withheld(op_error_r2) {
                 f
+            } else {
+                f.with_split(&data.op, &data.pv, stick_slip.op_noise)
             }
         });
     let mut slip_lattice = None;

@@ -142,8 +142,14 @@ pub const SPLIT_TOLERANCE: f64 = 0.2;
 /// level) show R² up to 0.43 where the check passed.
 pub const SPLIT_MAX_OP_ERROR_R2: f64 = 0.9;
 
+/// Whether the split check is withheld for a window whose OP has R² `op_error_r2` on the
+/// same-sample error ([`op_error_r2`]): from [`SPLIT_MAX_OP_ERROR_R2`] up, or undefined.
+pub fn split_withheld(op_error_r2: f64) -> bool {
+    op_error_r2.is_nan() || op_error_r2 >= SPLIT_MAX_OP_ERROR_R2
+}
+
 /// R² of the least-squares line of `op` on `error` (same samples); NaN where either is
-/// constant.
+/// constant (the split check is then withheld too).
 pub fn op_error_r2(op: &[f64], error: &[f64]) -> f64 {
     let n = op.len().min(error.len()) as f64;
     let (ma, mb) = (op.iter().sum::<f64>() / n, error.iter().sum::<f64>() / n);

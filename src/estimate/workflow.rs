@@ -489,12 +489,12 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         );
         if f.split.is_none()
             && f.split_eligible(e.stick_slip.op_noise)
-            && e.op_error_r2 >= super::one_step::SPLIT_MAX_OP_ERROR_R2
+            && super::one_step::split_withheld(e.op_error_r2)
         {
             let _ = writeln!(
                 s,
-                "  split check withheld: the OP is the image of the same-sample error (R² {:.3}, from {}), which carries the error's noise into it",
-                e.op_error_r2,
+                "  split check withheld: the OP is the image of the same-sample error (R² {}, from {}; undefined where either is constant), which carries the error's noise into it",
+                fmt_num(e.op_error_r2),
                 super::one_step::SPLIT_MAX_OP_ERROR_R2
             );
         }
