@@ -214,7 +214,8 @@ pub struct OneStepFit {
     /// [`split`]: OneStepFit::split
     pub supported: bool,
     /// The check on a split of the window ([`SplitCheck`]), where the band gained at least
-    /// [`SPLIT_MIN_GAIN`] but less than [`MARGIN`] (None where it did not run).
+    /// [`SPLIT_MIN_GAIN`] but less than [`MARGIN`] (None where it did not run: not
+    /// eligible, [`split_withheld`] for the window, or a half too short).
     pub split: Option<SplitCheck>,
     /// Samples per block mean of the fit kept ([`DECIMATIONS`]; 1: the window as it is).
     pub decimation: usize,
@@ -264,7 +265,8 @@ impl OneStepFit {
 /// sampled slower than it responds) loses that timing in a block mean, and eq 1's holds
 /// can then stand in for it (a hand-made good flow valve of `tests/estimate_verdicts.rs`:
 /// gain -328 as it is, +46 at a band of 2.2 on block means of 3). None when no
-/// decimation gives a fit.
+/// decimation gives a fit. The split check is not run here: `estimate` runs it on the fit
+/// ([`OneStepFit::with_split`]) where the window allows ([`split_withheld`]).
 pub fn fit_window(op: &[f64], pv: &[f64], op_noise: f64) -> Option<OneStepFit> {
     fit_window_with_shortfalls(op, pv, op_noise, &SHORTFALLS)
 }
