@@ -314,16 +314,14 @@ fn split_check(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Optio
     if h / q < MIN_BLOCKS / 2 {
         return None;
     }
-    let (first, second) = ((&op[..h], &pv[..h]), (&op[h..], &pv[h..]));
-    let band = |(o, p): (&[f64], &[f64])| {
-        fit(&FitData::with_decimation(o, p, None, q), op_noise).map(|f| f.d)
-    };
-    let (d_first, d_second) = (band(first)?, band(second)?);
-    let score = |(o, p): (&[f64], &[f64]), b: f64| {
-        gain_at(o, p, op_noise, q, b).unwrap_or(f64::NEG_INFINITY)
-    };
-    let gain_first_on_second = score(second, d_first);
-    let gain_second_on_first = score(first, d_second);
+    // Each half prepared once, for its own fit and for the other half's band.
+    let first = FitData::with_decimation(&op[..h], &pv[..h], None, q);
+    let second = FitData::with_decimation(&op[h..], &pv[h..], None, q);
+    let d_first = fit(&first, op_noise)?.d;
+    let d_second = fit(&second, op_noise)?.d;
+    let score = |fd: &FitData, b: f64| gain_on(fd, op_noise, b).unwrap_or(f64::NEG_INFINITY);
+    let gain_first_on_second = score(&second, d_first);
+    let gain_second_on_first = score(&first, d_second);
     let near = |x: f64| (x / d - 1.0).abs() <= SPLIT_TOLERANCE;
     Some(SplitCheck {
         d_first,
@@ -341,7 +339,11 @@ fn split_check(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Optio
 /// the window supports that one band, to set beside a fit's best ([`OneStepFit::aic_gain`]).
 /// None when the OP does not move or no model can be fitted.
 pub fn gain_at(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Option<f64> {
-    let fd = FitData::with_decimation(op, pv, None, q);
+    gain_on(&FitData::with_decimation(op, pv, None, q), op_noise, d)
+}
+
+/// [`gain_at`] on a window already prepared at its decimation.
+fn gain_on(fd: &FitData, op_noise: f64, d: f64) -> Option<f64> {
     if fd.op.is_empty() || fd.span.is_nan() || fd.span <= 0.0 || d.is_nan() || d <= 0.0 {
         return None;
     }
@@ -349,7 +351,7 @@ pub fn gain_at(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Optio
     let best = std::iter::once(0.0)
         .chain(SHORTFALLS.iter().map(|m| m * op_noise))
         .filter(|&delta| delta == 0.0 || d > SHORTFALL_BAND * delta)
-        .map(|delta| best_sampled(&fd, d, delta, 33).2)
+        .map(|delta| best_sampled(fd, d, delta, 33).2)
         .fold(f64::INFINITY, f64::min);
     best.is_finite().then_some(linear - best)
 }
