@@ -151,6 +151,18 @@ pub const LIMIT_CYCLE_CYCLES: usize = 4;
 /// 0.86-1.05 now, and none that was right changed.
 pub const LATTICE_TOLERANCE: f64 = 0.2;
 
+/// Whether `band` is within [`LATTICE_TOLERANCE`] of a whole multiple `k >= 2` of `unit`
+/// (`|band / (k unit) - 1| <= LATTICE_TOLERANCE`): the missed-slips test. Both multiples
+/// either side of the ratio are tried; the nearest alone left ratios of 2.4-2.5 (within
+/// the tolerance of 3, not of 2) untested. With the tolerance of 0.2 the multiples' ranges
+/// (1.6-2.4, 2.4-3.6, 3.2-4.8, ...) join, so this holds for every ratio of 1.6 or more.
+pub(crate) fn near_whole_multiple(band: f64, unit: f64) -> bool {
+    let r = band / unit;
+    [r.floor(), r.ceil()]
+        .into_iter()
+        .any(|k| k >= 2.0 && (r / k - 1.0).abs() <= LATTICE_TOLERANCE)
+}
+
 /// Least half-width of a finding's range ([`Estimate::interval`]), as a share of its band.
 /// The methods' or the readings' spread alone is the data's, not the band's error: on the
 /// simulated stick-slip study (`cargo run --release --example estimate_accuracy --
@@ -558,9 +570,7 @@ fn run(
         // a band the window itself rejects against the fit's by the margin. (With a band
         // found, the fit runs only as the check of the episodes' band.)
         let missed = d.is_some_and(|b| {
-            let k = (b / f.d).round();
-            k >= 2.0
-                && (b / (k * f.d) - 1.0).abs() <= LATTICE_TOLERANCE
+            near_whole_multiple(b, f.d)
                 && one_step::gain_at(&data.op, &data.pv, stick_slip.op_noise, f.decimation, b)
                     .is_none_or(|g| f.aic_gain - g >= one_step::MARGIN)
         });
@@ -731,5 +741,19 @@ mod tests {
         }
         assert_eq!(skipped, 2);
         assert!(overruled >= 1);
+    }
+
+    #[test]
+    fn the_missed_slips_test_takes_either_whole_multiple_of_two_or_more() {
+        // |r / k - 1| <= 0.2 for some whole k >= 2: 2.45 is 0.82 of 3 (not 1.22 of 2).
+        assert!(super::near_whole_multiple(2.45, 1.0));
+        assert!(super::near_whole_multiple(4.9, 2.0));
+        assert!(super::near_whole_multiple(1.6, 1.0));
+        assert!(super::near_whole_multiple(2.39, 1.0));
+        assert!(super::near_whole_multiple(9.0, 1.0));
+        // Below 0.8 of 2, and near 1: not a multiple of 2 or more.
+        assert!(!super::near_whole_multiple(1.55, 1.0));
+        assert!(!super::near_whole_multiple(1.2, 1.0));
+        assert!(!super::near_whole_multiple(0.5, 1.0));
     }
 }
