@@ -148,11 +148,15 @@ pub fn split_withheld(op_error_r2: f64) -> bool {
     op_error_r2.is_nan() || op_error_r2 >= SPLIT_MAX_OP_ERROR_R2
 }
 
-/// R² of the least-squares line of `op` on `error` (same samples); NaN where either is
-/// constant (the split check is then withheld too).
+/// R² of the least-squares line of `op` on `error` (same samples, over their common
+/// length); NaN where either is constant (the split check is then withheld too).
 pub fn op_error_r2(op: &[f64], error: &[f64]) -> f64 {
-    let n = op.len().min(error.len()) as f64;
-    let (ma, mb) = (op.iter().sum::<f64>() / n, error.iter().sum::<f64>() / n);
+    let n = op.len().min(error.len());
+    let (op, error) = (&op[..n], &error[..n]);
+    let (ma, mb) = (
+        super::oscillation::mean(op),
+        super::oscillation::mean(error),
+    );
     let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
     for (x, y) in op.iter().zip(error) {
         sab += (x - ma) * (y - mb);
