@@ -278,7 +278,9 @@ fn stick_slip_study() {
     // run for eq 1 through a sampled OP, chosen on the other five (README, "Eq 1 through a
     // sampled OP"); `--held-out-5` seeds 36..42, first run for the missed-slip rule (README,
     // "Missed slips"); `--held-out-6` seeds 42..48, first run for the level rule's lasting
-    // limit cycle (README, "Set-point ramps").
+    // limit cycle (README, "Set-point ramps"); `--held-out-7` seeds 48..54 and
+    // `--held-out-8` seeds 54..60, first run for a weaker AIC test of the missed-slip rule,
+    // not kept (README, "Missed slips").
     let seeds = if std::env::args().any(|a| a == "--fresh") {
         6..12u64
     } else if std::env::args().any(|a| a == "--held-out") {
@@ -293,6 +295,10 @@ fn stick_slip_study() {
         36..42u64
     } else if std::env::args().any(|a| a == "--held-out-6") {
         42..48u64
+    } else if std::env::args().any(|a| a == "--held-out-7") {
+        48..54u64
+    } else if std::env::args().any(|a| a == "--held-out-8") {
+        54..60u64
     } else {
         0..6u64
     };
