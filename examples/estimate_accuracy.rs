@@ -281,27 +281,20 @@ fn stick_slip_study() {
     // limit cycle (README, "Set-point ramps"); `--held-out-7` seeds 48..54 and
     // `--held-out-8` seeds 54..60, first run for a weaker AIC test of the missed-slip rule,
     // not kept (README, "Missed slips").
-    let seeds = if std::env::args().any(|a| a == "--fresh") {
-        6..12u64
-    } else if std::env::args().any(|a| a == "--held-out") {
-        12..18u64
-    } else if std::env::args().any(|a| a == "--held-out-2") {
-        18..24u64
-    } else if std::env::args().any(|a| a == "--held-out-3") {
-        24..30u64
-    } else if std::env::args().any(|a| a == "--held-out-4") {
-        30..36u64
-    } else if std::env::args().any(|a| a == "--held-out-5") {
-        36..42u64
-    } else if std::env::args().any(|a| a == "--held-out-6") {
-        42..48u64
-    } else if std::env::args().any(|a| a == "--held-out-7") {
-        48..54u64
-    } else if std::env::args().any(|a| a == "--held-out-8") {
-        54..60u64
-    } else {
-        0..6u64
-    };
+    let seeds = [
+        ("--fresh", 6u64),
+        ("--held-out", 12),
+        ("--held-out-2", 18),
+        ("--held-out-3", 24),
+        ("--held-out-4", 30),
+        ("--held-out-5", 36),
+        ("--held-out-6", 42),
+        ("--held-out-7", 48),
+        ("--held-out-8", 54),
+    ]
+    .iter()
+    .find(|(flag, _)| std::env::args().any(|a| a == *flag))
+    .map_or(0..6, |&(_, first)| first..first + 6);
     println!("noise seeds 100 + {seeds:?}");
     // `--tunings`: the flow loop alone under the PI tunings of TUNINGS, so that a rule
     // chosen on the study's loops is seen under others.
