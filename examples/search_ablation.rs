@@ -18,14 +18,15 @@
 //! number of optimiser seeds, `PROBLEM` another problem file, e.g.
 //! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,2`; `NFRESH` the
 //! number of fresh seeds, default 16; `PER_SEED=1`
-//! also prints each seed's figure to standard error).
+//! also prints each seed's figure to standard error; `QP_MODEL=gp` or `random` sets the
+//! qp phase's model, `[optimize] qp_model`).
 
 mod common;
 
 use std::path::Path;
 
 use common::{Study, env_u64, fresh_hv, front_of, mean_sd, run_at, validated_front};
-use knockopt::problem::{SearchPhase, load};
+use knockopt::problem::{QpModel, SearchPhase, load};
 
 fn main() {
     use SearchPhase::*;
@@ -34,7 +35,12 @@ fn main() {
     // default optimiser settings.
     let problem = std::env::var("PROBLEM").unwrap_or("problems/third-order-sp1.toml".into());
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(&problem);
-    let cfg = load(&path).unwrap();
+    let mut cfg = load(&path).unwrap();
+    // `QP_MODEL=gp` (or `random`, `quadratic`): the qp phase's model (`[optimize] qp_model`).
+    if let Ok(m) = std::env::var("QP_MODEL") {
+        let m = QpModel::parse(&m).expect("QP_MODEL: one of quadratic, gp, random");
+        cfg.optimize.get_or_insert_default().qp_model = Some(m);
+    }
     let budgets = [200usize, 500];
     let s0 = env_u64("SEED0", 0);
     let seeds: Vec<u64> = (s0..s0 + env_u64("NSEEDS", if quick { 3 } else { 10 })).collect();

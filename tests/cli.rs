@@ -245,6 +245,51 @@ fn optimize_phases_flag_names_what_is_allowed() {
     }
 }
 
+#[test]
+fn optimize_qp_model_flag_names_what_is_allowed() {
+    let o = knockopt()
+        .arg("optimize")
+        .arg(problem_path("third-order.toml"))
+        .args(["--qp-model", "kriging"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8(o.stderr).unwrap();
+    assert!(
+        e.contains("--qp-model")
+            && e.contains("'kriging'")
+            && e.contains("allowed: quadratic, gp, random"),
+        "{e}"
+    );
+    // A model other than the default is said in the report and recorded in result.json.
+    let d = tempfile::tempdir().unwrap();
+    let o = knockopt()
+        .arg("optimize")
+        .arg(problem_path("level-d4.toml"))
+        .args([
+            "--budget",
+            "60",
+            "--seeds",
+            "0..2",
+            "--qp-model",
+            "gp",
+            "--out",
+        ])
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("qp phase's steps from: gp"), "{out}");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("result.json")).unwrap())
+            .unwrap();
+    assert_eq!(j["optimizer"]["qp_model"], "gp");
+    assert!(
+        !optimize_ok("level-d4.toml", &["--budget", "60", "--seeds", "0..2"]).contains("qp phase")
+    );
+}
+
 /// `knockopt optimize problems/FILE ARGS --out (a temporary directory)`, which must
 /// succeed: its standard output.
 fn optimize_ok(file: &str, args: &[&str]) -> String {

@@ -353,16 +353,7 @@ fn front_strictly_dominates_the_heuristic_and_is_reproducible() {
         }
     }
     // Same seed, same front, whatever the thread count.
-    let r2 = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap()
-        .install(|| {
-            optimize(
-                &Evaluator::new(&cfg, &oc).unwrap(),
-                &SearchOptions::default(),
-            )
-        });
+    let r2 = optimize_on_threads(&cfg, &oc, 1);
     assert_eq!(
         serde_json::to_string(&r).unwrap(),
         serde_json::to_string(&r2).unwrap()
@@ -678,6 +669,61 @@ fn phases_switch_off_and_their_budget_goes_to_the_others() {
         "{e}"
     );
     assert!(toml::from_str::<knockopt::problem::RawOptimize>("phases = [\"simplex\"]").is_err());
+}
+
+/// The search on a rayon pool of `threads` threads.
+fn optimize_on_threads(
+    cfg: &knockopt::LoopConfig,
+    oc: &OptimizeConfig,
+    threads: usize,
+) -> knockopt::optimize::search::SearchResult {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| optimize(&Evaluator::new(cfg, oc).unwrap(), &SearchOptions::default()))
+}
+
+#[test]
+fn qp_models_change_the_steps_deterministically() {
+    use knockopt::problem::QpModel;
+    let cfg = load_with("third-order.toml", |_| {});
+    let run = |m: Option<QpModel>, threads: usize| {
+        let raw = RawOptimize {
+            seeds: Some(vec![0, 1]),
+            budget: Some(120),
+            qp_model: m,
+            ..Default::default()
+        };
+        optimize_on_threads(&cfg, &OptimizeConfig::check(&raw, &cfg).unwrap(), threads)
+    };
+    let json = |r: &knockopt::optimize::search::SearchResult| serde_json::to_string(r).unwrap();
+    let quadratic = run(None, 2);
+    assert_eq!(json(&run(Some(QpModel::Quadratic), 2)), json(&quadratic));
+    for m in [QpModel::Gp, QpModel::Random] {
+        let r = run(Some(m), 2);
+        assert_eq!(r.evaluations.len(), 120, "{m:?}");
+        // Another model places other steps, and the same ones with any thread count.
+        assert_ne!(
+            r.evaluations, quadratic.evaluations,
+            "{m:?} changed nothing"
+        );
+        assert_eq!(json(&run(Some(m), 1)), json(&r), "{m:?} with one thread");
+    }
+    // The names parse in problem files; an unknown one is refused with those allowed.
+    let f: RawOptimize = toml::from_str("qp_model = \"gp\"").unwrap();
+    assert_eq!(f.qp_model, Some(QpModel::Gp));
+    assert_eq!(QpModel::parse(" random"), Some(QpModel::Random));
+    let e = toml::from_str::<RawOptimize>("qp_model = \"kriging\"")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("kriging")
+            && e.contains("quadratic")
+            && e.contains("gp")
+            && e.contains("random"),
+        "{e}"
+    );
 }
 
 #[test]

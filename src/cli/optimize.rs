@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use knockopt::optimize::RawOptimize;
 use knockopt::optimize::run::{OptimizeRun, OptimizeSettings, run_with_progress};
-use knockopt::problem::{SearchPhase, load};
+use knockopt::problem::{QpModel, SearchPhase, load};
 
 use super::common::{CostArgs, PlotFormat, flag, flag_error, progress_bar};
 
@@ -80,6 +80,10 @@ pub struct Args {
     /// left out gives its budget to the others (ablation).
     #[arg(long, value_name = "LIST")]
     pub phases: Option<String>,
+    /// Where the qp phase's steps come from: quadratic (least-squares local quadratics, the
+    /// default), gp (Gaussian-process surrogates) or random (no model, the peer).
+    #[arg(long, value_name = "MODEL")]
+    pub qp_model: Option<String>,
     /// Also enumerate every (tau, hk) pair of the box x this many log-spaced amplitudes on
     /// the training scenarios and print the front's log-ISE hypervolume gap to it (2-1000;
     /// at most 200,000 evaluations in all; 145 pairs x 200 take about 20 s here)
@@ -165,6 +169,16 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
             })?);
         }
         raw.phases = Some(v);
+    }
+    if let Some(m) = &a.qp_model {
+        raw.qp_model = Some(QpModel::parse(m).ok_or_else(|| {
+            let allowed: Vec<&str> = QpModel::ALL.iter().map(|p| p.name()).collect();
+            format!(
+                "--qp-model: '{}' is not a model; allowed: {}",
+                m.trim(),
+                allowed.join(", ")
+            )
+        })?);
     }
     if let Some(r) = &a.reference {
         let v = parse_list(r, "--reference")?;

@@ -6,6 +6,7 @@
 //! `a * tau` (% x time units). See [`search::optimize`].
 
 pub mod figure;
+pub(crate) mod gp;
 pub mod html;
 pub mod objective;
 pub mod pareto;
@@ -22,7 +23,7 @@ use serde::Serialize;
 
 use crate::error::FieldIssue;
 use crate::fmt::Exact;
-use crate::problem::{LoopConfig, SearchPhase};
+use crate::problem::{LoopConfig, QpModel, SearchPhase};
 
 pub use crate::problem::RawOptimize;
 pub use crate::problem::seeds::{
@@ -117,6 +118,8 @@ pub struct OptimizeConfig {
     pub max_saturation: f64,
     /// The search phases that run, in round order (default all).
     pub phases: Vec<SearchPhase>,
+    /// The model of the `qp` phase's steps.
+    pub qp_model: QpModel,
     /// Sampling time (time units), for energies.
     pub h: f64,
 }
@@ -412,6 +415,7 @@ impl OptimizeConfig {
             reference: raw.reference,
             max_saturation,
             phases,
+            qp_model: raw.qp_model.unwrap_or_default(),
             h,
         })
     }

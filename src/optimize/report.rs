@@ -6,7 +6,7 @@ use std::fmt;
 use super::objective::Status;
 use super::run::{OptimizeRun, Rule};
 use crate::fmt::{Exact, fmt_num};
-use crate::problem::SearchPhase;
+use crate::problem::{QpModel, SearchPhase};
 
 fn seeds_text(s: &[u64]) -> String {
     if s.len() > 2 && s.windows(2).all(|w| w[1] == w[0].wrapping_add(1)) {
@@ -77,6 +77,14 @@ impl fmt::Display for OptimizeRun {
                     names(true)
                 },
                 names(false)
+            )?;
+        }
+        if oc.qp_model != QpModel::default() {
+            writeln!(
+                f,
+                "qp phase's steps from: {} (qp_model; default {})",
+                oc.qp_model.name(),
+                QpModel::default().name()
             )?;
         }
         writeln!(

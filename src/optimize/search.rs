@@ -2,7 +2,9 @@
 //! design), then rounds of scalarised subproblems (argmin's Brent on the amplitude at fixed
 //! integer `tau, hk`), clarabel cone programs (the
 //! Chebyshev scalarisation of local quadratic models and the exact energy, in a trust
-//! region governed by the actual/predicted improvement), and a neighbourhood refinement of
+//! region governed by the actual/predicted improvement; the models are least-squares
+//! quadratics or the Taylor models of Gaussian-process surrogates, [`QpModel`]), and a
+//! neighbourhood refinement of
 //! the front, its members taken by their exclusive (log-ISE) hypervolume contribution,
 //! largest first. Every batch is
 //! evaluated in parallel; the result depends only on the inputs and the seed.
@@ -25,6 +27,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::heuristic;
+use crate::optimize::gp::Gp;
 use crate::optimize::objective::{
     AmplitudeProblem, Chebyshev, EvalLog, Evaluation, Evaluator, Status, key,
 };
@@ -34,7 +37,7 @@ use crate::optimize::pareto::{
 use crate::optimize::subproblem::{
     ChebyshevCone, ExpQuadraticTerm, ExpTerm, QuadraticTerm, fit_quadratic,
 };
-use crate::problem::{KnockerSetting, SearchPhase};
+use crate::problem::{KnockerSetting, QpModel, SearchPhase};
 
 /// Options of a search run.
 pub struct SearchOptions<'a> {
@@ -318,20 +321,76 @@ fn ln_tau_hk_pair(z: &[f64], oc: &crate::optimize::OptimizeConfig) -> Vec<(u32, 
 /// value) on optimiser seeds 0-39, judged on seeds 200-239 (README, "Quality of the search").
 const QP_NEAREST: usize = 15;
 
+/// Evaluations the Gaussian-process surrogates ([`QpModel::Gp`]) are fitted to, chosen as
+/// [`QP_NEAREST`]'s: 40 against 80 on optimiser seeds 0-39 (third-order) and 100-139
+/// (level-d4, first-order), judged on the held-out seeds (README, "Quality of the search").
+const GP_NEAREST: usize = 40;
+
+/// The surrogates' starting length scale, in units of the box's span on each axis.
+const GP_LENGTH_SCALE: f64 = 0.3;
+
+/// Nelder-Mead iterations on the surrogates' marginal likelihood.
+const GP_ITERATIONS: u64 = 150;
+
+/// The peer of the cone programs ([`QpModel::Random`]): a point drawn uniformly from the
+/// trust-region ball of `radius` around the incumbent `z0` in (`ln a`, `ln tau`, `ln hk`),
+/// clipped to the box with `tau` and `hk` rounded, drawn again (up to 30 times) while it is
+/// outside the box or already evaluated. The draw is seeded by the optimiser's seed, the
+/// weight and the number of evaluations so far. The returned prediction is just below the
+/// incumbent's value, so that the radius doubles after an improvement and halves otherwise.
+fn random_step(
+    d: &Driver,
+    cheb: &Chebyshev,
+    radius: f64,
+    z0: &[f64; 3],
+    inc: &Evaluation,
+) -> Option<(KnockerSetting, f64)> {
+    let oc = &d.ev.oc;
+    let h = cheb.w.iter().fold(0u64, |a, w| {
+        a.wrapping_mul(1_000_003).wrapping_add((w * 1e6) as u64)
+    });
+    let mut rng = ChaCha8Rng::seed_from_u64(oc.seed ^ h ^ ((d.order.len() as u64) << 32));
+    for _ in 0..30 {
+        let v: [f64; 3] = loop {
+            let v = [0, 1, 2].map(|_| rng.random::<f64>() * 2.0 - 1.0);
+            if v.iter().map(|x| x * x).sum::<f64>() <= 1.0 {
+                break v;
+            }
+        };
+        let s = clip(
+            KnockerSetting {
+                a: (z0[0] + radius * v[0]).exp(),
+                tau: (z0[1] + radius * v[1]).exp().round().max(1.0) as u32,
+                hk: (z0[2] + radius * v[2]).exp().round().max(2.0) as u32,
+            },
+            oc,
+        );
+        if oc.contains(s.a, s.tau, s.hk) && !d.cache.contains_key(&key(&s)) {
+            return Some((s, cheb.value(inc) - 1e-9));
+        }
+    }
+    None
+}
+
 /// The shift of the reversal model's logarithm, `ln(rate + shift)`, as a fraction of the
 /// Chebyshev scale of the reversal rate (the reference point's wear).
 const REVERSAL_SHIFT: f64 = 0.01;
 
 /// One clarabel step for the weight `w` around the incumbent: the Chebyshev scalarisation of
 /// local quadratic models of `ln` ISE ratio and of `ln` reversal rate (fitted to the
-/// [`QP_NEAREST`] nearest evaluations; the rate enters as the exponential of its model) and
-/// the exact energy `h e^{ln a + ln tau}` as a cone program in a trust region. Returns the
-/// rounded setting the model predicts best, with that prediction.
+/// [`QP_NEAREST`] nearest evaluations, or with [`QpModel::Gp`] the Taylor models of
+/// Gaussian processes on the [`GP_NEAREST`] nearest; the rate enters as the exponential of
+/// its model) and the exact energy `h e^{ln a + ln tau}` as a cone program in a trust
+/// region. Returns the rounded setting the model predicts best, with that prediction.
+/// [`QpModel::Random`] draws the step instead ([`random_step`]).
 fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting, f64)> {
     let oc = &d.ev.oc;
     let inc = d.best_under(cheb)?;
     let zs = |s: &KnockerSetting| [s.a.ln(), (s.tau as f64).ln(), (s.hk as f64).ln()];
     let z0 = zs(&inc.setting);
+    if oc.qp_model == QpModel::Random {
+        return random_step(d, cheb, radius, &z0, inc);
+    }
     let span = [
         (oc.a_max.ln() - oc.a_min.ln()).max(1e-6),
         ((oc.tau_max as f64).ln() - (oc.tau_min as f64).ln()).max(0.5),
@@ -348,7 +407,11 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         })
         .collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
-    near.truncate(QP_NEAREST);
+    let n_near = match oc.qp_model {
+        QpModel::Gp => GP_NEAREST,
+        _ => QP_NEAREST,
+    };
+    near.truncate(n_near);
     if near.len() < 12 {
         return None;
     }
@@ -357,7 +420,12 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
             .iter()
             .map(|(_, e)| (zs(&e.setting).to_vec(), f(e)))
             .collect();
-        fit_quadratic(&s, &z0)
+        match oc.qp_model {
+            QpModel::Gp => {
+                Gp::fit(&s, &span, GP_LENGTH_SCALE, GP_ITERATIONS).map(|g| g.taylor(&z0))
+            }
+            _ => fit_quadratic(&s, &z0),
+        }
     };
     let m1 = fit(&|e| e.ise_ratio.ln())?;
     // The reversal rate spans orders of magnitude across the box (a few per hour to tens of

@@ -97,7 +97,8 @@ impl OptimizeSettings {
             seed,
             reference,
             max_saturation,
-            phases
+            phases,
+            qp_model
         );
         raw
     }

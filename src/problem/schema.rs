@@ -500,6 +500,47 @@ pub struct RawOptimize {
     /// to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
     /// runs; with no phase the rest of the budget is filled with space-filling points.
     pub phases: Option<Vec<SearchPhase>>,
+    /// The model the cone programs' steps come from (default `quadratic`); see [`QpModel`].
+    pub qp_model: Option<QpModel>,
+}
+
+/// Where the `qp` phase's trust-region steps come from (`[optimize] qp_model`,
+/// `--qp-model`). README "Quality of the search" compares the three on three loops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpModel {
+    /// Least-squares quadratics of `ln` ISE ratio and `ln` reversal rate on the 15
+    /// evaluations nearest the incumbent, in a clarabel cone program (the default).
+    #[default]
+    Quadratic,
+    /// Gaussian-process surrogates of the same two objectives on the 40 nearest
+    /// evaluations (hyperparameters by argmin's Nelder-Mead on the marginal likelihood);
+    /// the cone program takes the posterior mean's second-order Taylor model at the
+    /// incumbent.
+    Gp,
+    /// No model, the peer the two are judged against: a uniform draw from the same trust
+    /// region (rounded to integer `tau`, `hk`); no cone program.
+    Random,
+}
+
+impl QpModel {
+    /// Every model.
+    pub const ALL: [QpModel; 3] = [QpModel::Quadratic, QpModel::Gp, QpModel::Random];
+
+    /// The name used in problem files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            QpModel::Quadratic => "quadratic",
+            QpModel::Gp => "gp",
+            QpModel::Random => "random",
+        }
+    }
+
+    /// Parse a name (surrounding blanks ignored).
+    pub fn parse(s: &str) -> Option<QpModel> {
+        let s = s.trim();
+        QpModel::ALL.into_iter().find(|p| p.name() == s)
+    }
 }
 
 /// One phase of the optimiser's search rounds (`[optimize] phases`, `--phases`).
