@@ -25,7 +25,9 @@ pub(crate) struct Gp {
     pub(crate) sf2: f64,
 }
 
-/// Hyperparameters in log form: `ln ell_1..ln ell_n, ln sf, ln sn`.
+/// The negative log marginal likelihood (up to a constant) of the centred data `y` at `x`,
+/// as a function of the log hyperparameters `ln ell_1..ln ell_n, ln sf, ln sn` (clamped
+/// into a range relative to the data's spread `sd`, [`unpack`]).
 struct Nll<'a> {
     x: &'a [Vec<f64>],
     y: &'a DVector<f64>,

@@ -321,9 +321,10 @@ fn ln_tau_hk_pair(z: &[f64], oc: &crate::optimize::OptimizeConfig) -> Vec<(u32, 
 /// value) on optimiser seeds 0-39, judged on seeds 200-239 (README, "Quality of the search").
 const QP_NEAREST: usize = 15;
 
-/// Evaluations the Gaussian-process surrogates ([`QpModel::Gp`]) are fitted to, chosen as
-/// [`QP_NEAREST`]'s: 40 against 80 on optimiser seeds 0-39 (third-order) and 100-139
-/// (level-d4, first-order), judged on the held-out seeds (README, "Quality of the search").
+/// Evaluations the Gaussian-process surrogates ([`QpModel::Gp`]) are fitted to, the
+/// nearest as for [`QP_NEAREST`]: 40 chosen against 80 on optimiser seeds 0-39
+/// (third-order) and 100-139 (level-d4, first-order), then judged on held-out seeds
+/// (README, "Gaussian-process surrogates").
 const GP_NEAREST: usize = 40;
 
 /// The surrogates' starting length scale, in units of the box's span on each axis.
@@ -409,7 +410,7 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
     let n_near = match oc.qp_model {
         QpModel::Gp => GP_NEAREST,
-        _ => QP_NEAREST,
+        QpModel::Quadratic | QpModel::Random => QP_NEAREST,
     };
     near.truncate(n_near);
     if near.len() < 12 {
@@ -424,7 +425,7 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
             QpModel::Gp => {
                 Gp::fit(&s, &span, GP_LENGTH_SCALE, GP_ITERATIONS).map(|g| g.taylor(&z0))
             }
-            _ => fit_quadratic(&s, &z0),
+            QpModel::Quadratic | QpModel::Random => fit_quadratic(&s, &z0),
         }
     };
     let m1 = fit(&|e| e.ise_ratio.ln())?;
