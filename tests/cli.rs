@@ -272,7 +272,7 @@ fn optimize_qp_model_flag_names_what_is_allowed() {
             "--seeds",
             "0..2",
             "--qp-model",
-            "gp",
+            "quadratic",
             "--out",
         ])
         .arg(d.path())
@@ -280,11 +280,11 @@ fn optimize_qp_model_flag_names_what_is_allowed() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8(o.stdout).unwrap();
-    assert!(out.contains("qp phase's steps from: gp"), "{out}");
+    assert!(out.contains("qp phase's steps from: quadratic"), "{out}");
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("result.json")).unwrap())
             .unwrap();
-    assert_eq!(j["optimizer"]["qp_model"], "gp");
+    assert_eq!(j["optimizer"]["qp_model"], "quadratic");
     assert!(
         !optimize_ok("level-d4.toml", &["--budget", "60", "--seeds", "0..2"]).contains("qp phase")
     );

@@ -698,16 +698,19 @@ fn qp_models_change_the_steps_deterministically() {
         optimize_on_threads(&cfg, &OptimizeConfig::check(&raw, &cfg).unwrap(), threads)
     };
     let json = |r: &knockopt::optimize::search::SearchResult| serde_json::to_string(r).unwrap();
-    let quadratic = run(None, 2);
-    assert_eq!(json(&run(Some(QpModel::Quadratic), 2)), json(&quadratic));
-    for m in [QpModel::Gp, QpModel::Random] {
+    // The default is the Gaussian processes.
+    let gp = run(None, 2);
+    assert_eq!(json(&run(Some(QpModel::Gp), 2)), json(&gp));
+    assert_eq!(
+        json(&run(None, 1)),
+        json(&gp),
+        "the default with one thread"
+    );
+    for m in [QpModel::Quadratic, QpModel::Random] {
         let r = run(Some(m), 2);
         assert_eq!(r.evaluations.len(), 120, "{m:?}");
         // Another model places other steps, and the same ones with any thread count.
-        assert_ne!(
-            r.evaluations, quadratic.evaluations,
-            "{m:?} changed nothing"
-        );
+        assert_ne!(r.evaluations, gp.evaluations, "{m:?} changed nothing");
         assert_eq!(json(&run(Some(m), 1)), json(&r), "{m:?} with one thread");
     }
     // The names parse in problem files; an unknown one is refused with those allowed.

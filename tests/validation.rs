@@ -184,13 +184,16 @@ fn named(note: &str, prefix: &str) -> Option<usize> {
 fn a_setting_good_on_one_training_seed_only_is_not_confirmed() {
     let cfg = level();
     // One training seed and the problem's short window: the search fits that one noise
-    // sequence (issue 12's measurement).
+    // sequence (issue 12's measurement). The quadratic model's front of this run holds
+    // members the validation seeds reject; the default model's (gp) front of the same run
+    // had none that validation rejected, so the test pins the model whose front it checks.
     let r = run(
         &cfg,
         &settings(RawOptimize {
             budget: Some(150),
             seeds: Some(vec![1]),
             min_periods: Some(0.0),
+            qp_model: Some(knockopt::problem::QpModel::Quadratic),
             ..Default::default()
         }),
     )

@@ -80,8 +80,8 @@ pub struct Args {
     /// left out gives its budget to the others (ablation).
     #[arg(long, value_name = "LIST")]
     pub phases: Option<String>,
-    /// Where the qp phase's steps come from: quadratic (least-squares local quadratics, the
-    /// default), gp (Gaussian-process surrogates) or random (no model, the peer).
+    /// Where the qp phase's steps come from: gp (Gaussian-process surrogates, the default),
+    /// quadratic (least-squares local quadratics) or random (no model, the peer).
     #[arg(long, value_name = "MODEL")]
     pub qp_model: Option<String>,
     /// Also enumerate every (tau, hk) pair of the box x this many log-spaced amplitudes on

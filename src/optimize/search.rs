@@ -2,8 +2,8 @@
 //! design), then rounds of scalarised subproblems (argmin's Brent on the amplitude at fixed
 //! integer `tau, hk`), clarabel cone programs (the
 //! Chebyshev scalarisation of local quadratic models and the exact energy, in a trust
-//! region governed by the actual/predicted improvement; the models are least-squares
-//! quadratics or the Taylor models of Gaussian-process surrogates, [`QpModel`]), and a
+//! region governed by the actual/predicted improvement; the models are the Taylor models of
+//! Gaussian-process surrogates (the default) or least-squares quadratics, [`QpModel`]), and a
 //! neighbourhood refinement of
 //! the front, its members taken by their exclusive (log-ISE) hypervolume contribution,
 //! largest first. Every batch is
@@ -327,6 +327,15 @@ const QP_NEAREST: usize = 15;
 /// (README, "Gaussian-process surrogates").
 const GP_NEAREST: usize = 40;
 
+/// The least change of `ln a` (3 %) between a [`QpModel::Gp`] step and any amplitude
+/// already evaluated at the step's (`tau`, `hk`): a step that rounds closer is moved that far
+/// from the nearest one, on the side the cone program stepped to ([`away_from_evaluated`]).
+/// Late in a run most `gp` steps are amplitude changes of 1-2 % at the incumbent's pair,
+/// which Brent has already sampled; chosen among 0, 0.03, 0.05 and 0.1 on optimiser seeds
+/// 0-39 (third-order) and 100-139 (level-d4, first-order), then judged on held-out seeds
+/// (README, "Gaussian-process surrogates").
+const GP_MIN_AMPLITUDE_STEP: f64 = 0.03;
+
 /// The surrogates' starting length scale, in units of the box's span on each axis.
 const GP_LENGTH_SCALE: f64 = 0.3;
 
@@ -378,12 +387,14 @@ fn random_step(
 const REVERSAL_SHIFT: f64 = 0.01;
 
 /// One clarabel step for the weight `w` around the incumbent: the Chebyshev scalarisation of
-/// local quadratic models of `ln` ISE ratio and of `ln` reversal rate (fitted to the
-/// [`QP_NEAREST`] nearest evaluations, or with [`QpModel::Gp`] the Taylor models of
-/// Gaussian processes on the [`GP_NEAREST`] nearest; the rate enters as the exponential of
+/// local quadratic models of `ln` ISE ratio and of `ln` reversal rate (with [`QpModel::Gp`],
+/// the default, the Taylor models of Gaussian processes on the [`GP_NEAREST`] nearest
+/// evaluations; with [`QpModel::Quadratic`] least-squares quadratics fitted to the
+/// [`QP_NEAREST`] nearest; the rate enters as the exponential of
 /// its model) and the exact energy `h e^{ln a + ln tau}` as a cone program in a trust
-/// region. Returns the rounded setting the model predicts best, with that prediction.
-/// [`QpModel::Random`] draws the step instead ([`random_step`]).
+/// region. Returns the rounded setting the model predicts best, with that prediction
+/// (with [`QpModel::Gp`] kept [`GP_MIN_AMPLITUDE_STEP`] from the amplitudes evaluated at its
+/// pair). [`QpModel::Random`] draws the step instead ([`random_step`]).
 fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting, f64)> {
     let oc = &d.ev.oc;
     let inc = d.best_under(cheb)?;
@@ -497,6 +508,39 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         })
         .map(|s| (s, p.value(&zs(&s))))
         .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(s, v)| match oc.qp_model {
+            QpModel::Gp => {
+                let moved = away_from_evaluated(d, s, GP_MIN_AMPLITUDE_STEP, oc);
+                (moved, p.value(&zs(&moved)))
+            }
+            QpModel::Quadratic | QpModel::Random => (s, v),
+        })
+}
+
+/// `s` with its amplitude kept `delta` in `ln a` from the amplitudes evaluated at its
+/// (`tau`, `hk`) ([`keep_off`]; clipped to the box where moved, `s` itself otherwise).
+fn away_from_evaluated(
+    d: &Driver,
+    s: KnockerSetting,
+    delta: f64,
+    oc: &crate::optimize::OptimizeConfig,
+) -> KnockerSetting {
+    let at_pair = d
+        .order
+        .iter()
+        .filter(|e| e.setting.tau == s.tau && e.setting.hk == s.hk)
+        .map(|e| e.setting.a.ln());
+    match keep_off(s.a.ln(), at_pair, delta) {
+        Some(z) => clip(KnockerSetting { a: z.exp(), ..s }, oc),
+        None => s,
+    }
+}
+
+/// `z` moved to `delta` from the nearest of `evaluated` where it is closer than that, on
+/// `z`'s side of it (upward on a tie); `None` where it is not that close to any.
+fn keep_off(z: f64, evaluated: impl Iterator<Item = f64>, delta: f64) -> Option<f64> {
+    let za = evaluated.min_by(|x, y| (x - z).abs().total_cmp(&(y - z).abs()))?;
+    ((z - za).abs() < delta).then(|| za + if z >= za { delta } else { -delta })
 }
 
 /// `front` (indices into the evaluations) ordered by each member's exclusive log-ISE
@@ -771,3 +815,22 @@ pub fn enumerate(ev: &Evaluator, n_a: usize) -> SearchResult {
 }
 
 pub use super::pick::{Costs, Pick, hourly_cost, pick};
+
+#[cfg(test)]
+mod tests {
+    use super::keep_off;
+
+    #[test]
+    fn a_step_is_kept_off_the_evaluated_amplitudes() {
+        let ev = [0.0, 1.0];
+        // Closer than delta to the nearest (1.0): moved to delta from it, on its own side.
+        assert_eq!(keep_off(1.125, ev.into_iter(), 0.25), Some(1.25));
+        assert_eq!(keep_off(0.875, ev.into_iter(), 0.25), Some(0.75));
+        // On an evaluated amplitude: upward.
+        assert_eq!(keep_off(0.0, ev.into_iter(), 0.25), Some(0.25));
+        // Far enough from every one, or nothing evaluated at the pair: unchanged.
+        assert_eq!(keep_off(0.5, ev.into_iter(), 0.25), None);
+        assert_eq!(keep_off(1.25, ev.into_iter(), 0.25), None);
+        assert_eq!(keep_off(0.5, std::iter::empty(), 0.25), None);
+    }
+}

@@ -510,13 +510,15 @@ pub struct RawOptimize {
 #[serde(rename_all = "snake_case")]
 pub enum QpModel {
     /// Least-squares quadratics of `ln` ISE ratio and `ln` reversal rate on the 15
-    /// evaluations nearest the incumbent, in a clarabel cone program (the default).
-    #[default]
+    /// evaluations nearest the incumbent, in a clarabel cone program (the default until
+    /// the forty-second session).
     Quadratic,
     /// Gaussian-process surrogates of the same two objectives on the 40 nearest
     /// evaluations (hyperparameters by argmin's Nelder-Mead on the marginal likelihood);
     /// the cone program takes the posterior mean's second-order Taylor model at the
-    /// incumbent.
+    /// incumbent, and its step is kept 3 % in amplitude from the amplitudes evaluated at
+    /// its pair (the default).
+    #[default]
     Gp,
     /// No model, the peer the two are judged against: a uniform draw from the same trust
     /// region (rounded to integer `tau`, `hk`); no cone program.
