@@ -18,8 +18,8 @@
 //! number of optimiser seeds, `PROBLEM` another problem file, e.g.
 //! `PROBLEM=problems/level-d4.toml NSEEDS=100 SEED0=100 ... -- --only 0,2`; `NFRESH` the
 //! number of fresh seeds, default 16; `PER_SEED=1`
-//! also prints each seed's figure to standard error; `QP_MODEL=gp` or `random` sets the
-//! qp phase's model, `[optimize] qp_model`).
+//! also prints each seed's figure to standard error; `QP_MODEL=quadratic` or `random` sets
+//! the qp phase's model, `[optimize] qp_model`, default `gp`).
 
 mod common;
 
@@ -36,7 +36,7 @@ fn main() {
     let problem = std::env::var("PROBLEM").unwrap_or("problems/third-order-sp1.toml".into());
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(&problem);
     let mut cfg = load(&path).unwrap();
-    // `QP_MODEL=gp` (or `random`, `quadratic`): the qp phase's model (`[optimize] qp_model`).
+    // `QP_MODEL=quadratic` (or `random`, `gp`): the qp phase's model (`[optimize] qp_model`).
     if let Ok(m) = std::env::var("QP_MODEL") {
         let m = QpModel::parse(&m).expect("QP_MODEL: one of quadratic, gp, random");
         cfg.optimize.get_or_insert_default().qp_model = Some(m);

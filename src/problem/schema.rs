@@ -500,7 +500,7 @@ pub struct RawOptimize {
     /// to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
     /// runs; with no phase the rest of the budget is filled with space-filling points.
     pub phases: Option<Vec<SearchPhase>>,
-    /// The model the cone programs' steps come from (default `quadratic`); see [`QpModel`].
+    /// The model the cone programs' steps come from (default `gp`); see [`QpModel`].
     pub qp_model: Option<QpModel>,
 }
 
