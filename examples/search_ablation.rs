@@ -1,7 +1,8 @@
 //! Which search phases carry weight? On `problems/third-order-sp1.toml` (issue 14's setup:
 //! 4 training seeds), `optimize::run` at budgets 200 and 500 for 10 optimiser seeds with all
 //! phases, with each phase switched off (`phases`, its budget going to the others), and
-//! with none (the initial design plus space-filling points).
+//! with none (the initial design plus space-filling points); rows 5 and 6 switch off the
+//! gp surrogates' likelihood fits, then argmin's whole part (Brent and the fits).
 //! Each run's reported front is re-simulated on 16 fresh noise seeds (neither training,
 //! validation nor hold-out) and scored by the hypervolume of the fresh figures on a log ISE
 //! scale, `(ln ISE ratio, reversals/h, energy)` against `(0, the box's largest wear, the
@@ -50,10 +51,14 @@ fn main() {
     let fresh_seeds: Vec<u64> = (f0..f0 + n_fresh).collect();
     let configs: Vec<(&str, Vec<SearchPhase>)> = vec![
         ("all phases", SearchPhase::ALL.to_vec()),
-        ("without Brent (argmin)", vec![Qp, Refine]),
-        ("without the QPs (clarabel)", vec![Brent, Refine]),
-        ("without the refinement", vec![Brent, Qp]),
+        ("without Brent (argmin)", vec![Qp, Refine, Fit]),
+        ("without the QPs (clarabel)", vec![Brent, Refine, Fit]),
+        ("without the refinement", vec![Brent, Qp, Fit]),
         ("none (design + space filling)", vec![]),
+        // The surrogates' likelihood fits are argmin's other part: without them the gp
+        // surrogates keep their starting hyperparameters.
+        ("without the fits (argmin)", vec![Brent, Qp, Refine]),
+        ("without argmin (Brent and the fits)", vec![Qp, Refine]),
     ];
     // `--only 0,2`: just these rows of the table (for a quick comparison).
     let args: Vec<String> = std::env::args().collect();

@@ -239,7 +239,9 @@ fn optimize_phases_flag_names_what_is_allowed() {
         assert_eq!(o.status.code(), Some(1), "{v}");
         let e = String::from_utf8(o.stderr).unwrap();
         assert!(
-            e.contains("--phases") && e.contains("allowed: brent, qp, refine") && e.contains(extra),
+            e.contains("--phases")
+                && e.contains("allowed: brent, qp, refine, fit")
+                && e.contains(extra),
             "{e}"
         );
     }

@@ -76,8 +76,9 @@ pub struct Args {
     /// Print every front member (default: at most 25 rows).
     #[arg(long)]
     pub full: bool,
-    /// Search phases that run, e.g. `brent,qp` (of brent, qp, refine; default all): a phase
-    /// left out gives its budget to the others (ablation).
+    /// Search phases that run, e.g. `brent,qp` (of brent, qp, refine, fit; default all): a
+    /// round phase left out gives its budget to the others; without fit the gp surrogates
+    /// keep their starting hyperparameters (ablation).
     #[arg(long, value_name = "LIST")]
     pub phases: Option<String>,
     /// Where the qp phase's steps come from: gp (Gaussian-process surrogates, the default),
@@ -157,7 +158,7 @@ fn overrides(a: &Args) -> Result<RawOptimize, String> {
         {
             v.push(SearchPhase::parse(t).ok_or_else(|| {
                 let removed = if matches!(t, "nelder-mead" | "nelder_mead") {
-                    " (Nelder-Mead was removed: it added nothing measurable to the search, README 'Quality of the search')"
+                    " (the Nelder-Mead phase was removed: it added nothing measurable to the search, README 'Quality of the search'; Nelder-Mead still fits the gp surrogates, the phase fit)"
                 } else {
                     ""
                 };

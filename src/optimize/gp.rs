@@ -77,7 +77,9 @@ impl CostFunction for Nll<'_> {
 
 impl Gp {
     /// Fit to `(z, y)` samples (`z` divided by `scale` axis by axis), hyperparameters by
-    /// Nelder-Mead (at most `iters` iterations) from a length scale of `ell0` on every axis.
+    /// Nelder-Mead (at most `iters` iterations) from a length scale of `ell0` on every axis,
+    /// the signal's standard deviation and a nugget of 5 % of it; `iters` = 0 keeps that
+    /// start.
     pub(crate) fn fit(
         samples: &[(Vec<f64>, f64)],
         scale: &[f64],
@@ -115,12 +117,17 @@ impl Gp {
             simplex.push(p);
         }
         let solver = NelderMead::new(simplex).with_sd_tolerance(1e-4).ok()?;
-        let best = Executor::new(nll, solver)
-            .configure(|s| s.max_iters(iters))
-            .run()
-            .ok()
-            .and_then(|r| r.state.best_param)
-            .unwrap_or(p0);
+        // No iterations: the starting hyperparameters (the `fit` phase switched off).
+        let best = if iters == 0 {
+            p0.clone()
+        } else {
+            Executor::new(nll, solver)
+                .configure(|s| s.max_iters(iters))
+                .run()
+                .ok()
+                .and_then(|r| r.state.best_param)
+                .unwrap_or(p0)
+        };
         let (ell, sf2, sn2) = unpack(&best, sd);
         let k = kernel_matrix(&x, &ell, sf2, sn2 + 1e-10 * sf2);
         let alpha = k.cholesky()?.solve(&y);
@@ -267,5 +274,28 @@ mod tests {
             "a sample of another dimension"
         );
         assert!(Gp::fit(&s, &[1.0], 0.5, 50).is_some());
+    }
+
+    #[test]
+    fn no_iterations_keep_the_starting_hyperparameters() {
+        // y = sin(2 z) on 12 points: the likelihood prefers another length scale than the
+        // start, so the fit moves it; without iterations (the `fit` phase off) it stays.
+        let s: Vec<(Vec<f64>, f64)> = (0..12)
+            .map(|i| {
+                let z = i as f64 * 0.25;
+                (vec![z], (2.0 * z).sin())
+            })
+            .collect();
+        let start = Gp::fit(&s, &[1.0], 0.05, 0).unwrap();
+        assert!((start.ell[0] - 0.05).abs() < 1e-12, "{:?}", start.ell);
+        let mean = s.iter().map(|p| p.1).sum::<f64>() / 12.0;
+        let var = s.iter().map(|p| (p.1 - mean).powi(2)).sum::<f64>() / 12.0;
+        assert!(
+            (start.sf2 - var).abs() < 1e-9 * var,
+            "{} vs {var}",
+            start.sf2
+        );
+        let fitted = Gp::fit(&s, &[1.0], 0.05, 200).unwrap();
+        assert!(fitted.ell[0] > 0.2, "{:?}", fitted.ell);
     }
 }

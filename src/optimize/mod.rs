@@ -116,7 +116,7 @@ pub struct OptimizeConfig {
     pub reference: Option<[f64; 3]>,
     /// Saturation limit.
     pub max_saturation: f64,
-    /// The search phases that run, in round order (default all).
+    /// The search phases that run, in round order with `fit` last (default all).
     pub phases: Vec<SearchPhase>,
     /// The model of the `qp` phase's steps.
     pub qp_model: QpModel,

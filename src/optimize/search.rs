@@ -11,7 +11,9 @@
 //!
 //! Each round phase can be switched off (`[optimize] phases`, [`SearchPhase`]): the rounds
 //! then go on without it until the budget is spent, so its evaluations go to the others;
-//! a round that adds nothing is filled with fresh space-filling points.
+//! a round that adds nothing is filled with fresh space-filling points. The surrogates'
+//! likelihood fits (`fit`, argmin's other part) can be switched off too: the Gaussian
+//! processes then keep their starting hyperparameters.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -434,7 +436,13 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
             .collect();
         match oc.qp_model {
             QpModel::Gp => {
-                Gp::fit(&s, &span, GP_LENGTH_SCALE, GP_ITERATIONS).map(|g| g.taylor(&z0))
+                // Without the `fit` phase the surrogates keep their starting hyperparameters.
+                let iters = if oc.runs(SearchPhase::Fit) {
+                    GP_ITERATIONS
+                } else {
+                    0
+                };
+                Gp::fit(&s, &span, GP_LENGTH_SCALE, iters).map(|g| g.taylor(&z0))
             }
             QpModel::Quadratic | QpModel::Random => fit_quadratic(&s, &z0),
         }

@@ -496,8 +496,8 @@ pub struct RawOptimize {
     /// Share of scored samples at an output limit above which a setting is infeasible
     /// (default 0.05).
     pub max_saturation: Option<f64>,
-    /// The search phases that run (default all three); a phase left out gives its budget
-    /// to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
+    /// The search phases that run (default all four, [`SearchPhase`]); a round phase left
+    /// out gives its budget to the others. The initial design (heuristic, Hägglund, Latin hypercube) always
     /// runs; with no phase the rest of the budget is filled with space-filling points.
     pub phases: Option<Vec<SearchPhase>>,
     /// The model the cone programs' steps come from (default `gp`); see [`QpModel`].
@@ -555,11 +555,22 @@ pub enum SearchPhase {
     Qp,
     /// Neighbourhood refinement of the front (amplitude +-10 %, tau +-1, hk +-1).
     Refine,
+    /// argmin's Nelder-Mead fits of the Gaussian-process surrogates' hyperparameters on
+    /// their marginal likelihood (`qp_model = "gp"`); switched off, the surrogates keep
+    /// their starting hyperparameters. It spends no evaluations: off, it changes only the
+    /// cone programs' steps. With `fit` and `brent` off, argmin does no work in the search.
+    Fit,
 }
 
 impl SearchPhase {
-    /// Every phase, in the order a round runs them.
-    pub const ALL: [SearchPhase; 3] = [SearchPhase::Brent, SearchPhase::Qp, SearchPhase::Refine];
+    /// Every phase: the three round phases in the order a round runs them, then the
+    /// surrogates' fits (run inside the `qp` phase).
+    pub const ALL: [SearchPhase; 4] = [
+        SearchPhase::Brent,
+        SearchPhase::Qp,
+        SearchPhase::Refine,
+        SearchPhase::Fit,
+    ];
 
     /// The name used in problem files and on the command line.
     pub fn name(self) -> &'static str {
@@ -567,6 +578,7 @@ impl SearchPhase {
             SearchPhase::Brent => "brent",
             SearchPhase::Qp => "qp",
             SearchPhase::Refine => "refine",
+            SearchPhase::Fit => "fit",
         }
     }
 
