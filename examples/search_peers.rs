@@ -18,14 +18,16 @@
 //! against `(0, the box's largest wear, the box's largest energy)`.
 //!
 //! `cargo run --release --example search_peers` (about 15 minutes on 2 cores; `-- --quick`
-//! for 3 optimiser seeds, budgets 100 and 500, 50 amplitudes).
+//! for 3 optimiser seeds, budgets 100 and 500, 50 amplitudes; environment `SEED0`,
+//! `NSEEDS`, `FRESH0` and `NFRESH` move the optimiser and fresh noise seeds for a held-out
+//! check).
 
 mod common;
 
 use std::path::Path;
 use std::sync::Mutex;
 
-use common::{Study, fresh_hv, front_of, mean_sd, run_at, validated_front};
+use common::{Study, env_u64, fresh_hv, front_of, mean_sd, run_at, validated_front};
 use heuropt::prelude::*;
 use knockopt::optimize::objective::Evaluator;
 use knockopt::optimize::pareto::non_dominated;
@@ -117,9 +119,15 @@ fn main() {
     } else {
         vec![100, 200, 500, 2000]
     };
-    let seeds: Vec<u64> = (0..if quick { 3 } else { 10 }).collect();
+    // `SEED0` / `NSEEDS` move the optimiser seeds (ours, NSGA-II's and random search's),
+    // `FRESH0` / `NFRESH` the fresh noise seeds the fronts are judged on: a held-out check,
+    // e.g. `SEED0=200 FRESH0=5000000`.
+    let s0 = env_u64("SEED0", 0);
+    let seeds: Vec<u64> = (s0..s0 + env_u64("NSEEDS", if quick { 3 } else { 10 })).collect();
     let n_a = if quick { 50 } else { 200 };
-    let fresh_seeds: Vec<u64> = (2_000_000..2_000_016).collect();
+    let f0 = env_u64("FRESH0", 2_000_000);
+    let n_fresh = env_u64("NFRESH", 16);
+    let fresh_seeds: Vec<u64> = (f0..f0 + n_fresh).collect();
     let study = Study::new(&cfg, n_a, &fresh_seeds);
     let (fresh, reference, train) = (&study.fresh, study.reference, &study.train);
     let (en, en_hv) = (&study.enumeration, study.enumeration_hv);
@@ -162,7 +170,8 @@ fn main() {
         row("random search", b, &rnd);
     }
     println!(
-        "(mean ± std over {} optimiser seeds; 16 fresh noise seeds 2000000..2000015)",
-        seeds.len()
+        "(mean ± std over {} optimiser seeds from {s0}; {n_fresh} fresh noise seeds {f0}..{})",
+        seeds.len(),
+        f0 + n_fresh - 1
     );
 }
