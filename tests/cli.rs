@@ -248,6 +248,43 @@ fn optimize_phases_flag_names_what_is_allowed() {
 }
 
 #[test]
+fn switched_off_phases_are_said_with_what_became_of_them() {
+    // Round phases give their budget to the others; the fits spend none, and the report
+    // says what switching them off did instead.
+    let args = |p: &'static str| ["--budget", "40", "--seeds", "0..2", "--phases", p];
+    let line = |out: &str| {
+        out.lines()
+            .find(|l| l.starts_with("search phases:"))
+            .unwrap_or_else(|| panic!("no phases line: {out}"))
+            .to_string()
+    };
+    let fit_off = line(&optimize_ok("third-order.toml", &args("brent,qp,refine")));
+    assert!(
+        fit_off.contains("switched off: fit;")
+            && fit_off.contains("kept their starting hyperparameters")
+            && !fit_off.contains("budget"),
+        "{fit_off}"
+    );
+    let both = line(&optimize_ok("third-order.toml", &args("qp")));
+    assert!(
+        both.contains("switched off: brent, refine, fit;")
+            && both.contains("their budget went to the others")
+            && both.contains("kept their starting hyperparameters"),
+        "{both}"
+    );
+    let refine_off = line(&optimize_ok("third-order.toml", &args("brent,qp,fit")));
+    assert!(
+        refine_off.contains("switched off: refine; their budget went to the others)"),
+        "{refine_off}"
+    );
+    // With every phase on, no such line.
+    assert!(
+        !optimize_ok("third-order.toml", &["--budget", "40", "--seeds", "0..2"])
+            .contains("search phases:")
+    );
+}
+
+#[test]
 fn optimize_qp_model_flag_names_what_is_allowed() {
     let o = knockopt()
         .arg("optimize")

@@ -68,15 +68,28 @@ impl fmt::Display for OptimizeRun {
                     .collect::<Vec<_>>()
                     .join(", ")
             };
+            // Round phases give their budget to the others; `fit` spends none.
+            let off: Vec<SearchPhase> = SearchPhase::ALL
+                .into_iter()
+                .filter(|p| !oc.runs(*p))
+                .collect();
+            let mut why = Vec::new();
+            if off.iter().any(|p| *p != SearchPhase::Fit) {
+                why.push("their budget went to the others");
+            }
+            if off.contains(&SearchPhase::Fit) {
+                why.push("without fit the gp surrogates kept their starting hyperparameters");
+            }
             writeln!(
                 f,
-                "search phases: {} (switched off: {}; their budget went to the others)",
+                "search phases: {} (switched off: {}; {})",
                 if oc.phases.is_empty() {
                     "none but the initial design and space-filling points".to_string()
                 } else {
                     names(true)
                 },
-                names(false)
+                names(false),
+                why.join("; ")
             )?;
         }
         if oc.qp_model != QpModel::default() {
