@@ -69,15 +69,14 @@ impl fmt::Display for OptimizeRun {
                     .join(", ")
             };
             // Round phases give their budget to the others; `fit` spends none.
-            let off: Vec<SearchPhase> = SearchPhase::ALL
-                .into_iter()
-                .filter(|p| !oc.runs(*p))
-                .collect();
             let mut why = Vec::new();
-            if off.iter().any(|p| *p != SearchPhase::Fit) {
+            if SearchPhase::ALL
+                .into_iter()
+                .any(|p| p != SearchPhase::Fit && !oc.runs(p))
+            {
                 why.push("their budget went to the others");
             }
-            if off.contains(&SearchPhase::Fit) {
+            if !oc.runs(SearchPhase::Fit) {
                 why.push("without fit the gp surrogates kept their starting hyperparameters");
             }
             writeln!(
