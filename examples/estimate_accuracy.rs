@@ -267,7 +267,13 @@ const TUNINGS: [(f64, f64); 6] = [
 /// simulated stem from the OP samples the window kept (the stem slips on OP samples in
 /// between too): the share of kept samples where the rebuilt stem is within 5 % of the band
 /// of the simulated one (median and range over the seeds), a bound on what any method that
-/// runs eq 1 on the kept OP can read.
+/// runs eq 1 on the kept OP can read. The column after it: the AIC gain of the simulated
+/// stem itself over the OP as the input of the best ARX by AIC (`best_arx`, the one-step
+/// fit's delays), the largest over the one-step fit's decimations (median and range), and
+/// the count of sticky windows where it reaches the one-step fit's margin: what the PV
+/// says about the stem's moves by one-step prediction when eq 1 rebuilds them perfectly.
+/// A window short of the margin there is short of it for any band, so its band cannot be
+/// supported by the one-step fit alone.
 fn stick_slip_study() {
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
     // seeds 6..12, first kept aside, since looked at for several rules (README);
@@ -324,10 +330,11 @@ fn stick_slip_study() {
             .collect()
     };
     println!(
-        "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP |"
+        "| loop | band | noise x | windows | stiction verdict | band within 20 % | insufficient evidence | by stick-slip | found / true band (s: stick-slip, m: methods) | stem rebuilt from the kept OP | true stem's one-step gain over the OP (windows at the margin) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
+    let (mut oracle_at_margin, mut within_at_margin) = (0, 0);
     for (file, label, lt, q, sp_step, pi) in &cases {
         let (file, lt, q, sp_step, pi) = (*file, *lt, *q, *sp_step, *pi);
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
@@ -335,6 +342,8 @@ fn stick_slip_study() {
                 let (mut n, mut st, mut ok, mut ins, mut ss) = (0, 0, 0, 0, 0);
                 let mut ratios = Vec::new();
                 let mut rebuilt = Vec::new();
+                let mut oracle = Vec::new();
+                let mut at_margin = 0;
                 for seed in seeds.clone() {
                     let study_window::StudyWindow { data, stem: kept } = match pi {
                         Some((kc, ti)) => study_window::flow_window_retuned(kc, ti, d, seed, nx),
@@ -356,6 +365,7 @@ fn stick_slip_study() {
                             })
                             .count();
                         rebuilt.push(close as f64 / kept.len() as f64);
+                        oracle.push(true_stem_gain(&data.op, &data.pv, &kept));
                     }
                     let e = estimate(&data, lt, 0.5);
                     n += 1;
@@ -367,7 +377,13 @@ fn stick_slip_study() {
                     ss += (e.detected_by.last() == Some(&"stick-slip")) as usize;
                     if d > 0.0 {
                         let b = e.d.unwrap_or(f64::NAN);
-                        ok += (e.stiction() && (b - d).abs() <= 0.2 * d) as usize;
+                        let right = e.stiction() && (b - d).abs() <= 0.2 * d;
+                        ok += right as usize;
+                        let reaches = oracle
+                            .last()
+                            .is_some_and(|&g| g >= knockopt::estimate::one_step::MARGIN);
+                        at_margin += reaches as usize;
+                        within_at_margin += (reaches && right) as usize;
                         ratios.push(format!(
                             "{:.2}{}",
                             b / d,
@@ -386,19 +402,15 @@ fn stick_slip_study() {
                     good += n;
                     flagged += st;
                 }
-                rebuilt.sort_by(f64::total_cmp);
-                let rebuilt = if rebuilt.is_empty() {
-                    "-".to_string()
-                } else {
-                    format!(
-                        "{:.0} % ({:.0}-{:.0})",
-                        100.0 * rebuilt[rebuilt.len() / 2],
-                        100.0 * rebuilt[0],
-                        100.0 * rebuilt[rebuilt.len() - 1]
-                    )
-                };
+                let rebuilt = median_range(&mut rebuilt).map_or("-".to_string(), |(m, lo, hi)| {
+                    format!("{:.0} % ({:.0}-{:.0})", 100.0 * m, 100.0 * lo, 100.0 * hi)
+                });
+                oracle_at_margin += at_margin;
+                let oracle = median_range(&mut oracle).map_or("-".to_string(), |(m, lo, hi)| {
+                    format!("{m:.0} ({lo:.0} .. {hi:.0}; {at_margin})")
+                });
                 println!(
-                    "| {label} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} | {rebuilt} |",
+                    "| {label} | {d} | {nx} | {n} | {st} | {} | {ins} | {ss} | {} | {rebuilt} | {oracle} |",
                     if d > 0.0 { ok.to_string() } else { "-".into() },
                     ratios.join(" ")
                 );
@@ -410,6 +422,40 @@ fn stick_slip_study() {
         100.0 * within as f64 / sticky as f64,
         100.0 * flagged as f64 / good as f64
     );
+    println!(
+        "sticky windows whose true stem reaches the one-step margin over the OP: {oracle_at_margin} of {sticky}; of those, band within 20 %: {within_at_margin}; elsewhere: {}",
+        within - within_at_margin
+    );
+}
+
+/// The median (upper of the middle two), least and largest of `v` (None when empty).
+fn median_range(v: &mut [f64]) -> Option<(f64, f64, f64)> {
+    v.sort_by(f64::total_cmp);
+    (!v.is_empty()).then(|| (v[v.len() / 2], v[0], v[v.len() - 1]))
+}
+
+/// The AIC gain of the simulated stem `stem` over the OP `op` as the input of the best
+/// ARX by AIC for `pv` (the one-step fit's delays), the largest over the one-step fit's
+/// decimations that leave its least number of blocks (NaN where none fits).
+fn true_stem_gain(op: &[f64], pv: &[f64], stem: &[f64]) -> f64 {
+    use knockopt::estimate::ident::arx::{best_arx, decimate};
+    use knockopt::estimate::one_step::{DECIMATIONS, MIN_BLOCKS};
+    let nks = [1, 2, 3, 5, 8, 12, 20, 30, 50];
+    DECIMATIONS
+        .iter()
+        .filter(|&&q| op.len() / q >= MIN_BLOCKS)
+        .filter_map(|&q| {
+            let (y, u, x) = (decimate(pv, q), decimate(op, q), decimate(stem, q));
+            // The delays `FitData` searches without a period: up to 10, and a twentieth of
+            // the block means.
+            let ks: Vec<usize> = nks
+                .iter()
+                .copied()
+                .filter(|&k| k <= 10.min(y.len() / 20))
+                .collect();
+            Some(best_arx(&y, &u, &ks)?.aic - best_arx(&y, &x, &ks)?.aic)
+        })
+        .fold(f64::NAN, f64::max)
 }
 
 /// The study's windows (as [`stick_slip_study`]) with two-parameter valves in place of
