@@ -272,8 +272,10 @@ const TUNINGS: [(f64, f64); 6] = [
 /// fit's delays), the largest over the one-step fit's decimations (median and range), and
 /// the count of sticky windows where it reaches the one-step fit's margin: what the PV
 /// says about the stem's moves by one-step prediction when eq 1 rebuilds them perfectly.
-/// A window short of the margin there is short of it for any band, so its band cannot be
-/// supported by the one-step fit alone.
+/// A guide, not a bound: a scanned band can gain more than the true stem (on the scan's
+/// fit to the noise, or where its block means of the kept OP fit better than those of the
+/// kept stem), and the split check supports fits from half the margin. The summary also
+/// counts the windows at the split check's least gain.
 fn stick_slip_study() {
     // Seeds 0..6 are the development set the thresholds were chosen on; `--fresh` runs
     // seeds 6..12, first kept aside, since looked at for several rules (README);
@@ -335,6 +337,7 @@ fn stick_slip_study() {
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let (mut sticky, mut within, mut good, mut flagged) = (0, 0, 0, 0);
     let (mut oracle_at_margin, mut within_at_margin) = (0, 0);
+    let (mut oracle_at_split, mut within_at_split) = (0, 0);
     for (file, label, lt, q, sp_step, pi) in &cases {
         let (file, lt, q, sp_step, pi) = (*file, *lt, *q, *sp_step, *pi);
         for d in [0.0, 1.0, 2.0, 4.0, 8.0] {
@@ -384,6 +387,11 @@ fn stick_slip_study() {
                             .is_some_and(|&g| g >= knockopt::estimate::one_step::MARGIN);
                         at_margin += reaches as usize;
                         within_at_margin += (reaches && right) as usize;
+                        let checked = oracle
+                            .last()
+                            .is_some_and(|&g| g >= knockopt::estimate::one_step::SPLIT_MIN_GAIN);
+                        oracle_at_split += checked as usize;
+                        within_at_split += (checked && right) as usize;
                         ratios.push(format!(
                             "{:.2}{}",
                             b / d,
@@ -425,6 +433,10 @@ fn stick_slip_study() {
     println!(
         "sticky windows whose true stem reaches the one-step margin over the OP: {oracle_at_margin} of {sticky}; of those, band within 20 %: {within_at_margin}; elsewhere: {}",
         within - within_at_margin
+    );
+    println!(
+        "sticky windows whose true stem reaches the split check's least gain: {oracle_at_split} of {sticky}; of those, band within 20 %: {within_at_split}; elsewhere: {}",
+        within - within_at_split
     );
 }
 
