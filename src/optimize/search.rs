@@ -402,9 +402,12 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
     let inc = d.best_under(cheb)?;
     let zs = |s: &KnockerSetting| [s.a.ln(), (s.tau as f64).ln(), (s.hk as f64).ln()];
     let z0 = zs(&inc.setting);
-    if oc.qp_model == QpModel::Random {
-        return random_step(d, cheb, radius, &z0, inc);
-    }
+    // The surrogate of the two models that fit one; the random peer draws its step instead.
+    let gp = match oc.qp_model {
+        QpModel::Random => return random_step(d, cheb, radius, &z0, inc),
+        QpModel::Gp => true,
+        QpModel::Quadratic => false,
+    };
     let span = [
         (oc.a_max.ln() - oc.a_min.ln()).max(1e-6),
         ((oc.tau_max as f64).ln() - (oc.tau_min as f64).ln()).max(0.5),
@@ -421,10 +424,7 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         })
         .collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.index.cmp(&b.1.index)));
-    let n_near = match oc.qp_model {
-        QpModel::Gp => GP_NEAREST,
-        QpModel::Quadratic | QpModel::Random => QP_NEAREST,
-    };
+    let n_near = if gp { GP_NEAREST } else { QP_NEAREST };
     near.truncate(n_near);
     if near.len() < 12 {
         return None;
@@ -434,17 +434,16 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
             .iter()
             .map(|(_, e)| (zs(&e.setting).to_vec(), f(e)))
             .collect();
-        match oc.qp_model {
-            QpModel::Gp => {
-                // Without the `fit` phase the surrogates keep their starting hyperparameters.
-                let iters = if oc.runs(SearchPhase::Fit) {
-                    GP_ITERATIONS
-                } else {
-                    0
-                };
-                Gp::fit(&s, &span, GP_LENGTH_SCALE, iters).map(|g| g.taylor(&z0))
-            }
-            QpModel::Quadratic | QpModel::Random => fit_quadratic(&s, &z0),
+        if gp {
+            // Without the `fit` phase the surrogates keep their starting hyperparameters.
+            let iters = if oc.runs(SearchPhase::Fit) {
+                GP_ITERATIONS
+            } else {
+                0
+            };
+            Gp::fit(&s, &span, GP_LENGTH_SCALE, iters).map(|g| g.taylor(&z0))
+        } else {
+            fit_quadratic(&s, &z0)
         }
     };
     let m1 = fit(&|e| e.ise_ratio.ln())?;
@@ -516,12 +515,13 @@ fn qp_step(d: &Driver, cheb: &Chebyshev, radius: f64) -> Option<(KnockerSetting,
         })
         .map(|s| (s, p.value(&zs(&s))))
         .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(s, v)| match oc.qp_model {
-            QpModel::Gp => {
+        .map(|(s, v)| {
+            if gp {
                 let moved = away_from_evaluated(d, s, GP_MIN_AMPLITUDE_STEP, oc);
                 (moved, p.value(&zs(&moved)))
+            } else {
+                (s, v)
             }
-            QpModel::Quadratic | QpModel::Random => (s, v),
         })
 }
 
