@@ -1265,6 +1265,7 @@ fn a_fit_short_of_the_margin_stands_where_each_half_s_band_predicts_the_other_ha
         let e = estimate(&data, LoopType::Flow, 0.5);
         let f = e.one_step.as_ref().expect("the one-step fit ran");
         let c = f.split.expect("the split check ran");
+        assert!(!f.split_withheld, "{seed}: {f:?}");
         let near = |b: f64| (b / f.d - 1.0).abs() <= SPLIT_TOLERANCE;
         assert_eq!(near(c.d_first) && near(c.d_second), agree, "{seed}: {c:?}");
         let held_out = c.gain_first_on_second.min(c.gain_second_on_first);
@@ -1277,7 +1278,7 @@ fn a_fit_short_of_the_margin_stands_where_each_half_s_band_predicts_the_other_ha
     let f = e.one_step.as_ref().expect("the one-step fit ran");
     assert!(e.op_error_r2 >= SPLIT_MAX_OP_ERROR_R2, "{}", e.op_error_r2);
     assert!(
-        f.split_eligible(e.stick_slip.op_noise) && f.split.is_none(),
+        f.split_eligible(e.stick_slip.op_noise) && f.split.is_none() && f.split_withheld,
         "{f:?}"
     );
     assert!(!e.stiction(), "{:?}", e.verdict);

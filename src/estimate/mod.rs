@@ -555,7 +555,7 @@ fn run(
         // OP is the image of the error (`one_step::SPLIT_MAX_OP_ERROR_R2`).
         .map(|f| {
             if one_step::split_withheld(op_error_r2) {
-                f
+                f.with_split_withheld(stick_slip.op_noise)
             } else {
                 f.with_split(&data.op, &data.pv, stick_slip.op_noise)
             }

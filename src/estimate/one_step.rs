@@ -221,6 +221,9 @@ pub struct OneStepFit {
     /// [`SPLIT_MIN_GAIN`] but less than [`MARGIN`] (None where it did not run: not
     /// eligible, [`split_withheld`] for the window, or a half too short).
     pub split: Option<SplitCheck>,
+    /// Whether the split check applied ([`OneStepFit::split_eligible`]) but was withheld
+    /// for the window ([`split_withheld`]; set by [`OneStepFit::with_split_withheld`]).
+    pub split_withheld: bool,
     /// Samples per block mean of the fit kept ([`DECIMATIONS`]; 1: the window as it is).
     pub decimation: usize,
     /// Kept-OP shortfall at a slip of the best fit (% of span; 0: eq 1 itself).
@@ -243,6 +246,14 @@ impl OneStepFit {
             self.split = split_check(op, pv, op_noise, self.decimation, self.d);
             self.supported = self.split.is_some_and(|c| c.passed);
         }
+        self
+    }
+
+    /// The fit of a window for which the split check is withheld ([`split_withheld`]):
+    /// unchanged but for `split_withheld`, set where the check would have applied
+    /// ([`OneStepFit::split_eligible`] for OP noise sigma `op_noise`).
+    pub fn with_split_withheld(mut self, op_noise: f64) -> Self {
+        self.split_withheld = self.split_eligible(op_noise);
         self
     }
 
@@ -478,6 +489,7 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         interval: (lo, hi),
         supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
         split: None,
+        split_withheld: false,
         decimation: fd.q,
         delta,
     })

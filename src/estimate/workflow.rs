@@ -487,10 +487,7 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                 (false, _) => "not supported".to_string(),
             }
         );
-        if f.split.is_none()
-            && f.split_eligible(e.stick_slip.op_noise)
-            && super::one_step::split_withheld(e.op_error_r2)
-        {
+        if f.split_withheld {
             let _ = writeln!(
                 s,
                 "  split check withheld: the OP is the image of the same-sample error (R² {}, from {}; undefined where either is constant), which carries the error's noise into it",
