@@ -382,14 +382,11 @@ fn stick_slip_study() {
                         let b = e.d.unwrap_or(f64::NAN);
                         let right = e.stiction() && (b - d).abs() <= 0.2 * d;
                         ok += right as usize;
-                        let reaches = oracle
-                            .last()
-                            .is_some_and(|&g| g >= knockopt::estimate::one_step::MARGIN);
+                        let g = oracle.last().copied().unwrap_or(f64::NAN);
+                        let reaches = g >= knockopt::estimate::one_step::MARGIN;
                         at_margin += reaches as usize;
                         within_at_margin += (reaches && right) as usize;
-                        let checked = oracle
-                            .last()
-                            .is_some_and(|&g| g >= knockopt::estimate::one_step::SPLIT_MIN_GAIN);
+                        let checked = g >= knockopt::estimate::one_step::SPLIT_MIN_GAIN;
                         oracle_at_split += checked as usize;
                         within_at_split += (checked && right) as usize;
                         ratios.push(format!(
@@ -450,22 +447,17 @@ fn median_range(v: &mut [f64]) -> Option<(f64, f64, f64)> {
 /// ARX by AIC for `pv` (the one-step fit's delays), the largest over the one-step fit's
 /// decimations that leave its least number of blocks (NaN where none fits).
 fn true_stem_gain(op: &[f64], pv: &[f64], stem: &[f64]) -> f64 {
+    use knockopt::estimate::hammerstein::FitData;
     use knockopt::estimate::ident::arx::{best_arx, decimate};
     use knockopt::estimate::one_step::{DECIMATIONS, MIN_BLOCKS};
-    let nks = [1, 2, 3, 5, 8, 12, 20, 30, 50];
     DECIMATIONS
         .iter()
         .filter(|&&q| op.len() / q >= MIN_BLOCKS)
         .filter_map(|&q| {
-            let (y, u, x) = (decimate(pv, q), decimate(op, q), decimate(stem, q));
-            // The delays `FitData` searches without a period: up to 10, and a twentieth of
-            // the block means.
-            let ks: Vec<usize> = nks
-                .iter()
-                .copied()
-                .filter(|&k| k <= 10.min(y.len() / 20))
-                .collect();
-            Some(best_arx(&y, &u, &ks)?.aic - best_arx(&y, &x, &ks)?.aic)
+            // The PV's block means and the delays the one-step fit itself uses.
+            let fd = FitData::with_decimation(op, pv, None, q);
+            let (u, x) = (decimate(op, q), decimate(stem, q));
+            Some(best_arx(&fd.pv, &u, &fd.nks)?.aic - best_arx(&fd.pv, &x, &fd.nks)?.aic)
         })
         .fold(f64::NAN, f64::max)
 }
