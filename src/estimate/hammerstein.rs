@@ -181,6 +181,28 @@ pub struct FitData<'a> {
     table: Option<PvMoments>,
     /// Divergence bound of the simulated (centred) PV.
     bound: f64,
+    /// The one-step fits' PV under an MA(1) equation error
+    /// ([`FitData::with_one_step_noise`]); None for a white one.
+    whitened: Option<Whitened>,
+}
+
+/// The centred PV filtered by `1 / (1 + c q^-1)` and its moment table: what the one-step
+/// fits of [`FitData::one_step_aic`] run on where the equation error is `(1 + c q^-1) e`.
+#[derive(Debug, Clone)]
+struct Whitened {
+    c: f64,
+    y: Vec<f64>,
+    table: PvMoments,
+}
+
+/// `v` filtered in place by `1 / (1 + c q^-1)` from rest, `z_k = v_k - c z_{k-1}`: the
+/// whitening of an MA(1) equation error ([`FitData::with_one_step_noise`]).
+pub fn whiten(v: &mut [f64], c: f64) {
+    let mut z = 0.0;
+    for x in v {
+        z = *x - c * z;
+        *x = z;
+    }
 }
 
 impl<'a> FitData<'a> {
@@ -256,7 +278,49 @@ impl<'a> FitData<'a> {
             smax,
             table,
             bound,
+            whitened: None,
         }
+    }
+
+    /// The window with the equation error of its one-step fits ([`super::one_step`])
+    /// taken as MA(1), `(1 + c q^-1) e` with `e` white, `c` the first of `grid` under which
+    /// the linear model (the stem is the OP) has the least one-step AIC. The PV and each
+    /// stem are then filtered by `1 / (1 + c q^-1)` before the least squares (generalised
+    /// least squares for that noise; the filter is monic, so the AICs stay those of the
+    /// unfiltered model and compare across `c`). `c = 0` leaves the fits as they were. The
+    /// simulation fits ([`Self::fit`], [`Self::model`]) are unchanged.
+    pub fn with_one_step_noise(mut self, grid: &[f64]) -> Self {
+        if self.op.is_empty() || self.table.is_none() {
+            return self;
+        }
+        let linear = StemModel::eq1(0.0, self.op[0]);
+        let mut buf = self.scratch();
+        let mut best: Option<(f64, Option<Whitened>)> = None;
+        for &c in grid.iter().filter(|c| c.is_finite()) {
+            self.whitened = (c != 0.0)
+                .then(|| {
+                    let mut y = self.y.clone();
+                    whiten(&mut y, c);
+                    PvMoments::new(&y, &self.nks).map(|table| Whitened { c, y, table })
+                })
+                .flatten();
+            if c != 0.0 && self.whitened.is_none() {
+                continue;
+            }
+            if let Some(aic) = self.one_step_aic(linear, &mut buf)
+                && best.as_ref().is_none_or(|b| aic < b.0)
+            {
+                best = Some((aic, self.whitened.take()));
+            }
+        }
+        self.whitened = best.and_then(|b| b.1);
+        self
+    }
+
+    /// The MA(1) coefficient `c` of the one-step fits' equation error
+    /// ([`Self::with_one_step_noise`]; 0: white).
+    pub fn one_step_ma(&self) -> f64 {
+        self.whitened.as_ref().map_or(0.0, |w| w.c)
     }
 
     /// A scratch buffer for [`Self::stem_into`] (one decimated stem).
@@ -319,14 +383,21 @@ impl<'a> FitData<'a> {
     }
 
     /// The least AIC of an ARX of the order grid, stable or not, fitted by one-step
-    /// prediction (least squares) on the stem of `m`; None if no order can be fitted or
+    /// prediction (least squares) on the stem of `m`, under the equation error of
+    /// [`Self::with_one_step_noise`] where that is set; None if no order can be fitted or
     /// the stem never moves. `buf` from [`Self::scratch`].
     pub(crate) fn one_step_aic(&self, m: StemModel, buf: &mut [f64]) -> Option<f64> {
-        let t = self.table.as_ref()?;
+        let (t, y) = match &self.whitened {
+            Some(w) => (&w.table, &w.y),
+            None => (self.table.as_ref()?, &self.y),
+        };
         if !self.stem_into(m, buf) {
             return None;
         }
-        least_aic(t, &self.y, buf, &self.nks, &mut XMoments::default())
+        if let Some(w) = &self.whitened {
+            whiten(buf, w.c);
+        }
+        least_aic(t, y, buf, &self.nks, &mut XMoments::default())
     }
 
     /// Simulation MSE of the best admissible ARX (orders by AIC) for stem model `m`;

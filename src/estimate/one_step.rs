@@ -22,6 +22,13 @@
 //! [`INTERVAL_AIC`] of the least (a likelihood-ratio interval for one parameter at 95 %),
 //! widened by the refined scan's step.
 //!
+//! The ARX's equation error is taken as MA(1), `(1 + c q^-1) e` with `e` white, `c` of
+//! [`NOISE_MA`] chosen per prepared window by the linear model's AIC ([`prepare`],
+//! [`FitData::with_one_step_noise`]): the PV's measurement noise enters an ARX with a pole
+//! near 1 as nearly `v_k - v_{k-1}`, a colour its AR part cannot take up, and the PV and
+//! every stem are filtered by `1 / (1 + c q^-1)` before the least squares (generalised
+//! least squares, Clarke 1967).
+//!
 //! The fit runs on the window as it is and, where that is not supported, on block means
 //! of 2 and then 3 samples ([`DECIMATIONS`], the stems computed at the full rate and
 //! averaged alike); the first supported fit is kept. Block means shrink the measurement
@@ -86,6 +93,30 @@ pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
 /// (`-- stick-slip --held-out-3`): 60 -> 64 of 96 within 20 %, good valves flagged 2 -> 2
 /// of 24.
 pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
+
+/// MA(1) coefficients `c` of the one-step fits' equation error `(1 + c q^-1) e` among
+/// which each prepared window chooses by its linear model's AIC
+/// ([`FitData::with_one_step_noise`]). An ARX fitted to a measured PV carries the
+/// measurement noise `v` into its equation error as `A(q) v`, and where the process has a
+/// pole near 1 (a level, or a flow loop at block means) that is near `v_k - v_{k-1}`: an
+/// MA(1) with `c` near -1, which the ARX's own AR part (up to 3 lags) cannot whiten.
+/// Least squares on the filtered PV and stem weights the samples as that noise asks.
+/// Measured on the simulated study's 30 first noise seeds (`-- stick-slip`, none to
+/// `--held-out-3`, steps; the one-step fit alone on every window, README "An MA(1)
+/// equation error"): the windows whose band is within 20 % and gains the margin rose
+/// from 327 to 337 of 480 and those gaining 40 or more from 264 to 287, while the good
+/// valves' largest gains stayed 24 and 27 (flow, level; 23 and 20 at noise x 3). The
+/// true stem's own gain over the OP rose from a median of 85 to 102 on the level loop at
+/// 4 %, noise x 3. Negative only, as measurement noise gives (positive values were not
+/// tried); -0.8 the most, since the filter's start-up transient (it decays as `c^k`)
+/// grows with `|c|`.
+pub const NOISE_MA: [f64; 7] = [0.0, -0.2, -0.4, -0.5, -0.6, -0.7, -0.8];
+
+/// The window `op`, `pv` prepared for the one-step fit at the decimation `q`, its
+/// equation error's MA(1) coefficient chosen from [`NOISE_MA`].
+pub fn prepare<'a>(op: &'a [f64], pv: &[f64], q: usize) -> FitData<'a> {
+    FitData::with_decimation(op, pv, None, q).with_one_step_noise(&NOISE_MA)
+}
 
 /// Shortfalls of eq 1 through a sampled OP ([`crate::sim::valve::SampledEq1`]) scanned
 /// beside eq 1 itself, in OP noise sigmas. A historian keeps every few samples of a
@@ -228,6 +259,8 @@ pub struct OneStepFit {
     pub decimation: usize,
     /// Kept-OP shortfall at a slip of the best fit (% of span; 0: eq 1 itself).
     pub delta: f64,
+    /// MA(1) coefficient of the fit's equation error ([`NOISE_MA`]; 0: white).
+    pub noise_ma: f64,
 }
 
 impl OneStepFit {
@@ -295,7 +328,7 @@ pub fn fit_window_with_shortfalls(
 ) -> Option<OneStepFit> {
     let fit = |fd: &FitData| fit_with_shortfalls(fd, op_noise, shortfalls);
     let [first, coarser @ ..] = DECIMATIONS;
-    let mut best = fit(&FitData::with_decimation(op, pv, None, first));
+    let mut best = fit(&prepare(op, pv, first));
     // The window as it is decides where it supports a band, and where it prefers the
     // linear model to every band by the margin: its timing speaks against eq 1 then, and
     // block means (which blur it) are not asked.
@@ -309,7 +342,7 @@ pub fn fit_window_with_shortfalls(
         if op.len() / q < MIN_BLOCKS {
             continue;
         }
-        let Some(f) = fit(&FitData::with_decimation(op, pv, None, q)) else {
+        let Some(f) = fit(&prepare(op, pv, q)) else {
             continue;
         };
         if f.supported {
@@ -330,8 +363,8 @@ fn split_check(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Optio
         return None;
     }
     // Each half prepared once, for its own fit and for the other half's band.
-    let first = FitData::with_decimation(&op[..h], &pv[..h], None, q);
-    let second = FitData::with_decimation(&op[h..], &pv[h..], None, q);
+    let first = prepare(&op[..h], &pv[..h], q);
+    let second = prepare(&op[h..], &pv[h..], q);
     let d_first = fit(&first, op_noise)?.d;
     let d_second = fit(&second, op_noise)?.d;
     let score = |fd: &FitData, b: f64| gain_on(fd, op_noise, b).unwrap_or(f64::NEG_INFINITY);
@@ -354,7 +387,7 @@ fn split_check(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Optio
 /// the window supports that one band, to set beside a fit's best ([`OneStepFit::aic_gain`]).
 /// None when the OP does not move or no model can be fitted.
 pub fn gain_at(op: &[f64], pv: &[f64], op_noise: f64, q: usize, d: f64) -> Option<f64> {
-    gain_on(&FitData::with_decimation(op, pv, None, q), op_noise, d)
+    gain_on(&prepare(op, pv, q), op_noise, d)
 }
 
 /// [`gain_at`] on a window already prepared at its decimation.
@@ -492,6 +525,7 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         split_withheld: false,
         decimation: fd.q,
         delta,
+        noise_ma: fd.one_step_ma(),
     })
 }
 
@@ -542,7 +576,7 @@ mod tests {
         let fits = |op: &[f64], pv: &[f64]| -> Vec<OneStepFit> {
             DECIMATIONS
                 .iter()
-                .map(|&q| fit(&FitData::with_decimation(op, pv, None, q), 0.01).expect("a fit"))
+                .map(|&q| fit(&prepare(op, pv, q), 0.01).expect("a fit"))
                 .collect()
         };
         // A sticky valve: supported as it is, so the undecimated fit is kept.
@@ -569,7 +603,7 @@ mod tests {
         let n = 2 * MIN_BLOCKS - 1;
         let f = fit_window(&op[..n], &pv[..n], 0.01).expect("a fit");
         assert_eq!(f.decimation, 1);
-        let direct = fit(&FitData::new(&op[..n], &pv[..n], None), 0.01).expect("a fit");
+        let direct = fit(&prepare(&op[..n], &pv[..n], 1), 0.01).expect("a fit");
         assert_eq!(f.aic_gain, direct.aic_gain);
     }
 

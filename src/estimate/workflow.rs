@@ -444,7 +444,7 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
         let check = e.detected_by.contains(&"stick-slip");
         let _ = writeln!(
             s,
-            "one-step eq 1 fit ({}{}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}{}) -> {}",
+            "one-step eq 1 fit ({}{}{}): d = {} (range {} .. {}), AIC {} below the linear model's (needs {}{}) -> {}",
             if check {
                 "a check of the stick-slip band: a spurious slip within a stuck phase halves a reading"
             } else {
@@ -462,6 +462,11 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                     f.decimation,
                     fmt_num(f.delta)
                 ),
+            },
+            if f.noise_ma != 0.0 {
+                format!("; equation error MA(1), c = {}", fmt_num(f.noise_ma))
+            } else {
+                String::new()
             },
             fmt_num(f.d),
             fmt_num(f.interval.0),
