@@ -107,9 +107,10 @@ pub const DECIMATIONS: [usize; 3] = [1, 2, 3];
 /// from 327 to 337 of 480 and those gaining 40 or more from 264 to 287, while the good
 /// valves' largest gains stayed 24 and 27 (flow, level; 23 and 20 at noise x 3). The
 /// true stem's own gain over the OP rose from a median of 85 to 102 on the level loop at
-/// 4 %, noise x 3. Negative only, as measurement noise gives (positive values were not
-/// tried); -0.8 the most, since the filter's start-up transient (it decays as `c^k`)
-/// grows with `|c|`.
+/// 4 %, noise x 3. Negative only, as measurement noise gives: with 0.2 and 0.4 added the
+/// development seeds read 74 and 65 of 96 (steps, ramps; 74 and 66 without), and ISDB's
+/// stiction-free PAP7 got a band (0.06, below the cutoff: 11 of 14 right). -0.8 the most,
+/// since the filter's start-up transient (it decays as `c^k`) grows with `|c|`.
 pub const NOISE_MA: [f64; 7] = [0.0, -0.2, -0.4, -0.5, -0.6, -0.7, -0.8];
 
 /// The window `op`, `pv` prepared for the one-step fit at the decimation `q`, its
