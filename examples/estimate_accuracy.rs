@@ -448,27 +448,21 @@ fn median_range(v: &mut [f64]) -> Option<(f64, f64, f64)> {
 /// the one-step fit's decimations that leave its least number of blocks (NaN where none
 /// fits).
 fn true_stem_gain(op: &[f64], pv: &[f64], stem: &[f64]) -> f64 {
-    use knockopt::estimate::hammerstein::whiten;
-    use knockopt::estimate::ident::arx::{best_arx, decimate};
+    use knockopt::estimate::ident::arx::best_arx;
     use knockopt::estimate::one_step::{DECIMATIONS, MIN_BLOCKS, prepare};
     DECIMATIONS
         .iter()
         .filter(|&&q| op.len() / q >= MIN_BLOCKS)
         .filter_map(|&q| {
-            // The PV's block means, the delays and the MA(1) equation error the one-step
-            // fit itself uses (the PV centred by its mean and the stems by the OP's, as
-            // the fit's, before the filter).
+            // The PV, the inputs, the delays and the MA(1) equation error as the one-step
+            // fit itself has them.
             let fd = prepare(op, pv, q);
-            let c = fd.one_step_ma();
-            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-            let centred = |v: Vec<f64>, m: f64| -> Vec<f64> { v.iter().map(|x| x - m).collect() };
-            let mut y = centred(fd.pv.clone(), mean(&fd.pv));
-            let mut u = centred(decimate(op, q), mean(op));
-            let mut x = centred(decimate(stem, q), mean(op));
-            for v in [&mut y, &mut u, &mut x] {
-                whiten(v, c);
-            }
-            Some(best_arx(&y, &u, &fd.nks)?.aic - best_arx(&y, &x, &fd.nks)?.aic)
+            let (y, u, x) = (
+                fd.one_step_pv(),
+                fd.one_step_input(op),
+                fd.one_step_input(stem),
+            );
+            Some(best_arx(y, &u, &fd.nks)?.aic - best_arx(y, &x, &fd.nks)?.aic)
         })
         .fold(f64::NAN, f64::max)
 }

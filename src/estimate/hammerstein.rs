@@ -323,6 +323,27 @@ impl<'a> FitData<'a> {
         self.whitened.as_ref().map_or(0.0, |w| w.c)
     }
 
+    /// The PV as the one-step fits regress it: centred block means, filtered by the
+    /// equation error's `1 / (1 + c q^-1)` where [`Self::with_one_step_noise`] set one.
+    pub fn one_step_pv(&self) -> &[f64] {
+        self.whitened.as_ref().map_or(&self.y, |w| &w.y)
+    }
+
+    /// A full-rate input series `v` (an OP or a stem, same length as the OP) as the
+    /// one-step fits regress their stems: block means like the PV, less the OP's mean,
+    /// filtered like [`Self::one_step_pv`].
+    pub fn one_step_input(&self, v: &[f64]) -> Vec<f64> {
+        let mut x: Vec<f64> = decimate(v, self.q)
+            .iter()
+            .map(|u| u - self.x_mean)
+            .collect();
+        x.truncate(self.pv.len());
+        if let Some(w) = &self.whitened {
+            whiten(&mut x, w.c);
+        }
+        x
+    }
+
     /// A scratch buffer for [`Self::stem_into`] (one decimated stem).
     pub fn scratch(&self) -> Vec<f64> {
         vec![0.0; self.pv.len()]
