@@ -6,7 +6,7 @@
 //! two methods only, as `knockopt estimate --quick`; `-- stick-slip` for issue 17's study
 //! of windows that do not oscillate, with `--ramps` under set-point ramps in place of the
 //! step, `--tunings` on the flow loop under other PI tunings, and `--fresh`, `--held-out`,
-//! `--held-out-2` .. `-6` for other noise seeds; `-- stick-slip-valves` for the same
+//! `--held-out-2` .. `-10` for other noise seeds; `-- stick-slip-valves` for the same
 //! windows with eq 4 and Kano valves).
 
 use std::path::Path;
@@ -288,7 +288,9 @@ fn stick_slip_study() {
     // "Missed slips"); `--held-out-6` seeds 42..48, first run for the level rule's lasting
     // limit cycle (README, "Set-point ramps"); `--held-out-7` seeds 48..54 and
     // `--held-out-8` seeds 54..60, first run for a weaker AIC test of the missed-slip rule,
-    // not kept (README, "Missed slips").
+    // not kept (README, "Missed slips"); `--held-out-9` seeds 60..66 and `--held-out-10`
+    // seeds 66..72, first run for the lattice check in a flow loop's limit cycle (README,
+    // "Missed slips").
     let seeds = [
         ("--fresh", 6u64),
         ("--held-out", 12),
@@ -299,6 +301,8 @@ fn stick_slip_study() {
         ("--held-out-6", 42),
         ("--held-out-7", 48),
         ("--held-out-8", 54),
+        ("--held-out-9", 60),
+        ("--held-out-10", 66),
     ]
     .iter()
     .find(|(flag, _)| std::env::args().any(|a| a == *flag))

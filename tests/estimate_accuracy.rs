@@ -1231,6 +1231,52 @@ fn a_stick_slip_band_a_whole_multiple_of_the_one_step_fit_gives_way_to_it_where_
     assert!((e.d.unwrap() - 8.0).abs() <= 0.2 * 8.0);
 }
 
+/// A one-step fit short of the margin at every decimation stands where the fits on the
+/// window as it is and on block means of 2 and 3 samples each gain
+/// `one_step::AGREE_MIN_GAIN` and agree on the band (`one_step::decimations_agree`): the
+/// study's flow windows at 1 %, noise x 3, seed 133 under the set-point step (gains 22.2,
+/// 26.8 and 20.5 when written, the band 1.02 at all three) and seed 121 under the ramp
+/// (21.3, 21.3 and 25.5, bands 1.00-1.04), where no decimation alone reached the margin and nothing else read the band.
+/// The good flow valves of the split check's test, whose fits gain 15-30, do not agree.
+#[test]
+fn a_fit_short_of_the_margin_stands_where_every_decimation_reads_the_band() {
+    use knockopt::estimate::one_step::{AGREE_MIN_GAIN, AGREE_TOLERANCE, DECIMATIONS, MARGIN};
+    let sticky = [
+        study_window_noisy("first-order.toml", 2, 0.4, 1.0, 3.0, 33),
+        study_window::study_window_ramp("first-order.toml", 2, 0.4, 1.0, 21, 3.0).data,
+    ];
+    for (i, data) in sticky.iter().enumerate() {
+        let e = estimate(data, LoopType::Flow, 0.5);
+        let f = e.one_step.as_ref().expect("the one-step fit ran");
+        assert!(f.decimations_agree && f.supported, "{i}: {f:?}");
+        assert!(f.aic_gain < MARGIN && f.split.is_none(), "{i}: {f:?}");
+        assert_eq!(f.decimation_fits.len(), DECIMATIONS.len(), "{i}: {f:?}");
+        for r in &f.decimation_fits {
+            assert!(
+                r.aic_gain >= AGREE_MIN_GAIN && r.aic_gain < MARGIN,
+                "{i}: {r:?}"
+            );
+            assert!(
+                (r.d / f.d - 1.0).abs() <= 2.0 * AGREE_TOLERANCE,
+                "{i}: {r:?}"
+            );
+        }
+        let got = e.d.unwrap_or(f64::NAN);
+        assert!((got - 1.0).abs() <= 0.2, "{i}: {got}");
+        assert_found_by_the_one_step_fit(&e, data, "agree: the fit is supported", "agreement");
+    }
+    for (nx, seed) in [(3.0, 29), (1.0, 20)] {
+        let data = study_window_noisy("first-order.toml", 2, 0.4, 0.0, nx, seed);
+        let e = estimate(&data, LoopType::Flow, 0.5);
+        let f = e.one_step.as_ref().expect("the one-step fit ran");
+        assert!(!f.decimation_fits.is_empty(), "{seed}: {f:?}");
+        assert!(
+            !f.decimations_agree && !f.supported && !e.stiction(),
+            "{seed}: {f:?}"
+        );
+    }
+}
+
 /// A one-step fit short of the margin stands where the window, cut in two, reads the band
 /// again in each half and each half's band predicts the other half
 /// (`one_step::SplitCheck`): the study's flow window at 1 %, noise x 3, seed 111 (gain

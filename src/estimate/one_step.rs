@@ -174,6 +174,60 @@ pub const SPLIT_TOLERANCE: f64 = 0.2;
 /// level) show R² up to 0.43 where the check passed.
 pub const SPLIT_MAX_OP_ERROR_R2: f64 = 0.9;
 
+/// Least AIC gain over the linear model that the fit at each of the [`DECIMATIONS`] needs
+/// for their agreement to support a band ([`decimations_agree`]).
+pub const AGREE_MIN_GAIN: f64 = 20.0;
+
+/// How near the median of the [`DECIMATIONS`]' bands each must be, as a share of it, for
+/// their agreement ([`decimations_agree`]).
+pub const AGREE_TOLERANCE: f64 = 0.1;
+
+/// The one-step fit at one decimation (a row of [`OneStepFit::decimation_fits`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DecimationFit {
+    /// Samples per block mean ([`DECIMATIONS`]).
+    pub decimation: usize,
+    /// Band of least AIC there (% of span).
+    pub d: f64,
+    /// Its AIC gain over the linear model there.
+    pub aic_gain: f64,
+}
+
+/// Whether the fits at every one of the [`DECIMATIONS`] (`fits`, one per decimation)
+/// agree on a band that none of them supports alone: each gains at least
+/// [`AGREE_MIN_GAIN`] with a band of at least [`BAND_NOISE_SIGMAS`] OP noise sigmas
+/// (`op_noise`), and each band is within [`AGREE_TOLERANCE`] of their median. False where
+/// a decimation is missing (a window too short for its block means).
+///
+/// A band that a good valve's window "supports" by chance is the scan's best fit to that
+/// window's noise and load, and block means of 1, 2 and 3 samples average the noise
+/// differently, so the chance band moves from one decimation to the next; a stem's band
+/// is the same at all three. Chosen on the simulated study's first 30 noise seeds (`cargo
+/// run --release --example estimate_accuracy -- stick-slip`, none to `--held-out-3`,
+/// steps and ramps; a scratch example fitting every decimation of every window, README
+/// "The decimations' agreement") among least gains of 15 and 20, tolerances of 0.05, 0.1
+/// and 0.2, and two or all three decimations agreeing, where the fit ran unsupported:
+/// this rule read 3 more sticky windows of 960 within 20 % and flagged none of 240 good
+/// valves (a least gain of 15: 5 and 1; two decimations of three: 8 and 2). Written down
+/// before the next 30 seeds were scored the same way: 6 more and none flagged (a least
+/// gain of 15 flagged six). In the estimator, on the ten seed sets under steps and ramps,
+/// 1,403 -> 1,411 of 1,920 within 20 %, good valves flagged 14 -> 14 of 480; on two sets
+/// first run for it, once before and once after (`--held-out-9`, `--held-out-10`), 272
+/// -> 276 of 384, flagged 1 -> 1 of 96.
+pub fn decimations_agree(fits: &[DecimationFit], op_noise: f64) -> bool {
+    if fits.len() < DECIMATIONS.len() {
+        return false;
+    }
+    let mut ds: Vec<f64> = fits.iter().map(|f| f.d).collect();
+    ds.sort_by(f64::total_cmp);
+    let median = ds[ds.len() / 2];
+    fits.iter().all(|f| {
+        f.aic_gain >= AGREE_MIN_GAIN
+            && f.d >= BAND_NOISE_SIGMAS * op_noise
+            && (f.d / median - 1.0).abs() <= AGREE_TOLERANCE
+    })
+}
+
 /// Whether the split check is withheld for a window whose OP has R² `op_error_r2` on the
 /// same-sample error ([`op_error_r2`]): from [`SPLIT_MAX_OP_ERROR_R2`] up, or undefined.
 pub fn split_withheld(op_error_r2: f64) -> bool {
@@ -245,10 +299,16 @@ pub struct OneStepFit {
     /// least, widened by the refined scan's step (a tenth of `0.95 span / POINTS`).
     pub interval: (f64, f64),
     /// Whether the band is at least [`BAND_NOISE_SIGMAS`] OP noise sigmas and beats the
-    /// linear model by [`MARGIN`], or short of that passes the split check ([`split`]).
+    /// linear model by [`MARGIN`], or short of that the fits at every decimation agree on
+    /// it ([`decimations_agree`]) or it passes the split check ([`split`]).
     ///
     /// [`split`]: OneStepFit::split
     pub supported: bool,
+    /// The fit at each decimation that gave one, where none was supported alone
+    /// ([`fit_window`]; empty where one was, or for a fit at one decimation).
+    pub decimation_fits: Vec<DecimationFit>,
+    /// Whether those fits agree ([`decimations_agree`]): the fit is then supported.
+    pub decimations_agree: bool,
     /// The check on a split of the window ([`SplitCheck`]), where the band gained at least
     /// [`SPLIT_MIN_GAIN`] but less than [`MARGIN`] (None where it did not run: not
     /// eligible, [`split_withheld`] for the window, or a half too short).
@@ -308,7 +368,9 @@ impl OneStepFit {
 
 /// The one-step eq 1 fit of the window `op`, `pv` (same length) at the [`DECIMATIONS`]
 /// that leave at least [`MIN_BLOCKS`] block means, in order: the first supported fit, or,
-/// where none is, the fit of largest AIC gain (the least decimation of equal gains).
+/// where none is, the fit of largest AIC gain (the least decimation of equal gains), with
+/// the fit at each decimation ([`OneStepFit::decimation_fits`]) and supported where they
+/// agree ([`decimations_agree`]).
 /// Block means are not tried where the window as it is prefers the linear model to every
 /// band by [`MARGIN`] or more: a PV that follows the OP within a sample (a flow loop
 /// sampled slower than it responds) loses that timing in a block mean, and eq 1's holds
@@ -328,6 +390,11 @@ pub fn fit_window_with_shortfalls(
     shortfalls: &[f64],
 ) -> Option<OneStepFit> {
     let fit = |fd: &FitData| fit_with_shortfalls(fd, op_noise, shortfalls);
+    let row = |f: &OneStepFit| DecimationFit {
+        decimation: f.decimation,
+        d: f.d,
+        aic_gain: f.aic_gain,
+    };
     let [first, coarser @ ..] = DECIMATIONS;
     let mut best = fit(&prepare(op, pv, first));
     // The window as it is decides where it supports a band, and where it prefers the
@@ -339,6 +406,7 @@ pub fn fit_window_with_shortfalls(
     {
         return best;
     }
+    let mut rows: Vec<DecimationFit> = best.iter().map(row).collect();
     for q in coarser {
         if op.len() / q < MIN_BLOCKS {
             continue;
@@ -349,11 +417,19 @@ pub fn fit_window_with_shortfalls(
         if f.supported {
             return Some(f);
         }
+        rows.push(row(&f));
         if best.as_ref().is_none_or(|b| f.aic_gain > b.aic_gain) {
             best = Some(f);
         }
     }
-    best
+    // None supported alone: the fit of largest gain, supported where every decimation
+    // agrees on its band.
+    best.map(|mut b| {
+        b.decimations_agree = decimations_agree(&rows, op_noise);
+        b.supported = b.decimations_agree;
+        b.decimation_fits = rows;
+        b
+    })
 }
 
 /// [`SplitCheck`] of the band `d` fitted to `op`, `pv` at the decimation `q`. None where a
@@ -522,6 +598,8 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         aic_gain,
         interval: (lo, hi),
         supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
+        decimation_fits: Vec::new(),
+        decimations_agree: false,
         split: None,
         split_withheld: false,
         decimation: fd.q,
@@ -638,5 +716,45 @@ mod tests {
         let mut r = ChaCha8Rng::seed_from_u64(8);
         let pv: Vec<f64> = (0..800).map(|_| r.random::<f64>()).collect();
         assert!(fit(&FitData::new(&op, &pv, None), 0.01).is_none());
+    }
+
+    #[test]
+    fn the_decimations_agree_only_with_every_decimation_gaining_near_one_band() {
+        let rows = |v: &[(f64, f64)]| -> Vec<DecimationFit> {
+            v.iter()
+                .zip(DECIMATIONS)
+                .map(|(&(d, aic_gain), decimation)| DecimationFit {
+                    decimation,
+                    d,
+                    aic_gain,
+                })
+                .collect()
+        };
+        let sigma = 0.1;
+        // Bands 1.00, 1.08 and 0.93: each within 10 % of the median 1.00, gains of 20 up.
+        assert!(decimations_agree(
+            &rows(&[(1.0, 20.0), (1.08, 25.0), (0.93, 40.0)]),
+            sigma
+        ));
+        // One band 12 % above the median.
+        assert!(!decimations_agree(
+            &rows(&[(1.0, 25.0), (1.12, 25.0), (0.95, 25.0)]),
+            sigma
+        ));
+        // One gain short of AGREE_MIN_GAIN.
+        assert!(!decimations_agree(
+            &rows(&[(1.0, 25.0), (1.0, 19.9), (1.0, 25.0)]),
+            sigma
+        ));
+        // Bands under BAND_NOISE_SIGMAS sigmas (5.66 x 0.2 = 1.13).
+        assert!(!decimations_agree(
+            &rows(&[(1.0, 25.0), (1.0, 25.0), (1.0, 25.0)]),
+            0.2
+        ));
+        // A decimation missing (a window too short for it).
+        assert!(!decimations_agree(
+            &rows(&[(1.0, 25.0), (1.0, 25.0)]),
+            sigma
+        ));
     }
 }

@@ -473,10 +473,11 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
             fmt_num(f.interval.1),
             fmt_num(f.aic_gain),
             super::one_step::MARGIN,
-            if f.split.is_some() {
-                ", or the split check below"
-            } else {
-                ""
+            match (f.decimation_fits.is_empty(), f.split.is_some()) {
+                (true, false) => "",
+                (true, true) => ", or the split check below",
+                (false, false) => ", or the decimations' agreement below",
+                (false, true) => ", or the decimations' agreement or the split check below",
             },
             match (f.supported, e.slip_lattice) {
                 (true, Some(b)) => format!(
@@ -492,6 +493,30 @@ pub fn describe(file: &Path, data: &LoopData, e: &Estimate) -> String {
                 (false, _) => "not supported".to_string(),
             }
         );
+        if !f.decimation_fits.is_empty() {
+            let _ = writeln!(
+                s,
+                "  decimations (each needs a gain of {} or more, its band within {:.0} % of their median, at every one of {:?} samples per block): {} -> {}",
+                super::one_step::AGREE_MIN_GAIN,
+                100.0 * super::one_step::AGREE_TOLERANCE,
+                super::one_step::DECIMATIONS,
+                f.decimation_fits
+                    .iter()
+                    .map(|r| format!(
+                        "{}: d = {} (gain {})",
+                        r.decimation,
+                        fmt_num(r.d),
+                        fmt_num(r.aic_gain)
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                if f.decimations_agree {
+                    "agree: the fit is supported"
+                } else {
+                    "do not agree"
+                }
+            );
+        }
         if f.split_withheld {
             let _ = writeln!(
                 s,
