@@ -305,7 +305,8 @@ pub struct OneStepFit {
     /// [`split`]: OneStepFit::split
     pub supported: bool,
     /// The fit at each decimation that gave one, where none was supported alone
-    /// ([`fit_window`]; empty where one was, or for a fit at one decimation).
+    /// ([`fit_window`]; empty where one was, where the window as it is rejected every band
+    /// by [`MARGIN`] so that block means were not tried, and for a fit by [`fit`]).
     pub decimation_fits: Vec<DecimationFit>,
     /// Whether those fits agree ([`decimations_agree`]): the fit is then supported.
     pub decimations_agree: bool,
