@@ -83,6 +83,13 @@ pub const MARGIN: f64 = 30.0;
 /// ([`super::stickslip`]).
 pub const BAND_NOISE_SIGMAS: f64 = 4.0 * std::f64::consts::SQRT_2;
 
+/// Whether the band `d` is at least [`BAND_NOISE_SIGMAS`] OP noise sigmas (`op_noise`):
+/// the least band any one-step finding may rest on (a fit's own, the split check's and
+/// the decimations' agreement).
+fn beyond_noise(d: f64, op_noise: f64) -> bool {
+    d >= BAND_NOISE_SIGMAS * op_noise
+}
+
 /// Decimations (samples per block mean) the fit runs at, in order, until one is supported
 /// ([`fit_window`]). Chosen on the simulated study (`cargo run --release --example
 /// estimate_accuracy -- stick-slip`, all four seed sets, README "Eq 1 on block means")
@@ -223,7 +230,7 @@ pub fn decimations_agree(fits: &[DecimationFit], op_noise: f64) -> bool {
     let median = ds[ds.len() / 2];
     fits.iter().all(|f| {
         f.aic_gain >= AGREE_MIN_GAIN
-            && f.d >= BAND_NOISE_SIGMAS * op_noise
+            && beyond_noise(f.d, op_noise)
             && (f.d / median - 1.0).abs() <= AGREE_TOLERANCE
     })
 }
@@ -330,7 +337,7 @@ impl OneStepFit {
     /// [`BAND_NOISE_SIGMAS`] OP noise sigmas, not supported, gaining at least
     /// [`SPLIT_MIN_GAIN`].
     pub fn split_eligible(&self, op_noise: f64) -> bool {
-        !self.supported && self.aic_gain >= SPLIT_MIN_GAIN && self.d >= BAND_NOISE_SIGMAS * op_noise
+        !self.supported && self.aic_gain >= SPLIT_MIN_GAIN && beyond_noise(self.d, op_noise)
     }
 
     /// The fit after the split check of the window `op`, `pv` it was fitted to (OP noise
@@ -598,7 +605,7 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         x0,
         aic_gain,
         interval: (lo, hi),
-        supported: aic_gain >= MARGIN && d >= BAND_NOISE_SIGMAS * op_noise,
+        supported: aic_gain >= MARGIN && beyond_noise(d, op_noise),
         decimation_fits: Vec::new(),
         decimations_agree: false,
         split: None,
