@@ -6,7 +6,7 @@
 //! two methods only, as `knockopt estimate --quick`; `-- stick-slip` for issue 17's study
 //! of windows that do not oscillate, with `--ramps` under set-point ramps in place of the
 //! step, `--tunings` on the flow loop under other PI tunings, and `--fresh`, `--held-out`,
-//! `--held-out-2` .. `-10` for other noise seeds; `-- stick-slip-valves` for the same
+//! `--held-out-2` .. `-12` for other noise seeds; `-- stick-slip-valves` for the same
 //! windows with eq 4 and Kano valves).
 
 use std::path::Path;
@@ -290,7 +290,8 @@ fn stick_slip_study() {
     // `--held-out-8` seeds 54..60, first run for a weaker AIC test of the missed-slip rule,
     // not kept (README, "Missed slips"); `--held-out-9` seeds 60..66 and `--held-out-10`
     // seeds 66..72, first run for the lattice check in a flow loop's limit cycle (README,
-    // "Missed slips").
+    // "Missed slips"); `--held-out-11` seeds 72..78 and `--held-out-12` seeds 78..84,
+    // first run for the slip-to-slip unit, not kept (README, "The slip-to-slip unit").
     let seeds = [
         ("--fresh", 6u64),
         ("--held-out", 12),
@@ -303,6 +304,8 @@ fn stick_slip_study() {
         ("--held-out-8", 54),
         ("--held-out-9", 60),
         ("--held-out-10", 66),
+        ("--held-out-11", 72),
+        ("--held-out-12", 78),
     ]
     .iter()
     .find(|(flag, _)| std::env::args().any(|a| a == *flag))
