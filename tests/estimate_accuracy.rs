@@ -1236,7 +1236,8 @@ fn a_stick_slip_band_a_whole_multiple_of_the_one_step_fit_gives_way_to_it_where_
 /// `one_step::AGREE_MIN_GAIN` and agree on the band (`one_step::decimations_agree`): the
 /// study's flow windows at 1 %, noise x 3, seed 133 under the set-point step (gains 22.2,
 /// 26.8 and 20.5 when written, the band 1.02 at all three) and seed 121 under the ramp
-/// (21.3, 21.3 and 25.5, bands 1.00-1.04), where no decimation alone reached the margin and nothing else read the band.
+/// (21.3, 21.3 and 25.5, bands 1.00-1.04), where no decimation alone reached the margin
+/// and nothing else read the band.
 /// The good flow valves of the split check's test, whose fits gain 15-30, do not agree.
 #[test]
 fn a_fit_short_of_the_margin_stands_where_every_decimation_reads_the_band() {

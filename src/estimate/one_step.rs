@@ -225,9 +225,7 @@ pub fn decimations_agree(fits: &[DecimationFit], op_noise: f64) -> bool {
     if fits.len() < DECIMATIONS.len() {
         return false;
     }
-    let mut ds: Vec<f64> = fits.iter().map(|f| f.d).collect();
-    ds.sort_by(f64::total_cmp);
-    let median = ds[ds.len() / 2];
+    let median = super::stickslip::median(&mut fits.iter().map(|f| f.d).collect::<Vec<_>>());
     fits.iter().all(|f| {
         f.aic_gain >= AGREE_MIN_GAIN
             && beyond_noise(f.d, op_noise)

@@ -185,7 +185,9 @@ impl StickSlip {
     }
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The median of `v` (sorted in place; the mean of the two middle values for an even
+/// length). `v` must not be empty.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     0.5 * (v[(n - 1) / 2] + v[n / 2])
