@@ -6,7 +6,7 @@
 //! two methods only, as `knockopt estimate --quick`; `-- stick-slip` for issue 17's study
 //! of windows that do not oscillate, with `--ramps` under set-point ramps in place of the
 //! step, `--tunings` on the flow loop under other PI tunings, and `--fresh`, `--held-out`,
-//! `--held-out-2` .. `-12` for other noise seeds; `-- stick-slip-valves` for the same
+//! `--held-out-2` .. `-14` for other noise seeds; `-- stick-slip-valves` for the same
 //! windows with eq 4 and Kano valves).
 
 use std::path::Path;
@@ -291,7 +291,9 @@ fn stick_slip_study() {
     // not kept (README, "Missed slips"); `--held-out-9` seeds 60..66 and `--held-out-10`
     // seeds 66..72, first run for the lattice check in a flow loop's limit cycle (README,
     // "Missed slips"); `--held-out-11` seeds 72..78 and `--held-out-12` seeds 78..84,
-    // first run for the slip-to-slip unit, not kept (README, "The slip-to-slip unit").
+    // first run for the slip-to-slip unit, not kept (README, "The slip-to-slip unit");
+    // `--held-out-13` seeds 84..90 and `--held-out-14` seeds 90..96, first run for the
+    // one-step fit's wider reach (README, "The one-step fit's reach").
     let seeds = [
         ("--fresh", 6u64),
         ("--held-out", 12),
@@ -306,6 +308,8 @@ fn stick_slip_study() {
         ("--held-out-10", 66),
         ("--held-out-11", 72),
         ("--held-out-12", 78),
+        ("--held-out-13", 84),
+        ("--held-out-14", 90),
     ]
     .iter()
     .find(|(flag, _)| std::env::args().any(|a| a == *flag))

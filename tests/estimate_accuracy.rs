@@ -1338,3 +1338,36 @@ fn a_fit_short_of_the_margin_stands_where_each_half_s_band_predicts_the_other_ha
         .with_split(&w.data.op, &w.data.pv, e.stick_slip.op_noise);
     assert!(run.split.is_some_and(|c| c.passed), "{:?}", run.split);
 }
+
+#[test]
+fn the_one_step_fit_refines_around_its_bands_submultiples() {
+    // The study's flow window at 1 %, noise x 1, under a set-point ramp (noise seed 109):
+    // the AIC's valley at the band is narrower than the coarse scan's step, which steps
+    // over it (the coarse bands 0.957 and 1.053 gain 13 and 10), and the scan refined
+    // around its best coarse bands read 2.00 (eq 1's lattice: every other slip, gain 37).
+    // Refined around half of that, the fit reads 0.97 (gain 63 when written).
+    let w = study_window::study_window_ramp("first-order.toml", 2, 0.4, 1.0, 9, 1.0);
+    let e = estimate(&w.data, LoopType::Flow, 0.5);
+    let f = e.one_step.as_ref().expect("the one-step fit ran");
+    assert!(f.supported && f.aic_gain >= 50.0, "{f:?}");
+    assert!((f.d - 1.0).abs() <= 0.1, "{f:?}");
+    assert_eq!(e.d, Some(f.d));
+    assert_eq!(e.detected_by, ["model (one-step eq 1 fit)"]);
+}
+
+#[test]
+fn the_one_step_fit_runs_on_a_window_of_little_op_travel_where_nothing_else_finds_a_band() {
+    // The study's level window at 4 %, noise x 3 (noise seed 101, step): the OP travels
+    // 14.7 of its noise sigmas, short of the 15 the fit first needed; the fit, supported
+    // where its decimations agree, reads 3.37 (0.84 of the band when written).
+    let w = study_window::study_window("level-d4.toml", 4, 2.0, 4.0, 1, 750, 3.0);
+    let e = estimate(&w.data, LoopType::Level, 0.5);
+    let sigmas = e.op_travel / e.stick_slip.op_noise;
+    use knockopt::estimate::one_step::{CHECK_MIN_OP_TRAVEL_SIGMAS, MIN_OP_TRAVEL_SIGMAS};
+    assert!(
+        (MIN_OP_TRAVEL_SIGMAS..CHECK_MIN_OP_TRAVEL_SIGMAS).contains(&sigmas),
+        "{sigmas}"
+    );
+    assert_eq!(e.detected_by, ["model (one-step eq 1 fit)"]);
+    assert!(e.d.is_some_and(|b| (b - 4.0).abs() <= 0.8), "{:?}", e.d);
+}

@@ -225,11 +225,12 @@ pub struct Estimate {
     pub valve_fits: Option<[valve_fit::ValveFit; 2]>,
     /// Eq 1 fitted by one-step prediction ([`one_step`]; in the quick stage,
     /// [`Estimate::quick`], only on a window without a regular oscillation), where no
-    /// other method found a band, or where the stick-slip episodes gave it outside a
-    /// limit cycle (a check against eq 1's lattice, [`LATTICE_TOLERANCE`]), on a window
-    /// whose OP travelled beyond [`one_step::MIN_OP_TRAVEL_SIGMAS`] noise sigmas; when
-    /// supported, its band is the finding where there was none or where the episodes'
-    /// band is half of it.
+    /// other method found a band (on a window whose OP travelled beyond
+    /// [`one_step::MIN_OP_TRAVEL_SIGMAS`] noise sigmas), or as a check where the
+    /// stick-slip episodes gave it outside a limit cycle (against eq 1's lattice,
+    /// [`LATTICE_TOLERANCE`]; the OP beyond [`one_step::CHECK_MIN_OP_TRAVEL_SIGMAS`]);
+    /// when supported, its band is the finding where there was none or where the
+    /// episodes' band is half of it.
     pub one_step: Option<one_step::OneStepFit>,
     /// The stick-slip band that the one-step fit's replaced: half of the fit's band, or a
     /// whole multiple of it that the window rejects by [`one_step::MARGIN`] (missed
@@ -545,10 +546,17 @@ fn run(
     // fit checks it against eq 1's lattice (`LATTICE_TOLERANCE`).
     let from_slips = detected_by.last() == Some(&"stick-slip");
     let lattice_check = from_slips && !limit_cycle;
+    // A check of the episodes' band needs more travel than a fit where nothing else
+    // found one (`one_step::CHECK_MIN_OP_TRAVEL_SIGMAS`).
+    let least_travel = if d.is_none() {
+        one_step::MIN_OP_TRAVEL_SIGMAS
+    } else {
+        one_step::CHECK_MIN_OP_TRAVEL_SIGMAS
+    };
     let one_step = ((!quick || !oscillating)
         && (d.is_none() || lattice_check)
         && !frozen
-        && op_travel >= one_step::MIN_OP_TRAVEL_SIGMAS * stick_slip.op_noise)
+        && op_travel >= least_travel * stick_slip.op_noise)
         .then(|| one_step::fit_window(&data.op, &data.pv, stick_slip.op_noise))
         .flatten()
         // A fit short of the margin is checked on a split of the window, except where the

@@ -15,7 +15,8 @@
 //! The band is the one of least AIC over [`POINTS`] bands across 0.95 of the OP range
 //! (17 initial stem positions each, as [`super::hammerstein::estimate`]), refined within
 //! one step (21 bands, 33 positions) around each of the [`REFINED`] coarse bands of least
-//! AIC. It is accepted when its AIC beats the linear
+//! AIC, and then around the best band's half and third ([`SUBMULTIPLES`], eq 1's lattice).
+//! It is accepted when its AIC beats the linear
 //! model's (the stem is the OP) by [`MARGIN`]: eq 1 adds the band and the stem's initial
 //! position, and the search over about 2,000 of them makes the best one look better than
 //! two parameters would. The spread is the range of the scanned bands whose AIC is within
@@ -67,6 +68,18 @@ pub const POINTS: usize = 80;
 /// in all four; good valves flagged unchanged). A finer coarse scan refined around its
 /// best only: 160 bands 60 and 57 (fresh), 240 bands 60 and 59.
 pub const REFINED: usize = 5;
+
+/// Submultiples of the best band (eq 1's band on the kept OP) around which the scan is
+/// refined once more, within one coarse step (21 bands, 33 initial positions each): a
+/// band of `2 d` or `3 d` holds the stem through every other or third slip of a band `d`,
+/// and where the coarse scan steps over the true band's valley (narrower than its step)
+/// the multiple's is the best it sees. Measured on the simulated study (`cargo run
+/// --release --example estimate_accuracy -- stick-slip`, README "The one-step fit's
+/// reach"): on the ten seed sets looked at 1,411 -> 1,418 of 1,920 within 20 % (7 right,
+/// none wrong; good valves flagged 14 -> 13 of 480): five flow windows (noise x 1, four
+/// at 1 %, one at 4 %) read at 1.93-2.00 of the band before, two level windows had no
+/// finding. On seeds not looked at: 816 -> 818 of 1,152, flagged 16 -> 15 of 288.
+pub const SUBMULTIPLES: [f64; 2] = [2.0, 3.0];
 
 /// AIC by which the best band must beat the linear model. Chosen on the development
 /// seeds of the simulated study (`cargo run --release --example estimate_accuracy --
@@ -145,13 +158,25 @@ pub const SHORTFALLS: [f64; 3] = [1.0, 1.5, 2.0];
 /// a shortfall of half the band or more is not a stuck valve's).
 pub const SHORTFALL_BAND: f64 = 2.0;
 
-/// OP travel (2-98 % range, in OP noise sigmas) a window needs for the fit to run. The
-/// insufficient-evidence verdict's [`super::MIN_OP_TRAVEL_SIGMAS`] (20) is for a band
-/// worth compensating; the fit's own support test guards its findings. Chosen with
-/// [`SHORTFALLS`]: 20, 15 and 10 on the simulated study gave 66 / 65 / 67 / 63 / 66, 68 /
-/// 66 / 69 / 65 / 68 and the same of 96 within 20 % (five seed sets), good valves flagged
-/// unchanged; at 5 the development windows lost 6 of 16 stiction-free verdicts.
-pub const MIN_OP_TRAVEL_SIGMAS: f64 = 15.0;
+/// OP travel (2-98 % range, in OP noise sigmas) a window needs for the fit to run where
+/// no other method found a band. The insufficient-evidence verdict's
+/// [`super::MIN_OP_TRAVEL_SIGMAS`] (20) is for a band worth compensating; the fit's own
+/// support test guards its findings. First chosen with [`SHORTFALLS`] as 15: 20, 15 and
+/// 10 on the simulated study gave 66 / 65 / 67 / 63 / 66, 68 / 66 / 69 / 65 / 68 and the
+/// same of 96 within 20 % (five seed sets), good valves flagged unchanged; at 5 the
+/// development windows lost 6 of 16 stiction-free verdicts. Lowered to 10 when the later
+/// rules left level windows at 4 %, noise x 3, with supported fits at 0.84-0.92 of the
+/// band and 11-15 sigmas of travel without a finding (README "The one-step fit's reach":
+/// 1,411 -> 1,416 of 1,920 on the ten seed sets looked at with 10 for the check too, none
+/// lost, and 816 -> 823 of 1,152 on seeds not looked at; good valves flagged unchanged).
+pub const MIN_OP_TRAVEL_SIGMAS: f64 = 10.0;
+
+/// OP travel (in OP noise sigmas) a window needs for the fit to run as a check of the
+/// stick-slip episodes' band: the 15 first chosen for [`MIN_OP_TRAVEL_SIGMAS`], kept where
+/// the fit does not stand alone (a check of the oscillation methods' band, tried at 10,
+/// lost two level windows at 4 %, noise x 3 whose shape band was 0.95 and 1.01 of the
+/// band to fits at 0.62 and 0.71; README "The one-step fit's reach").
+pub const CHECK_MIN_OP_TRAVEL_SIGMAS: f64 = 15.0;
 
 /// Fewest block means a decimation must leave (the loader's least window).
 pub const MIN_BLOCKS: usize = 200;
@@ -512,6 +537,22 @@ fn best_sampled(fd: &FitData, d: f64, delta: f64, n: usize) -> (f64, f64, f64) {
     best
 }
 
+/// Eq 1 at 21 bands a tenth of `step` apart within one `step` of each of `centres` (the
+/// positive ones), each at the best of 33 initial stem positions ([`best_at`]), in order.
+fn refine_around(
+    fd: &FitData,
+    centres: impl Iterator<Item = f64>,
+    step: f64,
+) -> Vec<(f64, f64, f64)> {
+    centres
+        .flat_map(|c0| (-10..=10).map(move |k| c0 + step * k as f64 / 10.0))
+        .filter(|&d| d > 0.0)
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|d| best_at(fd, d, 33))
+        .collect()
+}
+
 /// The one-step eq 1 fit of the prepared window `fd` (prepared without a period, at any
 /// decimation) whose OP has noise sigma `op_noise`. None when the OP does not move or no
 /// linear model can be fitted.
@@ -547,18 +588,7 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
     // Refined around each of the REFINED coarse bands of least AIC (ties in scan order).
     let mut order: Vec<usize> = (0..coarse.len()).collect();
     order.sort_by(|&i, &j| coarse[i].2.total_cmp(&coarse[j].2).then(i.cmp(&j)));
-    let refined: Vec<(f64, f64, f64)> = order
-        .iter()
-        .take(REFINED)
-        .flat_map(|&i| {
-            let c0 = coarse[i].0;
-            (-10..=10).map(move |k| c0 + step * k as f64 / 10.0)
-        })
-        .filter(|&d| d > 0.0)
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .map(|d| best_at(fd, d, 33))
-        .collect();
+    let refined = refine_around(fd, order.iter().take(REFINED).map(|&i| coarse[i].0), step);
     // Eq 1 through a sampled OP: at each shortfall, refined around the same coarse bands
     // moved up by it (the band that eq 1 itself reads on a sampled OP is short by about
     // the shortfall).
@@ -588,9 +618,16 @@ pub fn fit_with_shortfalls(fd: &FitData, op_noise: f64, shortfalls: &[f64]) -> O
         .iter()
         .copied()
         .fold((d, x0, aic, 0.0), |b, r| if r.2 < b.2 { r } else { b });
+    // Eq 1's lattice: refined once more around the best band's submultiples (eq 1's
+    // band on the kept OP, the shortfall taken off), with 33 initial positions.
+    let lattice = refine_around(fd, SUBMULTIPLES.iter().map(|m| (d - delta) / m), step);
+    let (d, x0, aic, delta) = lattice.iter().fold((d, x0, aic, delta), |b, r| {
+        if r.2 < b.2 { (r.0, r.1, r.2, 0.0) } else { b }
+    });
     let all: Vec<(f64, f64, f64)> = all
         .into_iter()
         .chain(sampled.iter().map(|r| (r.0, r.1, r.2)))
+        .chain(lattice)
         .collect();
     // Widened by the refined scan's step: bands closer than that are not told apart.
     let near = all.iter().filter(|r| r.2 <= aic + INTERVAL_AIC);
