@@ -172,9 +172,11 @@ pub const SHORTFALL_BAND: f64 = 2.0;
 pub const MIN_OP_TRAVEL_SIGMAS: f64 = 10.0;
 
 /// OP travel (in OP noise sigmas) a window needs for the fit to run as a check of the
-/// stick-slip episodes' band: the 15 first chosen for [`MIN_OP_TRAVEL_SIGMAS`], kept where
-/// the fit does not stand alone (a check of the oscillation methods' band, tried at 10,
-/// lost two level windows at 4 %, noise x 3 whose shape band was 0.95 and 1.01 of the
+/// stick-slip episodes' band: the 15 first chosen for [`MIN_OP_TRAVEL_SIGMAS`], left where
+/// it was when that was lowered for windows where nothing else finds a band. Not measured
+/// apart: with 10 for this check too the ten seed sets read 1,416 (the figure at
+/// [`MIN_OP_TRAVEL_SIGMAS`]); a check of the oscillation methods' band, tried at 10 and
+/// not landed, lost two level windows at 4 %, noise x 3 (shape bands 0.95 and 1.01 of the
 /// band to fits at 0.62 and 0.71; README "The one-step fit's reach").
 pub const CHECK_MIN_OP_TRAVEL_SIGMAS: f64 = 15.0;
 
